@@ -1,0 +1,361 @@
+"""Roughness spectra: the power-law-disorder (PLD) model, averaging over fibers, the α fit.
+
+Data between stages are DataFrames, trackpy-style:
+
+* a *modes table* has one row per (fiber, mode): columns ``fiber``, ``k``, ``q_per_m``,
+  ``amplitude_m`` (more columns are carried along and ignored here);
+* a *spectrum* has one row per q bin: ``q_per_m``, ``z_m2`` (= ⟨a_k²⟩), ``z_sem_m2``,
+  ``n_fibers``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+import pandas as pd
+from scipy.special import zeta as hurwitz_zeta
+
+from .modes import clamped_roots
+
+__all__ = [
+    "pld_spectrum",
+    "random_pld_amplitudes",
+    "average_spectrum",
+    "power_law",
+    "fit_alpha",
+    "AlphaFit",
+]
+
+MODES_COLUMNS = ("fiber", "k", "q_per_m", "amplitude_m")
+SPECTRUM_COLUMNS = ("q_per_m", "z_m2", "z_sem_m2", "n_fibers")
+
+
+def pld_spectrum(L, zeta_rms, alpha, kmin=0, kmax=299, *, exact_q=False):
+    """Power-law-disorder spectrum ⟨ζ²_{0,q_k}⟩ on the clamped modes k = kmin … kmax.
+
+    z_k = ⟨ζ0²⟩ (π/(L q_k))^α / ζ_H(α, kmin + 3/2),  q_k = (k + 3/2)π/L,
+
+    so that Σ_k z_k → ⟨ζ0²⟩ = zeta_rms² as kmax → ∞ (ζ_H is the Hurwitz zeta function).
+
+    Parameters
+    ----------
+    L : float
+        Projected fiber length (m).
+    zeta_rms : float
+        Root-mean-square amplitude ⟨ζ0²⟩^½ (m) of the infinite-mode spectrum.
+    alpha : float
+        Spectral exponent, > 1 (the sum diverges otherwise).
+    kmin, kmax : int
+        First and last mode index kept (k = 0 is the first clamped mode, β_0 = 4.730).
+    exact_q : bool, optional
+        Return the exact clamped wavenumbers β_k/L instead of the asymptotic (k + 3/2)π/L
+        (they differ by 0.4 % at k = 0 and by < 1e-6 from k = 5 on).  z is unchanged.
+
+    Returns
+    -------
+    q : ndarray (1/m)
+    z : ndarray (m²)
+    """
+    _positive(L=L, zeta_rms=zeta_rms)
+    if not np.isfinite(alpha) or alpha <= 1:
+        raise ValueError(f"alpha must be > 1 for a normalisable spectrum, got {alpha!r}")
+    if not (0 <= kmin <= kmax):
+        raise ValueError(f"need 0 <= kmin <= kmax, got kmin={kmin}, kmax={kmax}")
+    k = np.arange(kmin, kmax + 1)
+    z = zeta_rms**2 * (k + 1.5) ** (-float(alpha)) / hurwitz_zeta(alpha, kmin + 1.5)
+    if exact_q:
+        q = clamped_roots(kmax + 1)[kmin:] / L
+    else:
+        q = (k + 1.5) * np.pi / L
+    return q, z
+
+
+def random_pld_amplitudes(z, n_fibers, rng=None):
+    """Gaussian mode amplitudes a_k ~ N(0, z_k) for ``n_fibers`` independent fibers.
+
+    Parameters
+    ----------
+    z : array_like, shape (K,)
+        Mode variances (m²), e.g. from :func:`pld_spectrum`.
+    n_fibers : int
+    rng : numpy.random.Generator or int, optional
+
+    Returns
+    -------
+    ndarray, shape (n_fibers, K) (m)
+    """
+    z = np.asarray(z, dtype=float)
+    if z.ndim != 1 or z.size == 0 or np.any(~np.isfinite(z)) or np.any(z < 0):
+        raise ValueError("z must be a non-empty 1-D array of finite variances >= 0")
+    rng = np.random.default_rng(rng)
+    return rng.standard_normal((int(n_fibers), z.size)) * np.sqrt(z)
+
+
+def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
+    """Average per-fiber squared amplitudes into a spectrum ⟨a_k²⟩ on a common q grid.
+
+    Fibers of different length have different q grids.  The bins are centred on the q grid
+    of the median-length fiber (edges at geometric midpoints), unless ``bins`` gives edges.
+    Each fiber counts once per bin (its modes falling in one bin are averaged first), so
+    ``n_fibers`` is the number of independent samples behind ``z_m2`` and ``z_sem_m2`` is the
+    standard error of the mean over fibers (NaN where only one fiber contributes).
+
+    Parameters
+    ----------
+    modes : DataFrame
+        Modes table with columns ``fiber``, ``k``, ``q_per_m``, ``amplitude_m``.
+    bins : array_like, optional
+        Increasing bin edges in q (1/m).
+
+    Returns
+    -------
+    DataFrame with columns ``q_per_m`` (geometric mean of the contributing q), ``z_m2``,
+    ``z_sem_m2``, ``n_fibers``; empty bins are dropped.
+    """
+    missing = [c for c in MODES_COLUMNS if c not in modes.columns]
+    if missing:
+        raise ValueError(f"modes table lacks columns {missing}")
+    if len(modes) == 0:
+        raise ValueError("modes table is empty")
+    q = modes["q_per_m"].to_numpy(float)
+    if np.any(~np.isfinite(q)) or np.any(q <= 0):
+        raise ValueError("q_per_m must be positive and finite")
+    if bins is None:
+        bins = _bins_from_reference(modes)
+    edges = np.asarray(bins, dtype=float)
+    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
+        raise ValueError("bins must be at least two increasing edges")
+    df = pd.DataFrame(
+        {
+            "fiber": _fiber_key(modes),
+            "bin": np.searchsorted(edges, q, side="right") - 1,
+            "logq": np.log(q),
+            "a2": modes["amplitude_m"].to_numpy(float) ** 2,
+        }
+    )
+    df = df[(df["bin"] >= 0) & (df["bin"] < edges.size - 1)]
+    per_fiber = df.groupby(["bin", "fiber"], sort=True).mean()
+    grouped = per_fiber.groupby(level="bin")
+    n = grouped["a2"].count()
+    out = pd.DataFrame(
+        {
+            "q_per_m": np.exp(grouped["logq"].mean()),
+            "z_m2": grouped["a2"].mean(),
+            "z_sem_m2": grouped["a2"].std(ddof=1) / np.sqrt(n),
+            "n_fibers": n.astype(int),
+        }
+    )
+    return out.reset_index(drop=True)
+
+
+def _fiber_key(modes: pd.DataFrame) -> np.ndarray:
+    # A fiber is identified by (image, fiber) when the table has images, else by fiber alone.
+    if "image" in modes.columns:
+        return (modes["image"].astype(str) + "#" + modes["fiber"].astype(str)).to_numpy()
+    return modes["fiber"].astype(str).to_numpy()
+
+
+def _bins_from_reference(modes: pd.DataFrame) -> np.ndarray:
+    keys = _fiber_key(modes)
+    df = pd.DataFrame({"fiber": keys, "k": modes["k"].to_numpy(), "q": modes["q_per_m"]})
+    # q_k L = β_k, so the fiber's length follows from any of its rows.
+    beta = clamped_roots(int(df["k"].max()) + 1)
+    lengths = (beta[df["k"].to_numpy(int)] / df["q"].to_numpy(float))
+    df["L"] = lengths
+    per_fiber_L = df.groupby("fiber")["L"].first()
+    L_ref = float(np.median(per_fiber_L))
+    kmax = int(np.ceil(df["q"].max() * L_ref / np.pi)) + 2
+    q_ref = clamped_roots(kmax + 1) / L_ref
+    mid = np.sqrt(q_ref[1:] * q_ref[:-1])
+    lo = q_ref[0] ** 2 / mid[0]
+    return np.concatenate([[lo], mid, [q_ref[-1] ** 2 / mid[-1]]])
+
+
+def power_law(q, amplitude, alpha):
+    """z(q) = amplitude · q^(−alpha) (the PLD law; amplitude in m² · m^(−alpha))."""
+    return amplitude * np.asarray(q, dtype=float) ** (-alpha)
+
+
+def _log_power_law(logq, log_amplitude, alpha):
+    return log_amplitude - alpha * logq
+
+
+_LOG_MODEL = lmfit.Model(_log_power_law, independent_vars=["logq"])
+
+
+@dataclass(frozen=True)
+class AlphaFit:
+    """Result of :func:`fit_alpha`.
+
+    Attributes
+    ----------
+    alpha, alpha_stderr : float
+        Exponent and its bootstrap standard error over fibers (NaN when no bootstrap ran;
+        ``alpha_fit_stderr`` is then the only error).
+    alpha_fit_stderr : float
+        Least-squares standard error from lmfit (scaled by the reduced χ²).
+    amplitude : float
+        Prefactor A of z = A q^(−α) (SI).
+    q_min_per_m, q_max_per_m : float
+        Fit range used (inclusive).
+    n_points : int
+        Spectrum bins inside the range.
+    zeta_rms_m : float
+        ⟨ζ0²⟩^½ = (Σ_k z_k)^½ over the whole measured spectrum.
+    spectrum : DataFrame
+        The averaged spectrum the fit was made on, with a boolean ``in_fit`` column.
+    bootstrap_alpha : ndarray
+        The bootstrap replicates.
+    """
+
+    alpha: float
+    alpha_stderr: float
+    alpha_fit_stderr: float
+    amplitude: float
+    q_min_per_m: float
+    q_max_per_m: float
+    n_points: int
+    zeta_rms_m: float
+    spectrum: pd.DataFrame = field(repr=False)
+    bootstrap_alpha: np.ndarray = field(repr=False)
+
+
+def auto_fit_range(spectrum: pd.DataFrame, floor_m2=None, *, floor_factor=10.0, min_fibers=2):
+    """Automatic power-law range: from the spectral maximum to the last bin well above the floor.
+
+    The lower end is the bin of largest z (modes left of a dominant wavelength do not belong to
+    the power law); the upper end is the last bin, before the first failure, where z exceeds
+    ``floor_factor`` × the noise floor and at least ``min_fibers`` fibers contribute.
+
+    Returns
+    -------
+    (q_min, q_max) in 1/m.
+    """
+    q = spectrum["q_per_m"].to_numpy(float)
+    z = spectrum["z_m2"].to_numpy(float)
+    n = spectrum["n_fibers"].to_numpy(int)
+    if q.size < 3:
+        raise ValueError("need at least 3 spectrum bins to fit a power law")
+    floor = np.zeros_like(z) if floor_m2 is None else np.broadcast_to(floor_m2, z.shape)
+    i0 = int(np.argmax(z))
+    good = (z > floor_factor * floor) & (n >= min_fibers)
+    i1 = i0
+    while i1 + 1 < q.size and good[i1 + 1]:
+        i1 += 1
+    if i1 - i0 < 2:
+        raise ValueError(
+            "fewer than 3 spectrum bins lie above the noise floor after the spectral maximum"
+        )
+    return float(q[i0]), float(q[i1])
+
+
+def _fit_log(q, z, sem):
+    logq = np.log(q)
+    logz = np.log(z)
+    # weights from the relative error of each bin; bins with one fiber get the median weight
+    rel = sem / z
+    ok = np.isfinite(rel) & (rel > 0)
+    rel = np.where(ok, rel, np.median(rel[ok]) if ok.any() else 1.0)
+    params = _LOG_MODEL.make_params(log_amplitude=float(logz[0] + 3 * logq[0]), alpha=3.0)
+    return _LOG_MODEL.fit(logz, params, logq=logq, weights=1.0 / rel)
+
+
+def fit_alpha(
+    modes: pd.DataFrame,
+    *,
+    q_range=None,
+    floor_m2=None,
+    n_boot: int = 200,
+    rng=None,
+    bins=None,
+) -> AlphaFit:
+    """Fit the power-law exponent α of ⟨a_k²⟩ ∝ q^(−α), with a bootstrap error over fibers.
+
+    Parameters
+    ----------
+    modes : DataFrame
+        Modes table (``fiber``, ``k``, ``q_per_m``, ``amplitude_m``; optional ``image``).
+    q_range : (float, float), optional
+        Inclusive fit range in 1/m; automatic (:func:`auto_fit_range`) when omitted.
+    floor_m2 : float or callable, optional
+        Noise floor of z: a number, or a function of q (1/m) returning m².  Bins within 10× of
+        it are left out of the automatic range.
+    n_boot : int
+        Bootstrap replicates (resampling whole fibers with replacement); 0 disables.
+    rng : numpy.random.Generator or int, optional
+    bins : array_like, optional
+        Bin edges passed to :func:`average_spectrum`.
+
+    Returns
+    -------
+    AlphaFit
+    """
+    spec = average_spectrum(modes, bins=bins)
+    if bins is None:
+        bins = _bins_from_reference(modes)
+    floor = floor_m2(spec["q_per_m"].to_numpy()) if callable(floor_m2) else floor_m2
+    if q_range is None:
+        q_lo, q_hi = auto_fit_range(spec, floor)
+    else:
+        q_lo, q_hi = map(float, q_range)
+        if not q_lo < q_hi:
+            raise ValueError(f"q_range must be increasing, got {q_range!r}")
+    q = spec["q_per_m"].to_numpy()
+    in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (spec["z_m2"] > 0)
+    if in_fit.sum() < 3:
+        raise ValueError(f"only {int(in_fit.sum())} spectrum bins inside q_range {q_lo, q_hi}")
+    sel = spec[in_fit]
+    res = _fit_log(sel["q_per_m"].to_numpy(), sel["z_m2"].to_numpy(), sel["z_sem_m2"].to_numpy())
+    alpha = float(res.params["alpha"].value)
+    alpha_fit_err = res.params["alpha"].stderr
+    boot = _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng)
+    spec = spec.assign(in_fit=in_fit.to_numpy())
+    return AlphaFit(
+        alpha=alpha,
+        alpha_stderr=float(np.std(boot, ddof=1)) if boot.size > 1 else float("nan"),
+        alpha_fit_stderr=float(alpha_fit_err) if alpha_fit_err is not None else float("nan"),
+        amplitude=float(np.exp(res.params["log_amplitude"].value)),
+        q_min_per_m=q_lo,
+        q_max_per_m=q_hi,
+        n_points=int(in_fit.sum()),
+        zeta_rms_m=float(np.sqrt(spec["z_m2"].sum())),
+        spectrum=spec,
+        bootstrap_alpha=boot,
+    )
+
+
+def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng):
+    if n_boot <= 0:
+        return np.array([])
+    rng = np.random.default_rng(rng)
+    keys = _fiber_key(modes)
+    uniq, inverse = np.unique(keys, return_inverse=True)
+    if uniq.size < 2:
+        return np.array([])
+    rows_of = [np.flatnonzero(inverse == i) for i in range(uniq.size)]
+    out = []
+    for _ in range(int(n_boot)):
+        pick = rng.integers(0, uniq.size, uniq.size)
+        idx = np.concatenate([rows_of[i] for i in pick])
+        sample = modes.iloc[idx].copy()
+        # resampled copies of one fiber are distinct samples of the bootstrap population
+        sample["fiber"] = np.repeat(np.arange(uniq.size), [rows_of[i].size for i in pick])
+        if "image" in sample.columns:
+            sample = sample.drop(columns="image")
+        spec = average_spectrum(sample, bins=bins)
+        q = spec["q_per_m"].to_numpy()
+        m = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (spec["z_m2"] > 0)
+        if m.sum() < 3:
+            continue
+        s = spec[m]
+        r = _fit_log(s["q_per_m"].to_numpy(), s["z_m2"].to_numpy(), s["z_sem_m2"].to_numpy())
+        out.append(r.params["alpha"].value)
+    return np.asarray(out, dtype=float)
+
+
+def _positive(**values):
+    for name, v in values.items():
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{name} must be positive and finite, got {v!r}")

@@ -1,0 +1,642 @@
+"""Equations of state of fiber stacks and single-fiber mechanics (SI units throughout).
+
+Models (see docs/theory.md and the paper):
+
+* :func:`p_ref_2d` — ordered stack of identical sinusoids, linear law;
+* :func:`p_smd_normalised` — single-mode disorder (random phases) integral;
+* :func:`p_self_2d` / :func:`self_consistent_eos` — the self-consistent mean-field law built
+  from a measured spectrum ⟨ζ²_{0,q}⟩;
+* :func:`p_tot` — ρ (P_ref + Φ_exp P_self);
+* :func:`kappa_from_frequency` / :func:`frequency_from_kappa` — cantilever oscillation;
+* :func:`stretching_law` — Kabla–Mahadevan extension of a wavy fiber under tension.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "p_ref_2d",
+    "p_smd_normalised",
+    "p_smd_2d",
+    "p_self_2d",
+    "self_consistent_eos",
+    "SelfConsistentEOS",
+    "QUALITY_PRESETS",
+    "p_tot",
+    "kappa_from_frequency",
+    "frequency_from_kappa",
+    "CANTILEVER_BETA1",
+    "CANTILEVER_FACTOR",
+    "gravity_parameter",
+    "stretching_law",
+]
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _finite_array(name, value):
+    arr = np.asarray(value, dtype=float)
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name} contains NaN")
+    return arr
+
+
+def _positive_scalar(name, value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number, got {value!r}") from exc
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+# ----------------------------------------------------------------------------- ordered stack
+
+
+def p_ref_2d(D, *, kappa, d0, wavelength, D0):
+    """Stress of the ordered reference stack (per plane), linear in the compression.
+
+    P_ref^(2d) = 192 κ d0 / λ⁴ · (D0 − D)/D0   for D < D0, and 0 for D ≥ D0 (no contact).
+
+    Parameters
+    ----------
+    D : array_like
+        Plate gap (m).
+    kappa : float
+        Bending modulus κ (J·m = N·m²).
+    d0 : float
+        Inter-fiber distance at first contact, D0/𝒩 (m).
+    wavelength : float
+        Wavelength λ of the first mode kept (m).
+    D0 : float
+        Gap at first contact (m).
+
+    Returns
+    -------
+    ndarray
+        P^(2d) in N/m (force per unit area of a plane times its thickness).
+    """
+    D = _finite_array("D", D)
+    kappa = _positive_scalar("kappa", kappa)
+    d0 = _positive_scalar("d0", d0)
+    lam = _positive_scalar("wavelength", wavelength)
+    D0 = _positive_scalar("D0", D0)
+    if np.any(D < 0):
+        raise ValueError("gap D must be >= 0")
+    return 192.0 * kappa * d0 / lam**4 * np.clip((D0 - D) / D0, 0.0, None)
+
+
+# ----------------------------------------------------------------------------- single-mode disorder
+
+_GL16 = np.polynomial.legendre.leggauss(16)
+
+
+def p_smd_normalised(r):
+    """Normalised single-mode-disorder stress I(r) = P λ⁴ / (192 κ D0), r = D/D0.
+
+    I(r) = 2 ∫₀^{u_max} (1 + cos 2πu − r) / ((1 − 2u)⁴ (1 + 4u)²) du,  cos 2πu_max = r − 1,
+
+    for 0 < r ≤ 2, and 0 for r ≥ 2 (D0 is the amplitude: contact starts at r = 2).
+
+    Evaluated after w = 1 − 2u with the numerator written as the product
+    2 sin(π(w + w0)/2) sin(π(w − w0)/2) (no cancellation), on composite Gauss–Legendre
+    panels in log w; relative accuracy better than 1e-12 from r = 1e-12 to 2.
+    Asymptotes: I ≈ (2√2/3π)(2 − r)^{3/2} near r = 2, I ≈ π³/(27 √(2r)) as r → 0.
+
+    Parameters
+    ----------
+    r : array_like
+        Reduced gap D/D0, > 0.
+
+    Returns
+    -------
+    ndarray, same shape as r.
+    """
+    r = _finite_array("r", r)
+    if np.any(r <= 0):
+        raise ValueError("r = D/D0 must be > 0 (the integral diverges at r = 0)")
+    flat = r.ravel()
+    out = np.zeros_like(flat)
+    live = flat < 2.0
+    rr = flat[live]
+    if rr.size:
+        # w0 = arccos(1 − r)/π and its complement, each from an arcsin that keeps digits
+        w0 = (2.0 / np.pi) * np.arcsin(np.sqrt(rr / 2.0))
+        gap = (2.0 / np.pi) * np.arcsin(np.sqrt((2.0 - rr) / 2.0))  # 1 − w0
+        t_lo = np.log(w0)
+        t_len = np.where(gap < 0.5, -np.log1p(-gap), -t_lo)  # length of [log w0, 0]
+        n_pan = np.maximum(1, np.ceil(t_len / 0.5)).astype(int)
+        x, wts = _GL16
+        for npan in np.unique(n_pan):
+            sel = n_pan == npan
+            L = t_len[sel][:, None, None]
+            a = (np.arange(npan)[None, :, None]) * L / npan
+            h = L / npan
+            tau = a + 0.5 * h * (x[None, None, :] + 1.0)  # distance from t = 0 downwards
+            w = np.exp(-tau)  # w from 1 down to w0
+            dw_from_w0 = _w_minus_w0(w, w0[sel][:, None, None], gap[sel][:, None, None], tau)
+            num = 2.0 * np.sin(0.5 * np.pi * (w + w0[sel][:, None, None])) * np.sin(
+                0.5 * np.pi * dw_from_w0
+            )
+            f = num / (w**4 * (3.0 - 2.0 * w) ** 2) * w  # dw = w dt
+            out_sel = np.sum(f * (0.5 * h * wts[None, None, :]), axis=(1, 2))
+            idx = np.flatnonzero(live)[sel]
+            out[idx] = out_sel
+    return out.reshape(r.shape)
+
+
+def _w_minus_w0(w, w0, gap, tau):
+    # w − w0 without cancellation: for w near 1 use (1 − w0) − (1 − w) = gap + expm1(−tau)
+    return np.where(w0 > 0.5, gap + np.expm1(-tau), w - w0)
+
+
+def p_smd_2d(D, *, kappa, wavelength, D0):
+    """Single-mode-disorder stress P^(2d) = 192 κ D0/λ⁴ · I(D/D0) (N/m); see :func:`p_smd_normalised`."""
+    kappa = _positive_scalar("kappa", kappa)
+    lam = _positive_scalar("wavelength", wavelength)
+    D0 = _positive_scalar("D0", D0)
+    return 192.0 * kappa * D0 / lam**4 * p_smd_normalised(_finite_array("D", D) / D0)
+
+
+# ----------------------------------------------------------------------------- self-consistent model
+
+#: Quadrature presets of the self-consistent solver: Gauss–Legendre nodes per panel, panel
+#: width in w = asinh(√(B/B0 − 1)), relative tolerance on B0.  Accuracy and time of each
+#: are measured by ``benchmarks/theory.py`` (table in docs/benchmarks.md).
+QUALITY_PRESETS = {
+    "fast": {"nodes": 6, "panel_width": 2.0, "tail": 12.0},
+    "standard": {"nodes": 10, "panel_width": 1.5, "tail": 18.0},
+    "precise": {"nodes": 16, "panel_width": 0.75, "tail": 26.0},
+}
+
+
+def _check_spectrum(q, z):
+    q = _finite_array("q", q).ravel()
+    z = _finite_array("z", z).ravel()
+    if q.size == 0:
+        raise ValueError("empty spectrum: q and z must hold at least one mode")
+    if q.shape != z.shape:
+        raise ValueError(f"q and z differ in length ({q.size} vs {z.size})")
+    if np.any(~np.isfinite(q)) or np.any(q <= 0):
+        raise ValueError("wavenumbers q must be positive and finite")
+    if np.any(~np.isfinite(z)) or np.any(z < 0):
+        raise ValueError("spectrum z must be finite and >= 0")
+    if not np.any(z > 0):
+        raise ValueError("spectrum z is identically zero: a flat stack has no disorder stress")
+    keep = z > 0
+    return q[keep], z[keep]
+
+
+class _Reduced:
+    """The dimensionless problem: q̃ = q/q_1, ẑ = z/Σz, b̃ = 4B/(κ q_1⁴), d̃ = 2d/√Σz.
+
+    In these units the solution depends on the spectrum's shape only (κ and the overall
+    amplitude scale out exactly), which is also what makes the scaling tests exact.
+    """
+
+    def __init__(self, q, z):
+        self.q1 = float(q.min())
+        self.Z = float(z.sum())
+        qt = q / self.q1
+        self.c = qt**4  # q̃⁴
+        self.wk = (z / self.Z) * qt**6  # ẑ q̃⁶
+        self.c_max = float(self.c.max())
+
+    def fprime(self, b):
+        """f̃'(b̃) = Σ ẑ q̃⁶ (b̃ + q̃⁴)^(−3/2), for b of any shape (modes on a new last axis)."""
+        S = np.sqrt(b[..., None] + self.c)
+        return (self.wk / (S * S * S)).sum(-1)
+
+    def parts(self, b0, w):
+        """g(w) (the d̃ integrand) and ΔH̃(w) at w = asinh(√(b̃/b̃0 − 1))."""
+        cw = np.cosh(w)
+        s2 = np.sinh(w) ** 2
+        b = b0 * cw * cw
+        S = np.sqrt(b[..., None] + self.c)
+        S0 = np.sqrt(b0 + self.c)
+        SS0 = S * S0
+        # ΔH̃ = b̃0 s² Σ w_k R_k, R_k the factored difference quotient of H (no cancellation)
+        R = (b[..., None] * b0 + self.c * (b[..., None] + b0)) / ((S + S0) * (SS0 + self.c) * SS0)
+        sumR = R @ self.wk
+        fp = (self.wk / (S * S * S)).sum(-1)
+        g = 2.0 * np.sqrt(b0) * cw * fp / np.sqrt(sumR)
+        dH = b0 * s2 * sumR
+        return g, dH
+
+    def w_end(self, b0, tail):
+        # past saturation (b̃ ≫ max q̃⁴) the integrand decays as e^{−3w/2}
+        w_sat = np.arcsinh(np.sqrt(max(self.c_max / b0, 0.0)))
+        return float(w_sat + tail)
+
+
+def _panels(w_end, width, nodes):
+    n_pan = max(1, int(np.ceil(w_end / width)))
+    edges = np.linspace(0.0, w_end, n_pan + 1)
+    x, wts = np.polynomial.legendre.leggauss(nodes)
+    h = np.diff(edges)[:, None]
+    w = edges[:-1, None] + 0.5 * h * (x + 1.0)
+    return edges, w, 0.5 * h * wts, x
+
+
+def _total_d(red, log_b0, preset):
+    b0 = float(np.exp(log_b0))
+    _, w, wq, _ = _panels(red.w_end(b0, preset["tail"]), preset["panel_width"], preset["nodes"])
+    g, _ = red.parts(b0, w)
+    return float(np.sum(g * wq))
+
+
+def _solve_b0(red, d0_red, preset):
+    """log b̃0 such that d̃(b̃0 → ∞ closure) equals d0: secant on log D vs log b̃0, safeguarded."""
+    target = np.log(d0_red)
+    coarse = {"nodes": 6, "panel_width": 2.0, "tail": 12.0}
+
+    def phi(u, p):
+        return np.log(_total_d(red, u, p)) - target
+
+    # bracket on the coarse rule: D decreases monotonically with b̃0
+    u0, f0 = 0.0, phi(0.0, coarse)
+    step = 4.0 if f0 > 0 else -4.0
+    u1, f1 = u0 + step, phi(u0 + step, coarse)
+    n = 0
+    while np.sign(f1) == np.sign(f0):
+        u0, f0 = u1, f1
+        step *= 2.0
+        u1, f1 = u1 + step, phi(u1 + step, coarse)
+        n += 1
+        if n > 20:
+            raise ValueError("could not bracket the closure condition for B0 (d0 out of range?)")
+    lo, hi = (u0, u1) if u0 < u1 else (u1, u0)
+    flo, fhi = (f0, f1) if u0 < u1 else (f1, f0)
+    # Illinois-type regula falsi on the coarse rule, then secant on the accurate rule
+    for _ in range(60):
+        u = hi - fhi * (hi - lo) / (fhi - flo)
+        fu = phi(u, coarse)
+        if abs(fu) < 1e-7:
+            break
+        if np.sign(fu) == np.sign(fhi):
+            hi, fhi, flo = u, fu, flo / 2
+        else:
+            lo, flo, fhi = u, fu, fhi / 2
+    ua, fa = u, phi(u, preset)
+    ub = ua + 1e-4
+    fb = phi(ub, preset)
+    for _ in range(30):
+        if fb == fa:
+            break
+        un = ub - fb * (ub - ua) / (fb - fa)
+        ua, fa = ub, fb
+        ub, fb = un, phi(un, preset)
+        if abs(ub - ua) < 1e-14 * max(1.0, abs(ub)) or abs(fb) < 1e-15:
+            break
+    return ub
+
+
+@dataclass(frozen=True)
+class SelfConsistentEOS:
+    """The self-consistent equation of state of one spectrum, solved once, evaluable anywhere.
+
+    Built by :func:`self_consistent_eos`.  ``pressure(d)`` and ``modulus(d)`` give P_self^(2d)
+    (N/m) and the compression modulus B (N/m²) at inter-fiber distances 0 < d ≤ d0.
+
+    Attributes
+    ----------
+    d0 : float
+        Distance at which P = 0 (m).
+    kappa : float
+        Bending modulus (J·m).
+    B0 : float
+        Modulus at d0, B(d0) (N/m²); near d0, P ≈ B0 (d0 − d).
+    k_max_q : float
+        Largest wavenumber kept (1/m): the UV cutoff that P_self depends on for α ≤ 3.
+    n_modes : int
+    quality : str
+    """
+
+    d0: float
+    kappa: float
+    B0: float
+    k_max_q: float
+    n_modes: int
+    quality: str
+    _red: _Reduced
+    _b0: float
+    _edges: np.ndarray
+    _coef: np.ndarray  # Legendre coefficients of the cumulative integral, per panel
+    _panel_int: np.ndarray
+    _cum_before: np.ndarray
+    _tail_after: np.ndarray
+    _p_scale: float
+    _d_scale: float
+    _B_scale: float
+
+    def _solve_w(self, d):
+        d_red = d / self._d_scale
+        d0_red = self.d0 / self._d_scale
+        delta = d0_red - d_red  # compression from contact, exact in the input
+        edges = self._edges
+        # panel j holds targets with cum_before[j] <= delta < cum_before[j+1]
+        cum_edges = np.append(self._cum_before, self._cum_before[-1] + self._panel_int[-1])
+        j = np.clip(np.searchsorted(cum_edges, delta, side="right") - 1, 0, edges.size - 2)
+        # inside the panel, solve G_j(x) = target with G_j the integrated Legendre series;
+        # targets far from d0 are matched through the tail integral to keep relative digits
+        use_tail = d_red < 0.5 * d0_red
+        target = np.where(
+            use_tail,
+            self._panel_int[j] - (d_red - self._tail_after[j]),
+            delta - self._cum_before[j],
+        )
+        coef = self._coef[j]
+        dcoef = np.polynomial.legendre.legder(coef.T).T
+        x = 2.0 * np.clip(target / self._panel_int[j], 0.0, 1.0) - 1.0
+        for _ in range(40):
+            G = _legval_rows(x, coef)
+            dG = _legval_rows(x, dcoef)
+            step = (G - target) / np.where(dG > 0, dG, 1.0)
+            x = np.clip(x - step, -1.0, 1.0)
+            if np.all(np.abs(step) < 1e-15):
+                break
+        h = edges[j + 1] - edges[j]
+        return edges[j] + 0.5 * h * (x + 1.0)
+
+    def _check_d(self, d):
+        d = _finite_array("d", d)
+        if np.any(d <= 0):
+            raise ValueError("inter-fiber distance d must be > 0")
+        if np.any(d > self.d0 * (1 + 1e-12)):
+            raise ValueError(f"d must not exceed d0 = {self.d0:g} m (no contact beyond d0)")
+        return np.minimum(d, self.d0)
+
+    def state(self, d):
+        """(P, B) at distances ``d`` (m): stress P_self^(2d) in N/m and modulus B in N/m²."""
+        d = self._check_d(d)
+        flat = d.ravel()
+        w = self._solve_w(flat)
+        g, dH = self._red.parts(self._b0, w)
+        P = self._p_scale * np.sqrt(dH)
+        B = self._B_scale * self._b0 * np.cosh(w) ** 2
+        return P.reshape(d.shape), B.reshape(d.shape)
+
+    def pressure(self, d):
+        """P_self^(2d)(d) in N/m; 0 at d = d0, increasing as d decreases."""
+        return self.state(d)[0]
+
+    def modulus(self, d):
+        """Compression modulus B(d) = −dP/dd in N/m²."""
+        return self.state(d)[1]
+
+    def curve(self, n=200, d_min_over_d0=1e-3):
+        """Sampled EOS (d, P, B), d log-spaced from d_min_over_d0·d0 to d0 (for plots)."""
+        d = self.d0 * np.geomspace(d_min_over_d0, 1.0, n)
+        P, B = self.state(d)
+        return d, P, B
+
+
+def _legval_rows(x, coef):
+    """Evaluate Legendre series with a coefficient row per point (Clenshaw recurrence)."""
+    n = coef.shape[1]
+    b1 = np.zeros_like(x)
+    b2 = np.zeros_like(x)
+    for k in range(n - 1, 0, -1):
+        b1, b2 = coef[:, k] + (2 * k + 1) / (k + 1) * x * b1 - (k + 1) / (k + 2) * b2, b1
+    return coef[:, 0] + x * b1 - 0.5 * b2
+
+
+def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> SelfConsistentEOS:
+    """Solve the self-consistent model for one spectrum and return an evaluable EOS.
+
+    With b = 4B/κ, F(B) = d⟨e⟩ = (κ/2) Σ q⁴ (1 − q²/√(b + q⁴)) z_k, the self-consistency
+    B = ∂²F/∂d² and P = −∂F/∂d with P(d0) = 0 have the first integral
+    P²/2 = H(B) − H(B0), H(B) = (κ²/8) Σ z q⁶ (√(b + q⁴) − q²)²/√(b + q⁴), and
+    d(B) = ∫_B^∞ F'(β)/P(β) dβ, F'(B) = Σ z q⁶ (b + q⁴)^(−3/2).  The closure d → 0 as
+    B → ∞ fixes B0.  The curve is integrated in w = asinh(√(B/B0 − 1)), which removes the
+    1/√ singularity at B0, with composite Gauss–Legendre panels; H − H0 is evaluated in a
+    factored form.
+
+    Parameters
+    ----------
+    q : array_like
+        Wavenumbers (1/m) of the modes kept.
+    z : array_like
+        ⟨ζ²_{0,q}⟩ (m²) per mode; zero entries are dropped.
+    kappa : float
+        Bending modulus (J·m).
+    d0 : float
+        Inter-fiber distance where P = 0 (m).
+    quality : {"fast", "standard", "precise"}
+        Quadrature preset (:data:`QUALITY_PRESETS`).
+    d_min : float, optional
+        Smallest d the EOS must reach (m); the integration is extended as needed.
+
+    Returns
+    -------
+    SelfConsistentEOS
+    """
+    q, z = _check_spectrum(q, z)
+    kappa = _positive_scalar("kappa", kappa)
+    d0 = _positive_scalar("d0", d0)
+    if quality not in QUALITY_PRESETS:
+        raise ValueError(f"quality must be one of {sorted(QUALITY_PRESETS)}, got {quality!r}")
+    preset = dict(QUALITY_PRESETS[quality])
+    red = _Reduced(q, z)
+    d_scale = 0.5 * np.sqrt(red.Z)  # d = d_scale · d̃
+    d0_red = d0 / d_scale
+    log_b0 = _solve_b0(red, d0_red, preset)
+    b0 = float(np.exp(log_b0))
+    tail = preset["tail"]
+    if d_min is not None:
+        ratio = d0 / _positive_scalar("d_min", d_min)
+        # d ∝ e^{−3w/2} past saturation: extend so that d(w_end) ≪ d_min
+        tail = max(tail, (2.0 / 3.0) * np.log(max(ratio, 1.0)) + tail)
+    edges, w, wq, x = _panels(red.w_end(b0, tail), preset["panel_width"], preset["nodes"])
+    g, _ = red.parts(b0, w)
+    panel_int = np.sum(g * wq, axis=1)
+    # Legendre series of g per panel (exact discrete transform at GL nodes), integrated from −1
+    nodes = preset["nodes"]
+    V = np.polynomial.legendre.legvander(x, nodes - 1)  # (nodes, nodes)
+    _, wts = np.polynomial.legendre.leggauss(nodes)
+    norm = (2 * np.arange(nodes) + 1) / 2.0
+    h = np.diff(edges)
+    gcoef = (g * wts) @ V * norm  # (panels, nodes)
+    icoef = np.polynomial.legendre.legint(gcoef.T, lbnd=-1).T * (0.5 * h[:, None])
+    cum_before = np.concatenate([[0.0], np.cumsum(panel_int)[:-1]])
+    tail_after = np.concatenate([np.cumsum(panel_int[::-1])[::-1][1:], [0.0]])
+    p_scale = 0.5 * kappa * red.q1**4 * np.sqrt(red.Z)
+    B_scale = 0.25 * kappa * red.q1**4
+    return SelfConsistentEOS(
+        d0=d0,
+        kappa=kappa,
+        B0=B_scale * b0,
+        k_max_q=float(q.max()),
+        n_modes=int(q.size),
+        quality=quality,
+        _red=red,
+        _b0=b0,
+        _edges=edges,
+        _coef=icoef,
+        _panel_int=panel_int,
+        _cum_before=cum_before,
+        _tail_after=tail_after,
+        _p_scale=p_scale,
+        _d_scale=d_scale,
+        _B_scale=B_scale,
+    )
+
+
+def p_self_2d(d, *, q, z, kappa, d0, quality="standard", return_modulus=False):
+    """Self-consistent stress P_self^(2d)(d) (N/m) of a stack with spectrum (q, z).
+
+    See :func:`self_consistent_eos` for the equations.  P(d0) = 0, P > 0 for d < d0,
+    dP/dd = −B(d).  For α ≤ 3 the result depends on the UV cutoff (the largest q kept).
+
+    Parameters
+    ----------
+    d : array_like
+        Inter-fiber distances, 0 < d ≤ d0 (m).
+    q, z : array_like
+        Spectrum: wavenumbers (1/m) and ⟨ζ²_{0,q}⟩ (m²).
+    kappa : float
+        Bending modulus (J·m).
+    d0 : float
+        Distance of first contact (m).
+    quality : {"fast", "standard", "precise"}
+        Speed–accuracy preset, see docs/benchmarks.md.
+    return_modulus : bool
+        Also return B(d) (N/m²).
+
+    Returns
+    -------
+    P : ndarray, or (P, B) when ``return_modulus``.
+    """
+    d_arr = _finite_array("d", d)
+    d_min = float(np.min(d_arr)) if d_arr.size and np.min(d_arr) > 0 else None
+    eos = self_consistent_eos(q, z, kappa=kappa, d0=d0, quality=quality, d_min=d_min)
+    P, B = eos.state(d_arr)
+    return (P, B) if return_modulus else P
+
+
+def p_tot(P_ref, P_self, *, rho, phi):
+    """Total 3D stress P_tot = ρ (P_ref^(2d) + Φ_exp P_self^(2d)) in Pa.
+
+    Parameters
+    ----------
+    P_ref, P_self : array_like
+        2D stresses (N/m).
+    rho : float
+        Density of stress planes ρ = √N / L_y (1/m).
+    phi : float
+        The fitted factor Φ_exp (dimensionless, ≥ 0).
+    """
+    rho = _positive_scalar("rho", rho)
+    phi = float(phi)
+    if not np.isfinite(phi) or phi < 0:
+        raise ValueError(f"phi must be finite and >= 0, got {phi!r}")
+    return rho * (_finite_array("P_ref", P_ref) + phi * _finite_array("P_self", P_self))
+
+
+# ----------------------------------------------------------------------------- cantilever
+
+#: First root of 1 + cos β cosh β = 0 (clamped–free beam).
+CANTILEVER_BETA1 = 1.8751040687119611
+#: (2π/β₁²)²: κ = CANTILEVER_FACTOR · μ L⁴ f0².
+CANTILEVER_FACTOR = (2.0 * np.pi / CANTILEVER_BETA1**2) ** 2
+
+
+def kappa_from_frequency(f0, *, linear_density, length):
+    """Bending modulus of a clamped–free fiber from its first resonance, κ = (2π/β₁²)² μ L⁴ f0².
+
+    Parameters
+    ----------
+    f0 : array_like
+        Undamped first-mode frequency (Hz).
+    linear_density : float
+        Mass per unit length μ (kg/m) — not the total mass.
+    length : float
+        Free length L (m).
+
+    Returns
+    -------
+    kappa : ndarray or float, J·m.
+    """
+    f0 = _finite_array("f0", f0)
+    if np.any(f0 <= 0) or np.any(~np.isfinite(f0)):
+        raise ValueError("frequency f0 must be positive and finite")
+    mu = _positive_scalar("linear_density", linear_density)
+    L = _positive_scalar("length", length)
+    return CANTILEVER_FACTOR * mu * L**4 * f0**2
+
+
+def frequency_from_kappa(kappa, *, linear_density, length):
+    """Inverse of :func:`kappa_from_frequency`: f0 = (β₁²/2π) √(κ/(μ L⁴)) in Hz."""
+    kappa = _finite_array("kappa", kappa)
+    if np.any(kappa <= 0) or np.any(~np.isfinite(kappa)):
+        raise ValueError("kappa must be positive and finite")
+    mu = _positive_scalar("linear_density", linear_density)
+    L = _positive_scalar("length", length)
+    return np.sqrt(kappa / (CANTILEVER_FACTOR * mu * L**4))
+
+
+def gravity_parameter(*, kappa, linear_density, length, g=9.80665):
+    """Gravity parameter γ = μ g L³/κ of a horizontal cantilever (dimensionless).
+
+    The first frequency rises by about 0.0093 γ² relative (sag correction); a warning is due
+    when γ > 0.5.
+    """
+    kappa = _positive_scalar("kappa", kappa)
+    mu = _positive_scalar("linear_density", linear_density)
+    L = _positive_scalar("length", length)
+    return mu * g * L**3 / kappa
+
+
+# ----------------------------------------------------------------------------- stretching
+
+
+def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
+    """Extension L/L0 of a wavy fiber under tension f (Kabla & Mahadevan, diagonal form).
+
+    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ q⁶ a²/(f/κ + q²)² + (κ/(2μ0)) Σ q⁶ a²/(f/κ + q²)
+
+    with L the end-to-end distance and L0 the rest contour length.  With the orthonormal
+    clamped amplitudes a_k of :func:`fiberlab.modes.project`, c = 1/2 (the paper's 1/4
+    is for cosine amplitudes).  The diagonal form neglects the coupling of clamped modes by
+    the tension term (≈ 15 % on κ in the floppy regime); see fiberlab.stretching for the
+    matrix form.
+
+    Parameters
+    ----------
+    force : array_like
+        Tension f (N), ≥ 0.
+    kappa : float
+        Bending modulus (J·m).
+    mu0 : float
+        Stretching modulus (N).
+    q : array_like
+        Mode wavenumbers (1/m) of the reference shape.
+    a : array_like
+        Mode amplitudes (m) of the reference shape.
+    c : float
+        Prefactor of the geometric term (1/2 for orthonormal amplitudes).
+
+    Returns
+    -------
+    ndarray, L/L0 at each force.
+    """
+    f = _finite_array("force", force)
+    if np.any(f < 0):
+        raise ValueError("force must be >= 0 (tension)")
+    kappa = _positive_scalar("kappa", kappa)
+    mu0 = _positive_scalar("mu0", mu0)
+    q = _finite_array("q", q).ravel()
+    a = _finite_array("a", a).ravel()
+    if q.size == 0 or q.shape != a.shape:
+        raise ValueError("q and a must be non-empty and of equal length")
+    if np.any(q <= 0):
+        raise ValueError("q must be positive")
+    t = f[..., None] / kappa + q**2
+    w = q**6 * a**2
+    s2 = (w / t**2).sum(-1)
+    s1 = (w / t).sum(-1)
+    return 1.0 + f / mu0 - c * (1.0 + 2.0 * f / mu0) * s2 + kappa / (2.0 * mu0) * s1
