@@ -10,8 +10,8 @@ from .modes import clamped_modes, clamped_roots, project, wavenumbers
 from .spectra import average_spectrum, fit_alpha, pld_spectrum, random_pld_amplitudes
 from .theory import (
     SelfConsistentEOS,
-    kappa_from_frequency,
     frequency_from_kappa,
+    kappa_from_frequency,
     p_ref_2d,
     p_self_2d,
     p_smd_normalised,

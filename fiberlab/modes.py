@@ -147,10 +147,8 @@ def project(x, zeta, n: int, *, spline_degree: int = 5) -> np.ndarray:
     h_max = np.max(np.diff(s_knots))
     sub = max(1, int(np.ceil(h_max * beta_max / (2 * np.pi) * 16 / 8)))
     nodes, weights = np.polynomial.legendre.leggauss(8)
-    edges = np.concatenate(
-        [np.linspace(a, b, sub + 1)[:-1] for a, b in zip(s_knots[:-1], s_knots[1:])]
-        + [s_knots[-1:]]
-    )
+    frac = np.arange(sub) / sub
+    edges = np.append((s_knots[:-1, None] + np.diff(s_knots)[:, None] * frac).ravel(), 1.0)
     lo, hi = edges[:-1, None], edges[1:, None]
     s_q = (0.5 * (hi - lo) * nodes[None, :] + 0.5 * (hi + lo)).ravel()
     w_q = (0.5 * (hi - lo) * weights[None, :]).ravel()

@@ -162,7 +162,7 @@ def _bins_from_reference(modes: pd.DataFrame) -> np.ndarray:
     df = pd.DataFrame({"fiber": keys, "k": modes["k"].to_numpy(), "q": modes["q_per_m"]})
     # q_k L = β_k, so the fiber's length follows from any of its rows.
     beta = clamped_roots(int(df["k"].max()) + 1)
-    lengths = (beta[df["k"].to_numpy(int)] / df["q"].to_numpy(float))
+    lengths = beta[df["k"].to_numpy(int)] / df["q"].to_numpy(float)
     df["L"] = lengths
     per_fiber_L = df.groupby("fiber")["L"].first()
     L_ref = float(np.median(per_fiber_L))

@@ -14,7 +14,9 @@ Models (see docs/theory.md and the paper):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -139,8 +141,10 @@ def p_smd_normalised(r):
             tau = a + 0.5 * h * (x[None, None, :] + 1.0)  # distance from t = 0 downwards
             w = np.exp(-tau)  # w from 1 down to w0
             dw_from_w0 = _w_minus_w0(w, w0[sel][:, None, None], gap[sel][:, None, None], tau)
-            num = 2.0 * np.sin(0.5 * np.pi * (w + w0[sel][:, None, None])) * np.sin(
-                0.5 * np.pi * dw_from_w0
+            num = (
+                2.0
+                * np.sin(0.5 * np.pi * (w + w0[sel][:, None, None]))
+                * np.sin(0.5 * np.pi * dw_from_w0)
             )
             f = num / (w**4 * (3.0 - 2.0 * w) ** 2) * w  # dw = w dt
             out_sel = np.sum(f * (0.5 * h * wts[None, None, :]), axis=(1, 2))
@@ -155,22 +159,25 @@ def _w_minus_w0(w, w0, gap, tau):
 
 
 def p_smd_2d(D, *, kappa, wavelength, D0):
-    """Single-mode-disorder stress P^(2d) = 192 κ D0/λ⁴ · I(D/D0) (N/m); see :func:`p_smd_normalised`."""
+    """Single-mode-disorder stress P^(2d) = 192 κ D0/λ⁴ · I(D/D0) (N/m).
+
+    See :func:`p_smd_normalised` for I(r).
+    """
     kappa = _positive_scalar("kappa", kappa)
     lam = _positive_scalar("wavelength", wavelength)
     D0 = _positive_scalar("D0", D0)
     return 192.0 * kappa * D0 / lam**4 * p_smd_normalised(_finite_array("D", D) / D0)
 
 
-# ----------------------------------------------------------------------------- self-consistent model
+# ------------------------------------------------------------------------- self-consistent model
 
 #: Quadrature presets of the self-consistent solver: Gauss–Legendre nodes per panel, panel
 #: width in w = asinh(√(B/B0 − 1)), relative tolerance on B0.  Accuracy and time of each
 #: are measured by ``benchmarks/theory.py`` (table in docs/benchmarks.md).
 QUALITY_PRESETS = {
-    "fast": {"nodes": 6, "panel_width": 2.0, "tail": 12.0},
-    "standard": {"nodes": 10, "panel_width": 1.5, "tail": 18.0},
-    "precise": {"nodes": 16, "panel_width": 0.75, "tail": 26.0},
+    "fast": {"nodes": 8, "panel_width": 1.5},
+    "standard": {"nodes": 12, "panel_width": 1.5},
+    "precise": {"nodes": 16, "panel_width": 1.0},
 }
 
 
@@ -206,93 +213,152 @@ class _Reduced:
         self.wk = (z / self.Z) * qt**6  # ẑ q̃⁶
         self.c_max = float(self.c.max())
 
-    def fprime(self, b):
-        """f̃'(b̃) = Σ ẑ q̃⁶ (b̃ + q̃⁴)^(−3/2), for b of any shape (modes on a new last axis)."""
-        S = np.sqrt(b[..., None] + self.c)
-        return (self.wk / (S * S * S)).sum(-1)
-
     def parts(self, b0, w):
-        """g(w) (the d̃ integrand) and ΔH̃(w) at w = asinh(√(b̃/b̃0 − 1))."""
-        cw = np.cosh(w)
-        s2 = np.sinh(w) ** 2
-        b = b0 * cw * cw
-        S = np.sqrt(b[..., None] + self.c)
+        """g(w) (the d̃ integrand) and ΔH̃(w) at w = asinh(√(b̃/b̃0 − 1)), any shape of w."""
+        w = np.asarray(w, dtype=float)
         S0 = np.sqrt(b0 + self.c)
-        SS0 = S * S0
-        # ΔH̃ = b̃0 s² Σ w_k R_k, R_k the factored difference quotient of H (no cancellation)
-        R = (b[..., None] * b0 + self.c * (b[..., None] + b0)) / ((S + S0) * (SS0 + self.c) * SS0)
-        sumR = R @ self.wk
-        fp = (self.wk / (S * S * S)).sum(-1)
-        g = 2.0 * np.sqrt(b0) * cw * fp / np.sqrt(sumR)
-        dH = b0 * s2 * sumR
-        return g, dH
-
-    def w_end(self, b0, tail):
-        # past saturation (b̃ ≫ max q̃⁴) the integrand decays as e^{−3w/2}
-        w_sat = np.arcsinh(np.sqrt(max(self.c_max / b0, 0.0)))
-        return float(w_sat + tail)
+        g, dH = _parts_kernel(float(b0), w.ravel(), self.c, self.wk, S0)
+        return g.reshape(w.shape), dH.reshape(w.shape)
 
 
-def _panels(w_end, width, nodes):
-    n_pan = max(1, int(np.ceil(w_end / width)))
-    edges = np.linspace(0.0, w_end, n_pan + 1)
-    x, wts = np.polynomial.legendre.leggauss(nodes)
-    h = np.diff(edges)[:, None]
-    w = edges[:-1, None] + 0.5 * h * (x + 1.0)
-    return edges, w, 0.5 * h * wts, x
+@numba.njit(cache=True)
+def _parts_kernel(b0, w, c, wk, S0):
+    # One fused pass over (node, mode): numpy's temporaries made this 3–4× slower.
+    # ΔH̃ = b̃0 s² Σ w_k R_k with R_k the factored difference quotient of H (no cancellation):
+    # R_k = (b b0 + c (b + b0)) / ((S + S0)(S S0 + c) S S0), S = √(b + c), S0 = √(b0 + c).
+    n = w.size
+    g = np.empty(n)
+    dH = np.empty(n)
+    sb0 = np.sqrt(b0)
+    for i in range(n):
+        cw = np.cosh(w[i])
+        sh = np.sinh(w[i])
+        b = b0 * cw * cw
+        fp = 0.0
+        sr = 0.0
+        for k in range(c.size):
+            S = np.sqrt(b + c[k])
+            SS0 = S * S0[k]
+            fp += wk[k] / (S * S * S)
+            sr += wk[k] * (b * b0 + c[k] * (b + b0)) / ((S + S0[k]) * (SS0 + c[k]) * SS0)
+        g[i] = 2.0 * sb0 * cw * fp / np.sqrt(sr)
+        dH[i] = b0 * sh * sh * sr
+    return g, dH
 
 
-def _total_d(red, log_b0, preset):
-    b0 = float(np.exp(log_b0))
-    _, w, wq, _ = _panels(red.w_end(b0, preset["tail"]), preset["panel_width"], preset["nodes"])
-    g, _ = red.parts(b0, w)
-    return float(np.sum(g * wq))
+#: geometric refinement levels of the first panel, for d close to d0
+_GRADE = 10
+#: coarse rule for the first root-finding iterations
+_COARSE = {"nodes": 6, "panel_width": 2.0}
+
+
+@lru_cache(maxsize=32)
+def _gauss_legendre(n):
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = False
+    w.flags.writeable = False
+    return x, w
+
+
+@dataclass(frozen=True)
+class _Panels:
+    """g on Gauss–Legendre panels: w-panels on [0, w_e], then one panel for [w_e, ∞).
+
+    The last panel uses y = e^{−(w − w_e)/2} ∈ (0, 1]: past saturation g ∝ e^{−3w/2}
+    (1 + O(e^{−w})), so g dw = 2 g dy / y is a smooth function of y vanishing like y², and
+    the infinite remainder is integrated to full accuracy by one panel.
+    """
+
+    edges: np.ndarray  # (P+1,) w-panel edges, edges[-1] = w_e
+    x: np.ndarray  # reference nodes
+    wts: np.ndarray  # reference weights
+    gx: np.ndarray  # (P+1, n): integrand per unit x on every panel, tail last
+
+    @property
+    def panel_integrals(self):
+        return self.gx @ self.wts
+
+
+def _tail_w(w_e, x):
+    return w_e - 2.0 * np.log(0.5 * (x + 1.0))
+
+
+def _integrand_on_panels(red, b0, preset, *, grade=0, d_floor=None):
+    """The d̃ integrand g(w) on fixed-width Gauss–Legendre panels plus the tail panel.
+
+    The integrand's singularities nearest the real w axis sit at distance π/2 (where
+    b̃ = −q̃⁴), so a fixed panel width with a fixed node count gives a uniform relative
+    error.  The w-panels run to one unit past saturation (b̃ = max q̃⁴) and, when
+    ``d_floor`` (smallest d̃ the curve must resolve) asks for it, further until
+    d̃(w_e) < d_floor.  ``grade`` splits the first panel geometrically towards w = 0 so that
+    d0 − d keeps its relative accuracy close to contact.
+    """
+    h = preset["panel_width"]
+    x, wts = _gauss_legendre(preset["nodes"])
+    w_sat = float(np.arcsinh(np.sqrt(red.c_max / b0)))
+    n_body = max(1, int(np.ceil((w_sat + 1.0) / h)))
+
+    def build(n_w):
+        edges = h * np.arange(n_w + 1, dtype=float)
+        if grade:
+            edges = np.concatenate([[0.0], h * 0.5 ** np.arange(grade, 0, -1), edges[1:]])
+        hh = np.diff(edges)[:, None]
+        w = np.vstack([edges[:-1, None] + 0.5 * hh * (x + 1.0), _tail_w(edges[-1], x)])
+        jac = np.vstack([np.broadcast_to(0.5 * hh, (hh.size, x.size)), 2.0 / (x + 1.0)])
+        g, _ = red.parts(b0, w)
+        return _Panels(edges, x, wts, g * jac)
+
+    panels = build(n_body)
+    if d_floor is not None:
+        d_e = float(panels.panel_integrals[-1])
+        if d_e > d_floor:
+            # past saturation d ∝ e^{−3w/2}; one unit of margin
+            extra = (2.0 / 3.0) * np.log(d_e / d_floor) + 1.0
+            panels = build(n_body + int(np.ceil(extra / h)))
+    return panels
 
 
 def _solve_b0(red, d0_red, preset):
-    """log b̃0 such that d̃(b̃0 → ∞ closure) equals d0: secant on log D vs log b̃0, safeguarded."""
+    """log b̃0 meeting the closure d̃(b̃0) = d̃0.
+
+    D(u) = d̃0 as a function of u = log b̃0 is smooth and decreasing, with slope −2 for
+    b̃0 ≪ 1 (D ≈ 2 log(2/b̃0) + C) and log-slope −3/4 for b̃0 ≫ max q̃⁴ (D ≈ π√W b̃0^(−3/4)).
+    Secant iterations on log D run on a coarse rule to |Δu| < 1e-5, then on the requested
+    rule to |Δu| < 1e-12.
+    """
     target = np.log(d0_red)
-    coarse = {"nodes": 6, "panel_width": 2.0, "tail": 12.0}
 
     def phi(u, p):
-        return np.log(_total_d(red, u, p)) - target
+        panels = _integrand_on_panels(red, float(np.exp(u)), p)
+        return float(np.log(np.sum(panels.panel_integrals))) - target
 
-    # bracket on the coarse rule: D decreases monotonically with b̃0
-    u0, f0 = 0.0, phi(0.0, coarse)
-    step = 4.0 if f0 > 0 else -4.0
-    u1, f1 = u0 + step, phi(u0 + step, coarse)
-    n = 0
-    while np.sign(f1) == np.sign(f0):
-        u0, f0 = u1, f1
-        step *= 2.0
-        u1, f1 = u1 + step, phi(u1 + step, coarse)
-        n += 1
-        if n > 20:
-            raise ValueError("could not bracket the closure condition for B0 (d0 out of range?)")
-    lo, hi = (u0, u1) if u0 < u1 else (u1, u0)
-    flo, fhi = (f0, f1) if u0 < u1 else (f1, f0)
-    # Illinois-type regula falsi on the coarse rule, then secant on the accurate rule
-    for _ in range(60):
-        u = hi - fhi * (hi - lo) / (fhi - flo)
-        fu = phi(u, coarse)
-        if abs(fu) < 1e-7:
-            break
-        if np.sign(fu) == np.sign(fhi):
-            hi, fhi, flo = u, fu, flo / 2
-        else:
-            lo, flo, fhi = u, fu, fhi / 2
-    ua, fa = u, phi(u, preset)
-    ub = ua + 1e-4
-    fb = phi(ub, preset)
-    for _ in range(30):
-        if fb == fa:
-            break
-        un = ub - fb * (ub - ua) / (fb - fa)
-        ua, fa = ub, fb
-        ub, fb = un, phi(un, preset)
-        if abs(ub - ua) < 1e-14 * max(1.0, abs(ub)) or abs(fb) < 1e-15:
-            break
-    return ub
+    def secant(u0, f0, u1, f1, p, tol, max_iter=60):
+        for _ in range(max_iter):
+            if abs(f1) < 1e-15 or f1 == f0:
+                return u1, f1, u0, f0
+            step = -f1 * (u1 - u0) / (f1 - f0)
+            step = float(np.clip(step, -8.0, 8.0))  # D is monotone: never jump wildly
+            u0, f0 = u1, f1
+            u1 = u1 + step
+            f1 = phi(u1, p)
+            if abs(step) < tol:
+                return u1, f1, u0, f0
+        if abs(f1) < 1e-12:  # rounding noise in D stalls the last digits: good enough
+            return u1, f1, u0, f0
+        raise ArithmeticError("closure condition for B0 did not converge")
+
+    u0 = 0.0
+    f0 = phi(u0, _COARSE)
+    # first step from the asymptotic slopes: −3/4 in log D (stiff), −2/D in log D (soft)
+    slope = -0.75 if f0 > 0 else -2.0 / np.exp(f0 + target)
+    u1 = u0 - f0 / slope
+    uc, fc, up, fp = secant(u0, f0, u1, phi(u1, _COARSE), _COARSE, 1e-5)
+    # accurate rule: the coarse slope gives the first step
+    fa = phi(uc, preset)
+    slope = (fc - fp) / (uc - up) if uc != up else -0.75
+    ub = uc - fa / slope
+    u, _, _, _ = secant(uc, fa, ub, phi(ub, preset), preset, 1e-12)
+    return u
 
 
 @dataclass(frozen=True)
@@ -324,43 +390,49 @@ class SelfConsistentEOS:
     quality: str
     _red: _Reduced
     _b0: float
-    _edges: np.ndarray
+    _panels: _Panels
     _coef: np.ndarray  # Legendre coefficients of the cumulative integral, per panel
-    _panel_int: np.ndarray
-    _cum_before: np.ndarray
-    _tail_after: np.ndarray
+    _cum_edges: np.ndarray  # d̃0 − d̃ at the panel edges (tail panel last)
+    _tail_after: np.ndarray  # d̃ remaining after each panel
     _p_scale: float
     _d_scale: float
     _B_scale: float
 
     def _solve_w(self, d):
+        pan = self._panels
         d_red = d / self._d_scale
         d0_red = self.d0 / self._d_scale
         delta = d0_red - d_red  # compression from contact, exact in the input
-        edges = self._edges
-        # panel j holds targets with cum_before[j] <= delta < cum_before[j+1]
-        cum_edges = np.append(self._cum_before, self._cum_before[-1] + self._panel_int[-1])
-        j = np.clip(np.searchsorted(cum_edges, delta, side="right") - 1, 0, edges.size - 2)
-        # inside the panel, solve G_j(x) = target with G_j the integrated Legendre series;
-        # targets far from d0 are matched through the tail integral to keep relative digits
-        use_tail = d_red < 0.5 * d0_red
+        n_pan = self._coef.shape[0]
+        j = np.clip(np.searchsorted(self._cum_edges, delta, side="right") - 1, 0, n_pan - 1)
+        is_tail = j == n_pan - 1
+        panel_int = np.diff(self._cum_edges)[j]
+        # cumulative target inside the panel; far from d0 it is taken from the remaining
+        # d̃ (tail sums) to keep relative digits, close to d0 from δ
         target = np.where(
-            use_tail,
-            self._panel_int[j] - (d_red - self._tail_after[j]),
-            delta - self._cum_before[j],
+            d_red < 0.5 * d0_red,
+            panel_int - (d_red - self._tail_after[j]),
+            delta - self._cum_edges[j],
         )
+        # the tail panel runs from w = ∞ (x = −1): its cumulative is the remaining d̃ itself
+        target = np.where(is_tail, d_red, target)
         coef = self._coef[j]
         dcoef = np.polynomial.legendre.legder(coef.T).T
-        x = 2.0 * np.clip(target / self._panel_int[j], 0.0, 1.0) - 1.0
-        for _ in range(40):
+        frac = np.clip(target / panel_int, 0.0, 1.0)
+        x = 2.0 * frac - 1.0
+        for _ in range(50):
             G = _legval_rows(x, coef)
             dG = _legval_rows(x, dcoef)
-            step = (G - target) / np.where(dG > 0, dG, 1.0)
+            step = (G - target) / np.where(dG > 0, dG, np.inf)
             x = np.clip(x - step, -1.0, 1.0)
             if np.all(np.abs(step) < 1e-15):
                 break
-        h = edges[j + 1] - edges[j]
-        return edges[j] + 0.5 * h * (x + 1.0)
+        edges = pan.edges
+        jw = np.minimum(j, edges.size - 2)
+        w_body = edges[jw] + 0.5 * (edges[jw + 1] - edges[jw]) * (x + 1.0)
+        with np.errstate(divide="ignore"):
+            w_tail = _tail_w(edges[-1], x)
+        return np.where(is_tail, w_tail, w_body)
 
     def _check_d(self, d):
         d = _finite_array("d", d)
@@ -429,7 +501,8 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     quality : {"fast", "standard", "precise"}
         Quadrature preset (:data:`QUALITY_PRESETS`).
     d_min : float, optional
-        Smallest d the EOS must reach (m); the integration is extended as needed.
+        Smallest d (m) down to which the curve keeps full relative accuracy; default
+        1e-4 · d0.  Below it the EOS still evaluates, from its one-panel tail.
 
     Returns
     -------
@@ -444,25 +517,21 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     red = _Reduced(q, z)
     d_scale = 0.5 * np.sqrt(red.Z)  # d = d_scale · d̃
     d0_red = d0 / d_scale
-    log_b0 = _solve_b0(red, d0_red, preset)
-    b0 = float(np.exp(log_b0))
-    tail = preset["tail"]
-    if d_min is not None:
-        ratio = d0 / _positive_scalar("d_min", d_min)
-        # d ∝ e^{−3w/2} past saturation: extend so that d(w_end) ≪ d_min
-        tail = max(tail, (2.0 / 3.0) * np.log(max(ratio, 1.0)) + tail)
-    edges, w, wq, x = _panels(red.w_end(b0, tail), preset["panel_width"], preset["nodes"])
-    g, _ = red.parts(b0, w)
-    panel_int = np.sum(g * wq, axis=1)
-    # Legendre series of g per panel (exact discrete transform at GL nodes), integrated from −1
+    b0 = float(np.exp(_solve_b0(red, d0_red, preset)))
+    d_min = 1e-4 * d0 if d_min is None else _positive_scalar("d_min", d_min)
+    d_floor = min(d_min, d0) / d_scale
+    panels = _integrand_on_panels(red, b0, preset, grade=_GRADE, d_floor=d_floor)
+    # Legendre series of the integrand per panel (exact discrete transform at the GL nodes),
+    # integrated from x = −1
     nodes = preset["nodes"]
-    V = np.polynomial.legendre.legvander(x, nodes - 1)  # (nodes, nodes)
-    _, wts = np.polynomial.legendre.leggauss(nodes)
+    V = np.polynomial.legendre.legvander(panels.x, nodes - 1)
     norm = (2 * np.arange(nodes) + 1) / 2.0
-    h = np.diff(edges)
-    gcoef = (g * wts) @ V * norm  # (panels, nodes)
-    icoef = np.polynomial.legendre.legint(gcoef.T, lbnd=-1).T * (0.5 * h[:, None])
-    cum_before = np.concatenate([[0.0], np.cumsum(panel_int)[:-1]])
+    gcoef = (panels.gx * panels.wts) @ V * norm
+    icoef = np.polynomial.legendre.legint(gcoef.T, lbnd=-1).T
+    panel_int = panels.panel_integrals
+    # w-panels are cumulated from w = 0; the tail panel (last) holds the rest up to d̃0
+    cum_edges = np.concatenate([[0.0], np.cumsum(panel_int[:-1])])
+    cum_edges = np.append(cum_edges, cum_edges[-1] + panel_int[-1])
     tail_after = np.concatenate([np.cumsum(panel_int[::-1])[::-1][1:], [0.0]])
     p_scale = 0.5 * kappa * red.q1**4 * np.sqrt(red.Z)
     B_scale = 0.25 * kappa * red.q1**4
@@ -475,10 +544,9 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
         quality=quality,
         _red=red,
         _b0=b0,
-        _edges=edges,
+        _panels=panels,
         _coef=icoef,
-        _panel_int=panel_int,
-        _cum_before=cum_before,
+        _cum_edges=cum_edges,
         _tail_after=tail_after,
         _p_scale=p_scale,
         _d_scale=d_scale,

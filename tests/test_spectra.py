@@ -1,0 +1,131 @@
+"""PLD spectrum, averaging over fibers of different length, and the α fit."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fiberlab.modes import clamped_roots
+from fiberlab.spectra import (
+    average_spectrum,
+    fit_alpha,
+    pld_spectrum,
+    random_pld_amplitudes,
+)
+
+
+def test_pld_sums_to_mean_square():
+    q, z = pld_spectrum(0.01, 2e-4, 2.0, 0, 299)
+    assert z.sum() / 2e-4**2 == pytest.approx(0.996, abs=5e-4)  # physics.md §2
+    q, z = pld_spectrum(0.01, 2e-4, 2.0, 0, 200_000)
+    assert z.sum() == pytest.approx(2e-4**2, rel=1e-5)
+    q, z = pld_spectrum(0.01, 2e-4, 5.0, 3, 5000)
+    assert z.sum() == pytest.approx(2e-4**2, rel=1e-9)
+
+
+def test_pld_is_a_power_law_in_q():
+    q, z = pld_spectrum(0.02, 1e-4, 3.3, 0, 99)
+    slope = np.diff(np.log(z)) / np.diff(np.log(q))
+    np.testing.assert_allclose(slope, -3.3, rtol=1e-12)
+    np.testing.assert_allclose(q * 0.02, (np.arange(100) + 1.5) * np.pi)
+    qe, ze = pld_spectrum(0.02, 1e-4, 3.3, 0, 99, exact_q=True)
+    np.testing.assert_allclose(qe * 0.02, clamped_roots(100))
+    np.testing.assert_array_equal(ze, z)
+
+
+@pytest.mark.parametrize("alpha", [1.0, 0.5, np.nan])
+def test_pld_rejects_non_normalisable_alpha(alpha):
+    with pytest.raises(ValueError, match="alpha"):
+        pld_spectrum(0.01, 1e-4, alpha, 0, 10)
+
+
+def _modes_table(amplitudes, lengths):
+    rows = []
+    for i, (a, L) in enumerate(zip(amplitudes, lengths, strict=True)):
+        k = np.arange(a.size)
+        rows.append(
+            pd.DataFrame(
+                {"fiber": i, "k": k, "q_per_m": clamped_roots(a.size) / L, "amplitude_m": a}
+            )
+        )
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_average_counts_each_fiber_once_per_bin_and_gives_sem():
+    a = np.array([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]])
+    spec = average_spectrum(_modes_table(a, [1.0, 1.0]))
+    np.testing.assert_allclose(spec["z_m2"], [5.0, 4.0, 5.0])
+    np.testing.assert_array_equal(spec["n_fibers"], [2, 2, 2])
+    np.testing.assert_allclose(
+        spec["z_sem_m2"],
+        [np.std([1, 9], ddof=1) / np.sqrt(2), 0.0, np.std([9, 1], ddof=1) / np.sqrt(2)],
+    )
+    np.testing.assert_allclose(spec["q_per_m"], clamped_roots(3))
+
+
+def test_average_bins_fibers_of_different_lengths():
+    rng = np.random.default_rng(2)
+    lengths = rng.uniform(0.008, 0.012, 40)
+    amps = []
+    for L in lengths:
+        q, z = pld_spectrum(L, 1e-4, 3.0, 0, 59)
+        # variance depends on q only: z(q) = A q^-3 for every fiber
+        amps.append(np.sqrt(2e-15 * (clamped_roots(60) / L) ** -3.0) * rng.choice([-1, 1], 60))
+    spec = average_spectrum(_modes_table(amps, lengths))
+    assert spec["n_fibers"].sum() <= 40 * 60
+    # bins every fiber reaches (the shortest q_max belongs to the longest fiber)
+    inner = spec[(spec["q_per_m"] < 0.9 * clamped_roots(60)[-1] / lengths.max())].iloc[2:]
+    np.testing.assert_allclose(inner["z_m2"], 2e-15 * inner["q_per_m"] ** -3.0, rtol=0.15)
+    assert (inner["n_fibers"] >= 20).all()
+
+
+@pytest.mark.parametrize("alpha", [2.0, 3.5, 5.0])
+def test_fit_alpha_recovers_the_exponent_with_an_honest_error(alpha):
+    rng = np.random.default_rng(int(alpha * 10))
+    L, n_fibers = 0.01, 30
+    q, z = pld_spectrum(L, 1e-4, alpha, 0, 39, exact_q=True)
+    a = random_pld_amplitudes(z, n_fibers, rng)
+    fit = fit_alpha(_modes_table(a, [L] * n_fibers), n_boot=100, rng=1)
+    # the estimate is within 3 bootstrap standard errors, and the error is sensible
+    assert abs(fit.alpha - alpha) < 3 * fit.alpha_stderr
+    assert 0.005 < fit.alpha_stderr < 0.2
+    assert fit.n_points >= 30
+    assert fit.zeta_rms_m == pytest.approx(np.sqrt(z.sum()), rel=0.2)
+
+
+def test_fit_alpha_honours_range_and_floor():
+    rng = np.random.default_rng(7)
+    L = 0.01
+    q, z = pld_spectrum(L, 1e-4, 4.0, 0, 59, exact_q=True)
+    floor = z[25]
+    a = random_pld_amplitudes(z + floor, 40, rng)  # a white noise floor under the signal
+    table = _modes_table(a, [L] * 40)
+    fit = fit_alpha(table, floor_m2=floor, n_boot=0)
+    assert fit.q_max_per_m < q[25]  # stays 10× above the floor
+    assert fit.alpha == pytest.approx(4.0, abs=0.25)
+    manual = fit_alpha(table, q_range=(q[2], q[10]), n_boot=0)
+    assert manual.n_points == 9
+    assert manual.spectrum["in_fit"].sum() == 9
+    with pytest.raises(ValueError):
+        fit_alpha(table, q_range=(q[10], q[2]))
+
+
+@settings(max_examples=20, deadline=None)
+@given(scale=st.floats(1e-3, 1e3), seed=st.integers(0, 1000))
+def test_alpha_is_invariant_to_amplitude_units(scale, seed):
+    rng = np.random.default_rng(seed)
+    q, z = pld_spectrum(0.01, 1e-4, 3.0, 0, 29, exact_q=True)
+    a = random_pld_amplitudes(z, 8, rng)
+    f1 = fit_alpha(_modes_table(a, [0.01] * 8), n_boot=0)
+    f2 = fit_alpha(_modes_table(a * scale, [0.01] * 8), n_boot=0)
+    assert f2.alpha == pytest.approx(f1.alpha, abs=1e-6)
+
+
+def test_average_rejects_bad_tables():
+    with pytest.raises(ValueError, match="columns"):
+        average_spectrum(pd.DataFrame({"fiber": [0]}))
+    with pytest.raises(ValueError, match="empty"):
+        average_spectrum(pd.DataFrame(columns=["fiber", "k", "q_per_m", "amplitude_m"]))
+    with pytest.raises(ValueError):
+        random_pld_amplitudes([-1.0], 3)
