@@ -1,0 +1,354 @@
+"""Compression stage: force log → stress P(D) → Φ_exp of P_tot = ρ(P_ref + Φ_exp P_self).
+
+Pure functions over arrays; the log reader is :func:`read_compression_log`, the physics in
+:mod:`fiberlab.theory`.  Geometry (paper, physics.md §4): N fibers, 𝒩 = √N per plane,
+ρ = √N / L_y planes per metre, d = D/𝒩, P = F/(L_x L_y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+import pandas as pd
+
+from .errors import InputError, StageError
+from .io.tables import read_table
+from .theory import p_ref_2d, self_consistent_eos
+
+__all__ = [
+    "CompressionLog",
+    "read_compression_log",
+    "StackGeometry",
+    "stack_geometry",
+    "detect_contact",
+    "CompressionFit",
+    "fit_compression",
+    "PeerFit",
+    "fit_peer_laws",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class CompressionLog:
+    """Gap and force of a compression test, loading branch, ordered by decreasing gap."""
+
+    path: object
+    gap_m: np.ndarray
+    force_N: np.ndarray
+    time_s: np.ndarray | None = None
+    notes: tuple[str, ...] = ()
+
+
+def read_compression_log(path, *, D0_m=None, gap_start_m=None) -> CompressionLog:
+    """Read a compression force log (gap or displacement column + force column, any units).
+
+    A displacement-only log is converted with ``gap = gap_start − displacement`` (or
+    ``D0 − displacement`` when only D0 is known: the displacement then counts from contact).
+    Compressive forces logged as negative numbers are flipped.  When the log holds a loading
+    and an unloading branch, the loading branch (to the smallest gap) is kept.
+
+    Raises
+    ------
+    InputError
+        Wrong columns, non-numeric cells, < 10 rows, a displacement log without D0/gap_start.
+    """
+    cols = read_table(path, ["gap", "displacement", "force", "time"],
+                      required=[("gap", "displacement"), "force"],
+                      default_units={"gap": "mm", "displacement": "mm"})
+    notes = []
+    if "gap" in cols:
+        gap = cols["gap"].values_si
+    else:
+        start = gap_start_m if gap_start_m is not None else D0_m
+        if start is None:
+            raise InputError("displacement-only log: set [compression] gap_start or D0 in "
+                             "sample.toml", path)
+        disp = cols["displacement"].values_si
+        gap = start - (disp - disp[0]) if gap_start_m is not None else start - disp
+        notes.append(f"gap computed from displacement ({'gap_start' if gap_start_m else 'D0'})")
+    force = cols["force"].values_si
+    if np.median(force) < 0 and abs(np.min(force)) > abs(np.max(force)):
+        force = -force
+        notes.append("compressive forces were negative: sign flipped")
+    t = cols["time"].values_si if "time" in cols else None
+    i_min = int(np.argmin(gap))
+    if i_min < gap.size - 1:
+        notes.append(f"unloading branch after row {i_min + 1} ignored")
+    sl = slice(0, i_min + 1)
+    gap, force = gap[sl], force[sl]
+    t = None if t is None else t[sl]
+    if np.any(gap <= 0):
+        raise InputError("gap must be positive (check gap_start/D0 or the gap column)", path)
+    if gap.size < 10:
+        raise InputError(f"only {gap.size} rows on the loading branch; need ≥ 10", path)
+    order = np.argsort(-gap, kind="stable")
+    return CompressionLog(path, gap[order], force[order], None if t is None else t[order],
+                          tuple(notes))
+
+
+@dataclass(frozen=True)
+class StackGeometry:
+    """Stack geometry in SI: N, 𝒩 (fibers per plane), ρ (planes per metre), plate area."""
+
+    fiber_count: float
+    planes_count: float  # 𝒩
+    rho_per_m: float
+    Lx_m: float
+    Ly_m: float
+
+
+def stack_geometry(*, Lx_m, Ly_m, fiber_count=None, stack_mass_kg=None, linear_density_kg_m=None,
+                   fiber_length_m=None, planes=None, rho_per_m=None, path=None) -> StackGeometry:
+    """N from ``fiber_count`` or stack mass/(μ L); 𝒩 = √N and ρ = √N/L_y unless overridden."""
+    if Lx_m is None or Ly_m is None:
+        raise StageError("[compression] Lx and Ly are needed for the stress", path)
+    if fiber_count is None:
+        if None in (stack_mass_kg, linear_density_kg_m, fiber_length_m):
+            raise StageError("[compression] fiber_count, or stack_mass with [fiber] "
+                             "linear_density and length, is needed", path)
+        fiber_count = stack_mass_kg / (linear_density_kg_m * fiber_length_m)
+    n_planes = planes if planes is not None else np.sqrt(fiber_count)
+    rho = rho_per_m if rho_per_m is not None else np.sqrt(fiber_count) / Ly_m
+    return StackGeometry(float(fiber_count), float(n_planes), float(rho), float(Lx_m),
+                         float(Ly_m))
+
+
+def detect_contact(gap_m, force_N, *, n_sigma=5.0, baseline_fraction=0.1):
+    """First contact D0 and the force noise, from the pre-contact part of the log.
+
+    The baseline and noise (median and 1.4826·MAD) come from the ``baseline_fraction`` of rows
+    at the largest gaps.  The force stays above baseline + n_sigma·noise from some row on;
+    the rise after it (up to 20× that threshold) is fitted by a straight line, since the
+    stress grows linearly from contact, and D0 is where that line reaches zero force.  With
+    fewer than 4 rows in the rise, D0 is the threshold crossing itself.
+
+    Returns
+    -------
+    D0_m, baseline_N, noise_N
+    """
+    n0 = max(5, int(baseline_fraction * gap_m.size))
+    base = float(np.median(force_N[:n0]))
+    noise = float(1.4826 * np.median(np.abs(force_N[:n0] - base)))
+    noise = max(noise, 1e-12 * max(1.0, float(np.max(np.abs(force_N)))))
+    above = force_N > base + n_sigma * noise
+    if not above[-1]:
+        raise StageError("the force never rises above the noise: no contact in the log")
+    # last index where the force is still below threshold; contact just after it
+    below = np.flatnonzero(~above)
+    if below.size == 0:
+        return float(gap_m[0]), base, noise
+    i = int(below[-1])
+    # The threshold is crossed after contact (the stress starts linearly from zero), so the
+    # early rise, up to 20× the threshold, is fitted by a line and extrapolated to zero force.
+    thr = n_sigma * noise
+    rise = np.arange(i + 1, gap_m.size)
+    rise = rise[force_N[rise] - base < 20 * thr]
+    if rise.size >= 4:
+        slope, icpt = np.polyfit(gap_m[rise], force_N[rise] - base, 1)
+        if slope < 0:
+            D0 = -icpt / slope
+            if gap_m[i + 1] <= D0 <= gap_m[0]:
+                return float(D0), base, noise
+    f1, f2 = force_N[i] - base, force_N[i + 1] - base
+    t = (thr - f1) / (f2 - f1) if f2 != f1 else 0.0
+    return float(gap_m[i] + t * (gap_m[i + 1] - gap_m[i])), base, noise
+
+
+@dataclass(frozen=True)
+class PeerFit:
+    """A comparison law fitted to the same data in log stress."""
+
+    name: str
+    formula: str
+    params: dict
+    stderr: dict
+    aic: float
+    P_Pa: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class CompressionFit:
+    """Result of the compression stage (SI)."""
+
+    table: pd.DataFrame  # gap_m, D0_over_D, P_Pa, P_ref_Pa, P_self_Pa, P_tot_Pa, in_fit
+    phi_exp: float
+    phi_exp_stderr: float
+    D0_m: float
+    D0_stderr_m: float
+    D0_detected: bool
+    d0_m: float
+    wavelength_m: float
+    geometry: StackGeometry
+    kappa_J_m: float
+    k_max_per_m: float
+    n_modes: int
+    noise_Pa: float
+    aic: float
+    peers: tuple[PeerFit, ...]
+    notes: tuple[str, ...] = ()
+
+
+def _aic(resid, k):
+    n = resid.size
+    rss = float(np.sum(resid**2))
+    return n * np.log(rss / n) + 2 * k if rss > 0 else -np.inf
+
+
+def fit_compression(log: CompressionLog, *, geometry: StackGeometry, q_per_m, z_m2, kappa_J_m,
+                    D0_m=None, wavelength_m=None, quality="standard", fit_min_stress_Pa=None,
+                    fit_max_D0_over_D=None) -> CompressionFit:
+    """Fit Φ_exp of P_tot = ρ (P_ref^(2d) + Φ_exp P_self^(2d)) to a compression log.
+
+    The fit is weighted least squares in log P over the points above the stress noise (5σ of
+    the pre-contact force, or ``fit_min_stress_Pa``) and below ``fit_max_D0_over_D``; each
+    log residual is scaled by √((σ_P/P)² + r²), σ_P the additive noise from the baseline and r
+    the relative scatter of the stiff points.  Without ``D0_m``, D0 is fitted too.  P_self uses
+    exactly the spectrum (q, z) given — the sample's measured one — and κ.
+
+    Parameters
+    ----------
+    log : CompressionLog
+    geometry : StackGeometry
+    q_per_m, z_m2 : array_like
+        The measured spectrum (``spectrum.csv``).
+    kappa_J_m : float
+    D0_m : float, optional
+        Gap at first contact; detected from the log when omitted.
+    wavelength_m : float, optional
+        λ of P_ref; default 2π/q of the first spectrum row.
+    quality : str
+        Quadrature preset of P_self.
+    """
+    notes = list(log.notes)
+    gap = log.gap_m
+    D0_det, base, noise_N = detect_contact(gap, log.force_N)
+    force = log.force_N - base
+    area = geometry.Lx_m * geometry.Ly_m
+    P = force / area
+    noise_Pa = noise_N / area
+    q = np.asarray(q_per_m, float)
+    z = np.asarray(z_m2, float)
+    lam = float(wavelength_m) if wavelength_m is not None else 2 * np.pi / q[0]
+    n_pl = geometry.planes_count
+    rho = geometry.rho_per_m
+    floor = max(5 * noise_Pa, fit_min_stress_Pa or 0.0)
+    window = P > floor
+    if fit_max_D0_over_D is not None and D0_m is not None:
+        window &= D0_m / gap <= fit_max_D0_over_D
+    if window.sum() < 3:
+        raise StageError("fewer than 3 points above the stress noise inside the fit window")
+    g_fit, logP = gap[window], np.log(P[window])
+
+    def model_parts(D0):
+        d0 = D0 / n_pl
+        c = gap < D0
+        pr = np.zeros_like(gap)
+        ps = np.zeros_like(gap)
+        pr[c] = p_ref_2d(gap[c], kappa=kappa_J_m, d0=d0, wavelength=lam, D0=D0)
+        eos = self_consistent_eos(q, z, kappa=kappa_J_m, d0=d0, quality=quality,
+                                  d_min=float(gap.min() / n_pl))
+        ps[c] = eos.pressure(gap[c] / n_pl)
+        return rho * pr, rho * ps, eos
+
+    # Log-stress residuals are weighted by their expected scatter: the additive force noise
+    # (known from the pre-contact baseline) dominates at low stress, a relative scatter r
+    # (estimated from the high-stress points after a first pass) at high stress.
+    add_rel = noise_Pa / P[window]
+    sigma = {"r": 0.05}
+
+    def resid(params):
+        pr, ps, _ = model_parts(params["D0"].value)
+        model = pr[window] + params["phi"].value * ps[window]
+        return (np.log(np.maximum(model, 1e-300)) - logP) / np.sqrt(add_rel**2 + sigma["r"]**2)
+
+    # Every point above the noise is in contact, so D0 lies above the largest such gap.  When
+    # D0 is not given it is fitted together with Φ, starting from the detected first contact
+    # (a threshold detector alone is biased late: the stress rises from zero).
+    D0_lo = float(g_fit.max()) * (1 + 1e-9)
+    D0_start = float(D0_m) if D0_m is not None else min(max(D0_det, D0_lo * 1.001), gap[0])
+    pr, ps, _ = model_parts(D0_start)
+    i = int(np.argmax(ps[window]))
+    phi0 = max((P[window][i] - pr[window][i]) / ps[window][i], 1e-6)
+    params = lmfit.Parameters()
+    params.add("phi", value=phi0, min=0.0)
+    if D0_m is None:
+        params.add("D0", value=D0_start, min=D0_lo, max=float(gap[0]))
+    else:
+        params.add("D0", value=float(D0_m), vary=False)
+    res = lmfit.minimize(resid, params, method="leastsq")
+    stiff = add_rel < 0.1
+    if stiff.sum() >= 3:
+        raw = res.residual * np.sqrt(add_rel**2 + sigma["r"] ** 2)
+        sigma["r"] = max(float(np.sqrt(np.mean(raw[stiff] ** 2))), 1e-4)
+        res = lmfit.minimize(resid, res.params, method="leastsq")
+    phi = float(res.params["phi"].value)
+    D0 = float(res.params["D0"].value)
+    phi_err = res.params["phi"].stderr
+    phi_err = float(phi_err) if phi_err is not None else float("nan")
+    D0_err = res.params["D0"].stderr if D0_m is None else 0.0
+    D0_err = float(D0_err) if D0_err is not None else float("nan")
+    P_ref, P_self, eos = model_parts(D0)
+    in_fit = window.copy()
+    P_tot = P_ref + phi * P_self
+    table = pd.DataFrame({
+        "gap_m": gap,
+        "D0_over_D": D0 / gap,
+        "P_Pa": P,
+        "P_ref_Pa": P_ref,
+        "P_self_Pa": P_self,
+        "P_tot_Pa": P_tot,
+        "in_fit": in_fit,
+    })
+    weights = 1.0 / np.sqrt(add_rel**2 + sigma["r"] ** 2)
+    peers = fit_peer_laws(gap[in_fit], P[in_fit], D0, gap_all_m=gap, weights=weights)
+    if D0_m is None:
+        notes.append(f"D0 fitted with Φ_exp: {D0:.4g} ± {D0_err:.2g} m (threshold detector: "
+                     f"{D0_det:.4g} m)")
+    return CompressionFit(
+        table=table, phi_exp=phi, phi_exp_stderr=phi_err, D0_m=D0, D0_stderr_m=D0_err,
+        D0_detected=D0_m is None, d0_m=D0 / n_pl, wavelength_m=lam, geometry=geometry, kappa_J_m=float(kappa_J_m),
+        k_max_per_m=eos.k_max_q, n_modes=eos.n_modes, noise_Pa=noise_Pa,
+        aic=_aic(res.residual, 1 if D0_m is not None else 2), peers=peers, notes=tuple(notes),
+    )
+
+
+def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
+    """van Wyk (P = A((D0/D)³ − 1)) and Toll (P = A((D0/D)ⁿ − 1)) fitted in log P, with AIC.
+
+    With the volume fraction φ ∝ 1/D and φ0 at contact, kE φ0ⁿ is one amplitude A: E and φ0
+    are not separately identifiable from a compression curve.  Each law's curve is returned
+    on ``gap_all_m`` (default: the fitted gaps), zero beyond contact.  ``weights`` scale the
+    log residuals (use the same as the main fit so that the AICs compare).
+    """
+    w = np.ones(np.size(gap_m)) if weights is None else np.asarray(weights, float)
+    x = D0_m / np.asarray(gap_m, float)
+    x_all = D0_m / np.asarray(gap_m if gap_all_m is None else gap_all_m, float)
+    logP = np.log(P_Pa)
+    out = []
+    for name, formula, free_n in (("van Wyk", "A((D0/D)^3 - 1)", False),
+                                  ("Toll", "A((D0/D)^n - 1)", True)):
+        params = lmfit.Parameters()
+        n0 = 3.0
+        base = x**n0 - 1
+        ok = base > 0
+        A0 = float(np.exp(np.median(logP[ok] - np.log(base[ok])))) if ok.any() else 1.0
+        params.add("log_A", value=np.log(A0))
+        params.add("n", value=n0, min=0.5, max=30.0, vary=free_n)
+
+        def resid(p):
+            model = np.exp(p["log_A"].value) * (x ** p["n"].value - 1)
+            return (np.log(np.maximum(model, 1e-300)) - logP) * w
+
+        res = lmfit.minimize(resid, params, method="leastsq")
+        A = float(np.exp(res.params["log_A"].value))
+        A_err = res.params["log_A"].stderr
+        n_err = res.params["n"].stderr
+        params_out = {"A_Pa": A, "n": float(res.params["n"].value)}
+        stderr = {"A_Pa": A * A_err if A_err is not None else float("nan"),
+                  "n": float(n_err) if (free_n and n_err is not None) else float("nan")}
+        out.append(PeerFit(name, formula, params_out, stderr, _aic(res.residual, 2 if free_n
+                                                                     else 1),
+                           A * np.clip(x_all ** params_out["n"] - 1, 0.0, None)))
+    return tuple(out)
