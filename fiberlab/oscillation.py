@@ -1,0 +1,789 @@
+"""Bending modulus κ from the free oscillations of a horizontal cantilever fiber.
+
+Chain of pure functions (no files here; readers live in :mod:`fiberlab.io`):
+
+1. :func:`fft_peak_frequency` — a start value for the frequency from the zero-padded,
+   Hann-windowed periodogram of the detrended trace;
+2. :func:`fit_damped_sinusoid` — lmfit least squares of
+   ``y = A e^{−r (t − t0)} cos(2π f_d (t − t0) + φ) + c + d (t − t0)``, started by a
+   variable-projection scan (f and r on grids, the linear parameters solved exactly), which
+   gives the damped frequency f_d and the decay rate r = 1/τ;
+   the undamped frequency is f0 = √(f_d² + (r/2π)²) (physics.md §3) and Q = π f0 τ;
+3. :func:`kappa_from_oscillation` — κ = 3.19344 μ L⁴ f0² with μ the *mass per unit length*,
+   its error (2 × the relative error of f0, plus μ and L errors when given), the gravity
+   parameter γ = μ g L³/κ and the relative sag correction 2 · 0.0093 γ² of κ (reported, not
+   applied; a warning is issued above 0.5 %);
+4. :func:`combine_kappa` — the per-sample weighted mean over recordings ± spread;
+5. :func:`choose_kappa` — which κ the compression analysis uses (oscillation, else
+   stretching, else a configured value), warning when the sources disagree.
+
+:func:`f0_cramer_rao_bound` gives the Cramér–Rao lower bound of the f0 standard deviation
+for white Gaussian noise, against which ``benchmarks/mechanics.py`` measures the estimator.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import lmfit
+import numpy as np
+import pandas as pd
+
+from .theory import gravity_parameter, kappa_from_frequency
+
+__all__ = [
+    "OscillationFit",
+    "CantileverKappa",
+    "KappaEstimate",
+    "KappaChoice",
+    "damped_sinusoid",
+    "fft_peak_frequency",
+    "spectral_density",
+    "fit_damped_sinusoid",
+    "f0_cramer_rao_bound",
+    "kappa_from_oscillation",
+    "oscillation_table",
+    "combine_kappa",
+    "choose_kappa",
+    "plot_oscillation",
+    "SAG_COEFFICIENT",
+    "SAG_WARN_FRACTION",
+    "STANDARD_GRAVITY_M_S2",
+]
+
+#: Relative rise of the first cantilever frequency per γ² (physics.md §3): Δf/f ≈ 0.0093 γ².
+SAG_COEFFICIENT = 0.0093
+#: A warning is issued when the sag correction of κ (2 · 0.0093 γ²) exceeds this fraction.
+SAG_WARN_FRACTION = 0.005
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+
+# ----------------------------------------------------------------------------- model
+
+
+def damped_sinusoid(
+    t_s,
+    *,
+    frequency_Hz,
+    decay_rate_1_s,
+    amplitude,
+    phase_rad,
+    offset=0.0,
+    drift_per_s=0.0,
+    t0_s=0.0,
+):
+    """A e^{−r τ} cos(2π f τ + φ) + c + d τ with τ = t − t0 (units of y follow A, c, d).
+
+    Parameters
+    ----------
+    t_s : array_like
+        Times (s).
+    frequency_Hz : float
+        Damped frequency f_d (Hz).
+    decay_rate_1_s : float
+        Amplitude decay rate r = 1/τ (1/s).
+    amplitude, phase_rad, offset, drift_per_s : float
+        A (at t0), φ (rad), c and d (per second).
+    t0_s : float
+        Time origin of the amplitude and phase (s).
+
+    Returns
+    -------
+    ndarray
+    """
+    tau = np.asarray(t_s, dtype=float) - t0_s
+    return (
+        amplitude
+        * np.exp(-decay_rate_1_s * tau)
+        * np.cos(2.0 * np.pi * frequency_Hz * tau + phase_rad)
+        + offset
+        + drift_per_s * tau
+    )
+
+
+def _check_trace(t_s, y):
+    t = np.asarray(t_s, dtype=float).ravel()
+    y = np.asarray(y, dtype=float).ravel()
+    if t.shape != y.shape:
+        raise ValueError(f"time and position differ in length ({t.size} vs {y.size})")
+    if t.size < 10:
+        raise ValueError(f"a trace needs at least 10 samples, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
+        raise ValueError("time and position must be finite")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("time must be strictly increasing")
+    return t, y
+
+
+def _uniform(t, y):
+    """The trace on a uniform grid of the median step (linear interpolation if uneven)."""
+    dt = float(np.median(np.diff(t)))
+    if np.allclose(np.diff(t), dt, rtol=1e-6, atol=0):
+        return t, y, dt
+    n = int(np.floor((t[-1] - t[0]) / dt)) + 1
+    tu = t[0] + dt * np.arange(n)
+    return tu, np.interp(tu, t, y), dt
+
+
+def _detrend(t, y):
+    coef = np.polyfit(t - t[0], y, 1)
+    return y - np.polyval(coef, t - t[0])
+
+
+def spectral_density(t_s, y):
+    """One-sided power spectral density of a detrended trace (Hann window).
+
+    Parameters
+    ----------
+    t_s, y : array_like
+        Times (s, uneven spacing is interpolated onto the median step) and positions.
+
+    Returns
+    -------
+    freq_Hz : ndarray
+    psd : ndarray
+        Density in (unit of y)²/Hz, normalised so that ∫ psd df ≈ variance of the
+        detrended trace.
+    """
+    t, y = _check_trace(t_s, y)
+    tu, yu, dt = _uniform(t, y)
+    x = _detrend(tu, yu)
+    win = np.hanning(x.size)
+    spec = np.fft.rfft(x * win)
+    psd = 2.0 * dt * np.abs(spec) ** 2 / np.sum(win**2)
+    psd[0] /= 2.0
+    return np.fft.rfftfreq(x.size, dt), psd
+
+
+def fft_peak_frequency(t_s, y, *, pad=8):
+    """Frequency of the highest periodogram peak, refined by a parabola in log power.
+
+    This is the "simple Fourier transform" estimate of the paper: cheap and robust, but
+    biased by the window and by damping and limited to ~1/(pad T) resolution before the
+    parabola, so it is used as the start of :func:`fit_damped_sinusoid`.
+
+    Parameters
+    ----------
+    t_s, y : array_like
+        The trace (s, any unit).
+    pad : int
+        Zero-padding factor (the transform length is the next power of two ≥ pad · n).
+
+    Returns
+    -------
+    float, Hz.
+    """
+    t, y = _check_trace(t_s, y)
+    tu, yu, dt = _uniform(t, y)
+    x = _detrend(tu, yu) * np.hanning(tu.size)
+    nfft = 1 << int(np.ceil(np.log2(max(pad, 1) * x.size)))
+    power = np.abs(np.fft.rfft(x, nfft)) ** 2
+    freq = np.fft.rfftfreq(nfft, dt)
+    # below ~1.5 cycles per record the detrending residue dominates: not an oscillation
+    duration = tu[-1] - tu[0]
+    power[freq < 1.5 / duration] = 0.0
+    k = int(np.argmax(power))
+    if power[k] <= 0:
+        raise ValueError("trace has no oscillation (flat after detrending)")
+    if 0 < k < power.size - 1 and power[k - 1] > 0 and power[k + 1] > 0:
+        lm, l0, lp = np.log(power[k - 1 : k + 2])
+        den = lm - 2.0 * l0 + lp
+        shift = 0.5 * (lm - lp) / den if den < 0 else 0.0
+        return float(freq[k] + np.clip(shift, -0.5, 0.5) * (freq[1] - freq[0]))
+    return float(freq[k])
+
+
+# ----------------------------------------------------------------------------- fit
+
+
+@dataclass(frozen=True)
+class OscillationFit:
+    """Result of :func:`fit_damped_sinusoid` (all errors are 1σ, scaled by the residual).
+
+    Attributes
+    ----------
+    f0_Hz, f0_err_Hz : float
+        Undamped frequency √(f_d² + (r/2π)²) and its error.
+    fd_Hz, fd_err_Hz : float
+        Damped (observed) frequency.
+    decay_rate_1_s, decay_rate_err_1_s : float
+        r = 1/τ.
+    tau_s : float
+        Decay time (inf when no damping is resolved).
+    q_factor : float
+        π f0 τ.
+    damping_ratio : float
+        r / (2π f0) = 1/(2Q).
+    amplitude, phase_rad, offset, drift_per_s : float
+        Remaining model parameters (amplitude at ``t0_s``; same unit as the trace).
+    t0_s : float
+        Time origin of the model (first sample of the fitted window).
+    fft_peak_Hz : float
+        The periodogram estimate that started the fit.
+    residual_rms : float
+        RMS of the fit residual (unit of the trace): an estimate of the noise.
+    n_samples : int
+    duration_s : float
+    n_periods : float
+        f_d × duration.
+    drift_fitted : bool
+    success : bool
+        lmfit's convergence flag.
+    """
+
+    f0_Hz: float
+    f0_err_Hz: float
+    fd_Hz: float
+    fd_err_Hz: float
+    decay_rate_1_s: float
+    decay_rate_err_1_s: float
+    tau_s: float
+    q_factor: float
+    damping_ratio: float
+    amplitude: float
+    phase_rad: float
+    offset: float
+    drift_per_s: float
+    t0_s: float
+    fft_peak_Hz: float
+    residual_rms: float
+    n_samples: int
+    duration_s: float
+    n_periods: float
+    drift_fitted: bool
+    success: bool
+
+    def model(self, t_s):
+        """The fitted curve at times ``t_s`` (s)."""
+        return damped_sinusoid(
+            t_s,
+            frequency_Hz=self.fd_Hz,
+            decay_rate_1_s=self.decay_rate_1_s,
+            amplitude=self.amplitude,
+            phase_rad=self.phase_rad,
+            offset=self.offset,
+            drift_per_s=self.drift_per_s,
+            t0_s=self.t0_s,
+        )
+
+    def to_dict(self):
+        """Plain-float dictionary (JSON-ready)."""
+        return asdict(self)
+
+
+def _design(tau, f, r, drift):
+    """Columns of the model that is linear once f and r are fixed."""
+    env = np.exp(-r * tau)
+    ph = 2.0 * np.pi * f * tau
+    cols = [env * np.cos(ph), env * np.sin(ph), np.ones_like(tau)]
+    if drift:
+        cols.append(tau)
+    return np.stack(cols, axis=1)
+
+
+def _projected(tau, y, f, r, drift):
+    """Residual sum of squares and linear coefficients for fixed (f, r)."""
+    X = _design(tau, f, r, drift)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    res = y - X @ coef
+    return float(res @ res), coef
+
+
+def _start_values(tau, y, f_fft, drift):
+    """Variable-projection scan: decay rate on a log grid, then a fine frequency scan.
+
+    Fixing (f, r) makes the model linear, so each grid point costs one small least-squares
+    solve and the scan cannot be trapped by a bad amplitude or phase start.
+    """
+    T = tau[-1]
+    rates = np.concatenate([[0.0], np.geomspace(0.05 / T, 50.0 / T, 40)])
+    best_r = min(rates, key=lambda r: _projected(tau, y, f_fft, r, drift)[0])
+    # the FFT peak is good to a fraction of 1/T; scan ± 1/T in steps of 1/(50 T)
+    freqs = f_fft + np.linspace(-1.0, 1.0, 101) / T
+    freqs = freqs[freqs > 0]
+    best_f = min(freqs, key=lambda f: _projected(tau, y, f, best_r, drift)[0])
+    best_r = min(rates, key=lambda r: _projected(tau, y, best_f, r, drift)[0])
+    _, coef = _projected(tau, y, best_f, best_r, drift)
+    C, S = coef[0], coef[1]
+    amp = float(np.hypot(C, S))
+    # C cos + S sin = A cos(ph + φ) with A cos φ = C, A sin φ = −S
+    phase = float(np.arctan2(-S, C))
+    return best_f, best_r, amp, phase, float(coef[2]), float(coef[3]) if drift else 0.0
+
+
+def fit_damped_sinusoid(t_s, y, *, drift=True, window_s=None, min_periods=3.0):
+    """Fit a damped sinusoid (with offset and optional linear drift) to a tip trace.
+
+    Parameters
+    ----------
+    t_s : array_like
+        Sample times (s), strictly increasing (even spacing is not required by the fit).
+    y : array_like
+        Tip position (any unit; amplitude, offset and residuals come back in it).
+    drift : bool
+        Fit a linear drift of the rest position (a slow creep of the clamp or camera).
+    window_s : (float, float), optional
+        Only fit samples with window_s[0] ≤ t ≤ window_s[1] (e.g. to skip the pluck).
+    min_periods : float
+        Refuse traces with fewer oscillation periods than this (the frequency is then not
+        separable from the decay and the drift).
+
+    Returns
+    -------
+    OscillationFit
+
+    Raises
+    ------
+    ValueError
+        Too few samples or periods, non-finite or non-increasing input, no oscillation.
+    """
+    t, y = _check_trace(t_s, y)
+    if window_s is not None:
+        lo, hi = window_s
+        keep = (t >= lo) & (t <= hi)
+        t, y = _check_trace(t[keep], y[keep])
+    f_fft = fft_peak_frequency(t, y)
+    t0 = float(t[0])
+    tau = t - t0
+    T = float(tau[-1])
+    if f_fft * T < min_periods:
+        raise ValueError(
+            f"trace holds {f_fft * T:.1f} periods, fewer than min_periods = {min_periods}"
+        )
+    f_s, r_s, a_s, ph_s, c_s, d_s = _start_values(tau, y, f_fft, drift)
+
+    params = lmfit.Parameters()
+    params.add("f", value=f_s)
+    # the decay rate is left unbounded: r < 0 within errors just means "no damping
+    # resolved", and bounds would distort the covariance used for the error of f0
+    params.add("r", value=r_s)
+    params.add("amp", value=a_s)
+    params.add("phase", value=ph_s)
+    params.add("offset", value=c_s)
+    params.add("drift", value=d_s, vary=bool(drift))
+
+    def residual(p):
+        v = p.valuesdict()
+        return (
+            damped_sinusoid(
+                tau,
+                frequency_Hz=v["f"],
+                decay_rate_1_s=v["r"],
+                amplitude=v["amp"],
+                phase_rad=v["phase"],
+                offset=v["offset"],
+                drift_per_s=v["drift"],
+            )
+            - y
+        )
+
+    out = lmfit.minimize(residual, params, method="leastsq")
+    p = out.params
+    fd, r = p["f"].value, p["r"].value
+    amp, phase = p["amp"].value, p["phase"].value
+    if amp < 0:  # the same curve with a positive amplitude
+        amp, phase = -amp, phase + np.pi
+    phase = float((phase + np.pi) % (2.0 * np.pi) - np.pi)
+    fd, r = abs(fd), float(r)
+    f0 = float(np.hypot(fd, r / (2.0 * np.pi)))
+    cov = out.covar
+    if cov is not None:
+        names = out.var_names
+        i_f, i_r = names.index("f"), names.index("r")
+        sub = cov[np.ix_([i_f, i_r], [i_f, i_r])]
+        g = np.array([fd / f0, r / (4.0 * np.pi**2 * f0)])
+        f0_err = float(np.sqrt(max(g @ sub @ g, 0.0)))
+        fd_err, r_err = float(np.sqrt(sub[0, 0])), float(np.sqrt(sub[1, 1]))
+    else:
+        f0_err = fd_err = r_err = float("nan")
+    tau_s = 1.0 / r if r > 0 else float("inf")
+    res = residual(p)
+    return OscillationFit(
+        f0_Hz=f0,
+        f0_err_Hz=f0_err,
+        fd_Hz=float(fd),
+        fd_err_Hz=fd_err,
+        decay_rate_1_s=r,
+        decay_rate_err_1_s=r_err,
+        tau_s=float(tau_s),
+        q_factor=float(np.pi * f0 * tau_s),
+        damping_ratio=float(r / (2.0 * np.pi * f0)),
+        amplitude=float(amp),
+        phase_rad=phase,
+        offset=float(p["offset"].value),
+        drift_per_s=float(p["drift"].value),
+        t0_s=t0,
+        fft_peak_Hz=float(f_fft),
+        residual_rms=float(np.sqrt(np.mean(res**2))),
+        n_samples=int(t.size),
+        duration_s=T,
+        n_periods=float(fd * T),
+        drift_fitted=bool(drift),
+        success=bool(out.success),
+    )
+
+
+def f0_cramer_rao_bound(
+    t_s,
+    *,
+    frequency_Hz,
+    decay_rate_1_s,
+    amplitude,
+    noise_sd,
+    phase_rad=0.0,
+    drift=True,
+):
+    """Cramér–Rao lower bound on the standard deviation of the undamped frequency f0.
+
+    For white Gaussian noise of standard deviation σ the Fisher information of the model
+    parameters θ = (f_d, r, A, φ, c[, d]) is JᵀJ/σ², J the model Jacobian at the samples;
+    the bound on f0 = √(f_d² + (r/2π)²) is √(gᵀ (JᵀJ)⁻¹ g) σ with g = ∂f0/∂θ.
+
+    Parameters
+    ----------
+    t_s : array_like
+        Sample times (s); the origin is taken at the first sample as in the fit.
+    frequency_Hz, decay_rate_1_s, amplitude, phase_rad : float
+        True model parameters.
+    noise_sd : float
+        σ of the additive noise (unit of the amplitude).
+    drift : bool
+        Whether a drift parameter is estimated too (it costs a little information).
+
+    Returns
+    -------
+    float, Hz.
+    """
+    t = np.asarray(t_s, dtype=float).ravel()
+    tau = t - t[0]
+    f, r, A, ph = frequency_Hz, decay_rate_1_s, amplitude, phase_rad
+    env = np.exp(-r * tau)
+    arg = 2.0 * np.pi * f * tau + ph
+    c, s = np.cos(arg), np.sin(arg)
+    cols = [
+        -A * env * s * 2.0 * np.pi * tau,  # ∂/∂f
+        -A * tau * env * c,  # ∂/∂r
+        env * c,  # ∂/∂A
+        -A * env * s,  # ∂/∂φ
+        np.ones_like(tau),  # ∂/∂offset
+    ]
+    if drift:
+        cols.append(tau)
+    J = np.stack(cols, axis=1)
+    cov = np.linalg.inv(J.T @ J)
+    f0 = np.hypot(f, r / (2.0 * np.pi))
+    g = np.zeros(J.shape[1])
+    g[0], g[1] = f / f0, r / (4.0 * np.pi**2 * f0)
+    return float(noise_sd * np.sqrt(g @ cov @ g))
+
+
+# ----------------------------------------------------------------------------- κ
+
+
+@dataclass(frozen=True)
+class CantileverKappa:
+    """κ of one cantilever recording (SI units).
+
+    Attributes
+    ----------
+    name : str
+        Recording name (file name in a sample).
+    kappa_J_m, kappa_err_J_m : float
+        Bending modulus and its 1σ error (frequency, density and length errors combined).
+    f0_Hz, f0_err_Hz, q_factor : float
+        From the oscillation fit.
+    length_m, linear_density_kg_m : float
+        Free length L and mass per unit length μ used.
+    gravity_parameter : float
+        γ = μ g L³/κ.
+    sag_correction : float
+        Relative amount 2 · 0.0093 γ² by which gravity sag raises the apparent κ
+        (not subtracted).
+    sag_warning : bool
+        sag_correction > SAG_WARN_FRACTION.
+    """
+
+    name: str
+    kappa_J_m: float
+    kappa_err_J_m: float
+    f0_Hz: float
+    f0_err_Hz: float
+    q_factor: float
+    length_m: float
+    linear_density_kg_m: float
+    gravity_parameter: float
+    sag_correction: float
+    sag_warning: bool
+
+    def to_dict(self):
+        """Plain dictionary (JSON-ready)."""
+        return asdict(self)
+
+
+def kappa_from_oscillation(
+    fit,
+    *,
+    linear_density_kg_m,
+    length_m,
+    linear_density_err_kg_m=0.0,
+    length_err_m=0.0,
+    name="",
+    g_m_s2=STANDARD_GRAVITY_M_S2,
+):
+    """κ = 3.19344 μ L⁴ f0² from an oscillation fit, with errors and the gravity check.
+
+    Parameters
+    ----------
+    fit : OscillationFit
+    linear_density_kg_m : float
+        Mass per unit length μ (kg/m). Not the total mass: with the total mass M use
+        μ = M/L.
+    length_m : float
+        Free (clamped-to-tip) length L (m).
+    linear_density_err_kg_m, length_err_m : float
+        1σ errors of μ and L, propagated as (δκ/κ)² = (2 δf0/f0)² + (δμ/μ)² + (4 δL/L)².
+    name : str
+        Label carried into the result.
+    g_m_s2 : float
+        Gravitational acceleration.
+
+    Returns
+    -------
+    CantileverKappa
+        A ``UserWarning`` is issued when the sag correction exceeds 0.5 % of κ.
+    """
+    mu, L = float(linear_density_kg_m), float(length_m)
+    kappa = float(kappa_from_frequency(fit.f0_Hz, linear_density=mu, length=L))
+    rel = np.sqrt(
+        (2.0 * fit.f0_err_Hz / fit.f0_Hz) ** 2
+        + (float(linear_density_err_kg_m) / mu) ** 2
+        + (4.0 * float(length_err_m) / L) ** 2
+    )
+    gam = float(gravity_parameter(kappa=kappa, linear_density=mu, length=L, g=g_m_s2))
+    sag = 2.0 * SAG_COEFFICIENT * gam**2
+    warn = sag > SAG_WARN_FRACTION
+    if warn:
+        warnings.warn(
+            f"{name or 'oscillation'}: gravity parameter γ = {gam:.2f}; sag raises κ by "
+            f"≈ {100 * sag:.1f} % (not corrected) — use a shorter free length",
+            UserWarning,
+            stacklevel=2,
+        )
+    return CantileverKappa(
+        name=str(name),
+        kappa_J_m=kappa,
+        kappa_err_J_m=float(kappa * rel),
+        f0_Hz=fit.f0_Hz,
+        f0_err_Hz=fit.f0_err_Hz,
+        q_factor=fit.q_factor,
+        length_m=L,
+        linear_density_kg_m=mu,
+        gravity_parameter=gam,
+        sag_correction=float(sag),
+        sag_warning=bool(warn),
+    )
+
+
+def oscillation_table(results: Sequence[CantileverKappa]) -> pd.DataFrame:
+    """One row per recording (columns are the :class:`CantileverKappa` fields)."""
+    return pd.DataFrame([r.to_dict() for r in results])
+
+
+@dataclass(frozen=True)
+class KappaEstimate:
+    """A sample-level κ from one kind of measurement.
+
+    Attributes
+    ----------
+    source : str
+        "oscillation", "stretching" or "config".
+    kappa_J_m : float
+        Central value (weighted mean for oscillation, plain mean for stretching).
+    kappa_err_J_m : float
+        1σ error of that central value (nan for a configured value).
+    kappa_sd_J_m : float
+        Spread (sample standard deviation) of the single-fiber values (nan for n < 2).
+    n : int
+        Number of recordings / fibers.
+    """
+
+    source: str
+    kappa_J_m: float
+    kappa_err_J_m: float
+    kappa_sd_J_m: float
+    n: int
+
+    def to_dict(self):
+        """Plain dictionary (JSON-ready)."""
+        return asdict(self)
+
+
+def combine_kappa(results, *, source="oscillation") -> KappaEstimate:
+    """Inverse-variance weighted mean of single-recording κ values ± error and spread.
+
+    The error of the mean is 1/√Σw, inflated by the Birge ratio √χ²_red when the values
+    scatter more than their errors allow (different fibers of a sample genuinely differ).
+
+    Parameters
+    ----------
+    results : sequence of CantileverKappa, or DataFrame with columns
+        ``kappa_J_m`` and ``kappa_err_J_m``.
+    source : str
+        Label of the estimate.
+
+    Returns
+    -------
+    KappaEstimate
+    """
+    if isinstance(results, pd.DataFrame):
+        k = results["kappa_J_m"].to_numpy(float)
+        e = results["kappa_err_J_m"].to_numpy(float)
+    else:
+        k = np.array([r.kappa_J_m for r in results], dtype=float)
+        e = np.array([r.kappa_err_J_m for r in results], dtype=float)
+    if k.size == 0:
+        raise ValueError("no κ values to combine")
+    if np.any(~np.isfinite(e)) or np.any(e <= 0):
+        # without usable errors fall back to the plain mean and its standard error
+        mean = float(k.mean())
+        sd = float(k.std(ddof=1)) if k.size > 1 else float("nan")
+        err = sd / np.sqrt(k.size) if k.size > 1 else float("nan")
+        return KappaEstimate(source, mean, float(err), sd, int(k.size))
+    w = 1.0 / e**2
+    mean = float(np.sum(w * k) / np.sum(w))
+    err = 1.0 / np.sqrt(np.sum(w))
+    if k.size > 1:
+        chi2_red = float(np.sum(w * (k - mean) ** 2) / (k.size - 1))
+        err *= np.sqrt(max(chi2_red, 1.0))
+        sd = float(k.std(ddof=1))
+    else:
+        sd = float("nan")
+    return KappaEstimate(source, mean, float(err), sd, int(k.size))
+
+
+@dataclass(frozen=True)
+class KappaChoice:
+    """The κ handed to the compression analysis and where it came from.
+
+    Attributes
+    ----------
+    kappa_J_m, kappa_err_J_m : float
+    source : str
+        "oscillation", "stretching" or "config".
+    messages : tuple of str
+        Disagreements found between the available sources (also issued as warnings).
+    """
+
+    kappa_J_m: float
+    kappa_err_J_m: float
+    source: str
+    messages: tuple[str, ...]
+
+    def to_dict(self):
+        """Plain dictionary (JSON-ready)."""
+        d = asdict(self)
+        d["messages"] = list(self.messages)
+        return d
+
+
+def choose_kappa(*, oscillation=None, stretching=None, config_kappa_J_m=None, n_sigma=2.0):
+    """Pick the κ for the compression analysis: oscillation, else stretching, else config.
+
+    Parameters
+    ----------
+    oscillation, stretching : KappaEstimate, optional
+        Sample-level estimates (None when the sample has no such data).
+    config_kappa_J_m : float, optional
+        The ``[fiber] kappa`` of sample.toml.
+    n_sigma : float
+        Two measured values disagree when they differ by more than n_sigma times their
+        combined error; a configured value disagrees with the chosen measurement when it
+        lies more than n_sigma of the measurement's error away.
+
+    Returns
+    -------
+    KappaChoice
+
+    Raises
+    ------
+    ValueError
+        No source at all.
+    """
+    measured = [e for e in (oscillation, stretching) if e is not None]
+    if measured:
+        chosen = measured[0]
+        kappa, err, source = chosen.kappa_J_m, chosen.kappa_err_J_m, chosen.source
+    elif config_kappa_J_m is not None:
+        kappa, err, source = float(config_kappa_J_m), float("nan"), "config"
+    else:
+        raise ValueError("no κ available: no oscillation, no stretching, no [fiber] kappa")
+    msgs = []
+    if len(measured) == 2:
+        a, b = measured
+        comb = np.hypot(a.kappa_err_J_m, b.kappa_err_J_m)
+        if np.isfinite(comb) and abs(a.kappa_J_m - b.kappa_J_m) > n_sigma * comb:
+            msgs.append(
+                f"κ from {a.source} ({a.kappa_J_m:.3g} ± {a.kappa_err_J_m:.2g} J·m) and from "
+                f"{b.source} ({b.kappa_J_m:.3g} ± {b.kappa_err_J_m:.2g} J·m) disagree by "
+                f"{abs(a.kappa_J_m - b.kappa_J_m) / comb:.1f}σ; using {a.source}"
+            )
+    if measured and config_kappa_J_m is not None:
+        c = float(config_kappa_J_m)
+        if np.isfinite(err) and abs(c - kappa) > n_sigma * err:
+            msgs.append(
+                f"[fiber] kappa = {c:.3g} J·m differs from the measured {source} value "
+                f"{kappa:.3g} ± {err:.2g} J·m; using the measurement"
+            )
+    for m in msgs:
+        warnings.warn(m, UserWarning, stacklevel=2)
+    return KappaChoice(float(kappa), float(err), source, tuple(msgs))
+
+
+# ----------------------------------------------------------------------------- plot
+
+
+def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, title=None):
+    """Tip trace with the fitted damped sinusoid, spectral density in an inset (Fig. 6).
+
+    Parameters
+    ----------
+    t_s, y : array_like
+        The trace that was fitted (s, and position in m unless ``y_scale`` says otherwise).
+    fit : OscillationFit
+    y_label : str
+    y_scale : float
+        Factor applied to positions for display (1e3: m → mm).
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    t = np.asarray(t_s, float)
+    y = np.asarray(y, float)
+    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot(t, y * y_scale, ".", ms=2, color="0.4", label="tip")
+    tt = np.linspace(t[0], t[-1], max(2000, 20 * int(fit.n_periods + 1)))
+    ax.plot(tt, fit.model(tt) * y_scale, "-", lw=1, color="C3", label="damped-sinusoid fit")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(y_label)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(
+        title or f"f0 = {fit.f0_Hz:.4g} ± {fit.f0_err_Hz:.1g} Hz, Q = {fit.q_factor:.3g}",
+        fontsize=9,
+    )
+    ins = ax.inset_axes([0.62, 0.62, 0.35, 0.33])
+    f, psd = spectral_density(t, y)
+    sel = f > 0
+    ins.semilogy(f[sel], psd[sel], lw=0.8, color="C0")
+    ins.axvline(fit.f0_Hz, color="C3", lw=0.8, ls="--")
+    ins.set_xlim(0, min(f[-1], 4.0 * fit.f0_Hz))
+    ins.set_xlabel("f (Hz)", fontsize=7)
+    ins.set_ylabel("SD", fontsize=7)
+    ins.tick_params(labelsize=6)
+    return fig

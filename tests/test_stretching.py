@@ -1,0 +1,319 @@
+"""Stretching law (diagonal and matrix forms), the κ/μ0 fit, sample summaries, plots.
+
+The comparison with an independent exact-geometry elastica is in test_elastica_reference.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+
+from fiberlab.modes import clamped_modes, clamped_roots
+from fiberlab.stretching import (
+    ReferenceShape,
+    fit_stretching,
+    plot_reference_shape,
+    plot_stretching,
+    stretching_curve,
+    stretching_table,
+    summarize_stretching,
+    tension_matrix,
+)
+from fiberlab.synth.recordings import random_reference_shape, stretching_log
+from fiberlab.theory import stretching_law
+
+KAPPA, MU0 = 3e-12, 1.0
+
+
+def _phi(s, k, m):
+    return clamped_modes(np.atleast_1d(s), k + 1, derivative=m)[k, 0]
+
+
+def test_tension_matrix_against_integration_by_parts():
+    # ∫Φ_j'Φ_k' = −∫Φ_j''Φ_k (Φ = 0 at both ends): a different integrand, adaptive quad
+    K = tension_matrix(8)
+    for j, k in [(0, 0), (0, 2), (1, 3), (5, 5), (2, 6)]:
+        val, _ = quad(lambda s, j=j, k=k: -_phi(s, j, 2) * _phi(s, k, 0), 0, 1, limit=200)
+        assert K[j, k] == pytest.approx(val, rel=1e-9, abs=1e-9)
+
+
+def test_tension_matrix_structure():
+    K = tension_matrix(30)
+    beta = clamped_roots(30)
+    np.testing.assert_allclose(K, K.T, atol=0)
+    assert np.all(np.linalg.eigvalsh(K) > 0)
+    # modes are even/odd about s = 1/2: opposite parities do not couple
+    j, k = np.meshgrid(np.arange(30), np.arange(30), indexing="ij")
+    assert np.max(np.abs(K[(j + k) % 2 == 1])) < 1e-9 * np.max(K)
+    # same parity does couple: the reason the diagonal law is approximate
+    assert abs(K[0, 2]) > 0.1 * K[0, 0]
+    # the diagonal approaches β² only slowly (K_kk ≈ β² − 2β for large β):
+    # "q²" in the diagonal law overstates the tension stiffness of every mode
+    assert np.all(np.diag(K) < beta**2)
+    assert np.diag(K)[-1] / beta[-1] ** 2 == pytest.approx(1 - 2 / beta[-1], rel=1e-4)
+    assert not K.flags.writeable
+
+
+def test_diagonal_curve_is_the_published_law():
+    shape = random_reference_shape(seed=1)
+    f = np.geomspace(1e-9, 1e-2, 30)
+    np.testing.assert_allclose(
+        stretching_curve(f, kappa_J_m=KAPPA, mu0_N=MU0, shape=shape, method="diagonal"),
+        stretching_law(f, kappa=KAPPA, mu0=MU0, q=shape.q_per_m, a=shape.a_m),
+        rtol=1e-14,
+    )
+
+
+def test_matrix_curve_at_zero_force_is_the_exact_projected_deficit():
+    # at f = 0 (and μ0 → ∞) the shape is unchanged and L/L0 = 1 − (1/2ℓ)∫ζ0'² dx,
+    # computed here from the shape itself on a fine grid
+    shape = random_reference_shape(seed=2, n_modes=15)
+    ell = shape.chord_m
+    s = np.linspace(0, 1, 200001)
+    slope = shape.a_m @ clamped_modes(s, 15, derivative=1) / ell
+    deficit = 0.5 * np.trapezoid(slope**2, s)
+    r = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="matrix")
+    assert 1 - r[0] == pytest.approx(deficit, rel=1e-8)
+    # the diagonal law gets it wrong (½Σq²a²)
+    rd = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="diagonal")
+    assert abs((1 - rd[0]) / deficit - 1) > 0.05
+
+
+def test_matrix_law_converges_in_extra_modes():
+    shape = random_reference_shape(seed=3)
+    f = np.geomspace(1e-9, 1e-2, 40)
+    curves = [
+        stretching_curve(f, kappa_J_m=KAPPA, mu0_N=MU0, shape=shape, extra_modes=n)
+        for n in (0, 20, 80)
+    ]
+    deficit = 1 - curves[2][0]
+    assert np.max(np.abs(curves[1] - curves[2])) < 1e-3 * deficit
+    assert np.max(np.abs(curves[0] - curves[2])) < 2e-2 * deficit
+
+
+def test_large_force_limit_is_pure_elongation():
+    shape = random_reference_shape(seed=4)
+    f = np.array([1e3, 1e4])  # f/κ ≫ q²: all waviness pulled out
+    for method in ("matrix", "diagonal"):
+        r = stretching_curve(f, kappa_J_m=KAPPA, mu0_N=1e9, shape=shape, method=method)
+        np.testing.assert_allclose(r, 1 + f / 1e9, rtol=1e-9)
+
+
+def test_straight_fiber_has_no_floppy_regime():
+    shape = ReferenceShape(0.03, clamped_roots(5) / 0.03, np.zeros(5))
+    f = np.geomspace(1e-8, 1e-1, 10)
+    r = stretching_curve(f, kappa_J_m=KAPPA, mu0_N=MU0, shape=shape)
+    np.testing.assert_allclose(r, 1 + f / MU0, rtol=1e-15)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10_000),
+    slope=st.floats(0.01, 0.1),
+    alpha=st.floats(2.0, 4.0),
+    method=st.sampled_from(["matrix", "diagonal"]),
+)
+def test_law_is_monotonic_and_scales_with_kappa(seed, slope, alpha, method):
+    shape = random_reference_shape(seed=seed, rms_slope=slope, alpha=alpha, n_modes=12)
+    f = np.geomspace(1e-10, 1e-1, 200)
+    r = stretching_curve(f, kappa_J_m=KAPPA, mu0_N=MU0, shape=shape, method=method)
+    assert np.all(np.diff(r) > 0)
+    # the floppy part depends on f/κ only: doubling κ and f gives the same unfolding
+    big = 1e12  # μ0 out of the way
+    r1 = stretching_curve(f, kappa_J_m=KAPPA, mu0_N=big, shape=shape, method=method)
+    r2 = stretching_curve(2 * f, kappa_J_m=2 * KAPPA, mu0_N=big, shape=shape, method=method)
+    np.testing.assert_allclose(r1, r2, rtol=1e-9)
+
+
+def test_matrix_law_rejects_non_clamped_wavenumbers():
+    q = (np.arange(10) + 1.0) * np.pi / 0.03  # sine-series wavenumbers, not β_k/ℓ
+    shape = ReferenceShape(0.03, q, np.full(10, 1e-5))
+    with pytest.raises(ValueError, match="clamped wavenumbers"):
+        stretching_curve([1e-6], kappa_J_m=KAPPA, mu0_N=MU0, shape=shape)
+    # the diagonal law takes any q
+    stretching_curve([1e-6], kappa_J_m=KAPPA, mu0_N=MU0, shape=shape, method="diagonal")
+
+
+def test_reference_shape_validation():
+    with pytest.raises(ValueError, match="contour length"):
+        ReferenceShape(-1.0, [1.0], [0.0])
+    with pytest.raises(ValueError, match="equal length"):
+        ReferenceShape(1.0, [1.0, 2.0], [0.0])
+    with pytest.raises(ValueError, match="positive"):
+        ReferenceShape(1.0, [-1.0], [0.0])
+
+
+# ----------------------------------------------------------------------------- fit
+
+
+@pytest.mark.parametrize("method", ["matrix", "diagonal"])
+def test_fit_recovers_exact_parameters_from_its_own_law(method):
+    shape = random_reference_shape(seed=7)
+    log = stretching_log(
+        shape=shape, kappa_J_m=KAPPA, mu0_N=MU0, method=method, length_zero_m=-2e-4
+    )
+    fit = fit_stretching(log.length_m, log.force_N, shape=shape, method=method)
+    assert fit.success
+    assert fit.kappa_J_m == pytest.approx(KAPPA, rel=1e-6)
+    assert fit.mu0_N == pytest.approx(MU0, rel=1e-6)
+    assert fit.length_offset_m == pytest.approx(2e-4, rel=1e-5)
+    np.testing.assert_allclose(fit.model(fit.force_N), fit.length_ratio, atol=1e-10)
+
+
+def test_fit_errors_are_honest_under_noise():
+    shape = random_reference_shape(seed=8)
+    pulls_k, pulls_m = [], []
+    for seed in range(12):
+        log = stretching_log(
+            shape=shape, kappa_J_m=KAPPA, mu0_N=MU0, length_noise_m=2e-6, seed=seed
+        )
+        fit = fit_stretching(log.length_m, log.force_N, shape=shape)
+        pulls_k.append((fit.kappa_J_m - KAPPA) / fit.kappa_err_J_m)
+        pulls_m.append((fit.mu0_N - MU0) / fit.mu0_err_N)
+        assert fit.kappa_J_m == pytest.approx(KAPPA, rel=0.15)
+        assert fit.mu0_N == pytest.approx(MU0, rel=0.08)
+    # pulls of a calibrated fit have unit spread (the weights are not 1/σ², so allow room)
+    assert 0.4 < np.std(pulls_k) < 2.5
+    assert 0.4 < np.std(pulls_m) < 2.5
+
+
+def test_log_force_weighting_balances_the_regimes():
+    # a length-controlled run puts few points in the floppy regime; the weighting gives
+    # the floppy decades (f below the stiffest mode's crossover κ q_max²) a fair share
+    shape = random_reference_shape(seed=9)
+    log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0, n_points=80)
+    f = log.force_N.to_numpy()
+    floppy = f < KAPPA * shape.q_per_m.max() ** 2
+    weighted = fit_stretching(log.length_m, f, shape=shape)
+    uniform = fit_stretching(log.length_m, f, shape=shape, weighting="uniform")
+    share_w = weighted.weight[floppy].sum() / weighted.weight.sum()
+    share_u = uniform.weight[floppy].sum() / uniform.weight.sum()
+    assert share_u < 0.25
+    assert share_w > 1.5 * share_u
+    # the weighting pays off when the stiff regime departs from the law (here a mild strain
+    # stiffening, ΔL/L0 = −(f/μ0)², 9e-4 at the top): uniform weights let the many stiff
+    # points drag κ; log-force weights keep the floppy regime in charge of κ
+    L_stiff = log.length_m.to_numpy() - shape.contour_length_m * (f / MU0) ** 2
+    err_w = fit_stretching(L_stiff, f, shape=shape).kappa_J_m / KAPPA - 1
+    err_u = fit_stretching(L_stiff, f, shape=shape, weighting="uniform").kappa_J_m / KAPPA - 1
+    assert abs(err_w) < 0.15
+    assert abs(err_w) < 0.5 * abs(err_u)
+
+
+def test_fit_drops_slack_points_and_counts_them():
+    shape = random_reference_shape(seed=10)
+    log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0)
+    L = np.r_[log.length_m.iloc[0] - np.array([3e-4, 2e-4, 1e-4]), log.length_m]
+    f = np.r_[-1e-7, 0.0, 0.0, log.force_N]
+    fit = fit_stretching(L, f, shape=shape)
+    assert fit.n_excluded == 3 and fit.force_N.size == log.force_N.size
+    assert fit.kappa_J_m == pytest.approx(KAPPA, rel=1e-5)
+
+
+def test_fit_without_offset():
+    shape = random_reference_shape(seed=11)
+    log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0)
+    fit = fit_stretching(log.length_m, log.force_N, shape=shape, fit_offset=False)
+    assert fit.length_offset_m == 0.0 and fit.length_offset_err_m == 0.0
+    assert fit.kappa_J_m == pytest.approx(KAPPA, rel=1e-6)
+
+
+def test_fit_rejects_bad_input():
+    shape = random_reference_shape(seed=12)
+    with pytest.raises(ValueError, match="differ in size"):
+        fit_stretching([1, 2, 3], [1, 2], shape=shape)
+    with pytest.raises(ValueError, match="only 2 points"):
+        fit_stretching(np.arange(10.0), np.r_[np.zeros(8), 1.0, 2.0], shape=shape)
+    with pytest.raises(ValueError, match="weighting"):
+        fit_stretching(np.arange(10.0), np.arange(1, 11.0), shape=shape, weighting="x")
+    with pytest.raises(ValueError, match="method"):
+        fit_stretching(np.arange(10.0), np.arange(1, 11.0), shape=shape, method="x")
+
+
+def test_matrix_and_diagonal_fits_differ_on_the_same_data():
+    # the size of the difference is what benchmarks/mechanics.py reports
+    shape = random_reference_shape(seed=13)
+    log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0)
+    km = fit_stretching(log.length_m, log.force_N, shape=shape).kappa_J_m
+    kd = fit_stretching(log.length_m, log.force_N, shape=shape, method="diagonal").kappa_J_m
+    assert km == pytest.approx(KAPPA, rel=1e-6)
+    assert abs(kd / km - 1) > 0.05
+
+
+# ----------------------------------------------------------------------------- sample
+
+
+def _fits(n=3):
+    out = []
+    for i in range(n):
+        shape = random_reference_shape(seed=20 + i)
+        k, m = KAPPA * (1 + 0.2 * i), MU0 * (1 - 0.1 * i)
+        log = stretching_log(shape=shape, kappa_J_m=k, mu0_N=m)
+        out.append(fit_stretching(log.length_m, log.force_N, shape=shape, name=f"f{i}"))
+    return out
+
+
+def test_summary_is_mean_and_sd():
+    fits = _fits()
+    s = summarize_stretching(fits)
+    k = KAPPA * np.array([1.0, 1.2, 1.4])
+    m = MU0 * np.array([1.0, 0.9, 0.8])
+    assert s.kappa_mean_J_m == pytest.approx(k.mean(), rel=1e-5)
+    assert s.kappa_sd_J_m == pytest.approx(k.std(ddof=1), rel=1e-4)
+    assert s.mu0_mean_N == pytest.approx(m.mean(), rel=1e-5)
+    assert s.mu0_sd_N == pytest.approx(m.std(ddof=1), rel=1e-4)
+    est = s.kappa_estimate()
+    assert est.source == "stretching" and est.n == 3
+    assert est.kappa_err_J_m == pytest.approx(s.kappa_sd_J_m / np.sqrt(3))
+    table = stretching_table(fits)
+    assert list(table["name"]) == ["f0", "f1", "f2"]
+    assert {"kappa_J_m", "kappa_err_J_m", "mu0_N", "mu0_err_N"} <= set(table.columns)
+    one = summarize_stretching(fits[:1])
+    assert np.isnan(one.kappa_sd_J_m)
+    assert one.kappa_estimate().kappa_err_J_m == fits[0].kappa_err_J_m
+    with pytest.raises(ValueError):
+        summarize_stretching([])
+
+
+def test_plot_stretching_returns_a_figure():
+    fits = _fits(2)
+    fig = plot_stretching(fits)
+    ax = fig.axes[0]
+    assert len(ax.lines) == 4  # data and curve per fiber
+    np.testing.assert_allclose(ax.lines[0].get_xdata(), fits[0].length_ratio)
+    assert ax.get_yscale() == "log"
+
+
+def test_plot_reference_shape_and_profile():
+    shape = random_reference_shape(seed=30, n_modes=10)
+    x = np.linspace(0, shape.chord_m, 50)
+    z = shape.profile(x)
+    # the profile is the mode sum, zero at the clamped ends
+    assert z[0] == pytest.approx(0, abs=1e-12) and z[-1] == pytest.approx(0, abs=1e-12)
+    np.testing.assert_allclose(z, shape.a_m @ clamped_modes(x / shape.chord_m, 10))
+    fig = plot_reference_shape(shape, x_m=x, zeta_m=z)
+    ax = fig.axes[0]
+    assert len(ax.lines) == 2
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), z * 1e3)
+
+
+def test_reference_shape_from_a_rotated_centerline():
+    shape = random_reference_shape(seed=31, n_modes=12, rms_slope=0.05)
+    ell = shape.chord_m
+    # a densely sampled arc-length-uniform polyline of the shape, rotated and shifted
+    x = np.linspace(0, ell, 4001)
+    z = shape.profile(x)
+    ang = 0.7
+    R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    pts = np.stack([x, z], 1) @ R.T + [0.01, -0.02]
+    back = ReferenceShape.from_centerline(pts, 12)
+    assert back.chord_m == pytest.approx(ell, rel=1e-12)
+    assert back.contour_length_m == pytest.approx(shape.contour_length_m, rel=1e-7)
+    np.testing.assert_allclose(back.a_m, shape.a_m, atol=1e-6 * np.abs(shape.a_m).max())
+    # a hook is refused
+    hook = np.stack([np.r_[x, x[-1] - 0.2 * x[1:200]], np.r_[z, 1e-3 + 0 * x[1:200]]], 1)
+    with pytest.raises(ValueError, match="single-valued"):
+        ReferenceShape.from_centerline(hook, 12)
