@@ -1,1 +1,149 @@
-"""Command-line interface (placeholder replaced below)."""
+"""``fiberlab`` command line: run (the main job), simulate, synth-demo.
+
+Thin on purpose: parse, call the library, print one line per problem.  Exit codes: 0 all
+samples succeeded, 1 some sample failed (the others are still reported), 2 usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import FiberlabError
+
+__all__ = ["main"]
+
+
+def _progress_printer(enabled):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        tqdm = None
+    state = {}
+
+    def update(done, total, name):
+        if tqdm is None:
+            print(f"\r[{done}/{total}] {name}", end="\n" if done == total else "",
+                  file=sys.stderr, flush=True)
+            return
+        if "bar" not in state:
+            state["bar"] = tqdm(total=total, unit="sample", desc="samples", file=sys.stderr)
+        bar = state["bar"]
+        bar.set_postfix_str(name)
+        bar.update(done - bar.n)
+        if done == total:
+            bar.close()
+
+    return update
+
+
+def _cmd_run(args) -> int:
+    from .outputs import write_experiment
+    from .pipeline import run_experiment
+
+    experiment = Path(args.experiment)
+    out = Path(args.out) if args.out else Path("reports") / experiment.resolve().name
+    show = sys.stderr.isatty() and not args.quiet
+    results, notes = run_experiment(experiment, quality=args.quality, jobs=args.jobs,
+                                    scheduler=args.scheduler, progress=_progress_printer(show),
+                                    debug=args.debug)
+    settings = {"quality": args.quality, "jobs": args.jobs, "scheduler": args.scheduler}
+    write_experiment(results, out_dir=out, title=f"fiberlab report: {experiment.resolve().name}",
+                     command=" ".join(shlex.quote(a) for a in sys.argv), settings=settings,
+                     notes=notes, version=__version__, pdf=not args.no_pdf)
+    failed = [r for r in results if r.failed]
+    for r in results:
+        status = "FAILED" if r.failed else "ok"
+        phi = r.values.get("phi_exp")
+        extra = f"  Φ_exp = {phi:.3g}" if phi is not None else ""
+        alpha = r.values.get("alpha")
+        extra += f"  α = {alpha:.2f}" if alpha is not None else ""
+        print(f"{r.name}: {status}{extra}")
+        for path, msg in r.errors.items():
+            print(f"  error: {path}: {msg}", file=sys.stderr)
+        for stage, why in r.skipped.items():
+            print(f"  skipped {stage}: {why}")
+    for n in notes:
+        print(n)
+    print(f"report: {out / 'report.html'}")
+    return 1 if failed else 0
+
+
+def _cmd_simulate(args) -> int:
+    from .sim.sweep import run_sweep
+
+    summary = run_sweep(args.sweep, out_dir=args.out, jobs=args.jobs, scheduler=args.scheduler,
+                        progress=sys.stderr.isatty() and not args.quiet)
+    print(summary.to_string(index=False) if hasattr(summary, "to_string") else summary)
+    return 0
+
+
+def _cmd_synth_demo(args) -> int:
+    from .synth.demo import make_demo
+
+    path = make_demo(args.out, seed=args.seed)
+    print(f"demo experiment written to {path}")
+    return 0
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="fiberlab", description="Fiber shapes → equation of state "
+                                 "of fiber stacks: image analysis, mechanics, compression fits.")
+    ap.add_argument("--version", action="version", version=f"fiberlab {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", parents=[common],
+                         help="analyse an experiment folder and write the report")
+    run.add_argument("experiment", help="folder of sample folders (each with a sample.toml)")
+    run.add_argument("--out", help="output folder (default: reports/<experiment name>)")
+    run.add_argument("--quality", choices=("fast", "standard", "precise"), default="standard",
+                     help="speed–accuracy preset of every stage (docs/benchmarks.md)")
+    run.add_argument("--jobs", type=int, default=1, help="samples analysed in parallel")
+    run.add_argument("--scheduler", help="'local' or tcp://HOST:PORT: run on Dask (dask extra)")
+    run.add_argument("--no-pdf", action="store_true", help="skip report.pdf")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    sim = sub.add_parser("simulate", parents=[common],
+                         help="run a bead-spring simulation sweep (SWEEP.toml)")
+    sim.add_argument("sweep")
+    sim.add_argument("--out", help="output folder (default: next to the sweep file)")
+    sim.add_argument("--jobs", type=int, default=None)
+    sim.add_argument("--scheduler")
+    sim.add_argument("--quiet", action="store_true")
+    sim.set_defaults(func=_cmd_simulate)
+
+    demo = sub.add_parser("synth-demo", parents=[common],
+                          help="regenerate the synthetic demo experiment")
+    demo.add_argument("out", nargs="?", default="sample_images")
+    demo.add_argument("--seed", type=int, default=2026)
+    demo.set_defaults(func=_cmd_synth_demo)
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if getattr(args, "jobs", 1) is not None and getattr(args, "jobs", 1) < 1:
+        ap.error("--jobs must be >= 1")
+    try:
+        return args.func(args)
+    except FiberlabError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

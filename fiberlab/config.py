@@ -61,8 +61,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pixel_size": Key(**_LENGTH, doc="pixel size of the reference photos"),
         "dpi": Key("float", doc="scan resolution instead of pixel_size"),
         "polarity": Key("choice", choices=("dark", "light"), default="dark", doc="as [shapes]"),
-        "matrix": Key("bool", default=False,
-                      doc="fit the exact small-slope (matrix) law instead of the diagonal one"),
+        "method": Key("choice", choices=("matrix", "diagonal"), default="matrix",
+                      doc="stretching law: exact small-slope (matrix) or the paper's diagonal "
+                          "form (κ 0.96–1.45× the matrix value, docs/mechanics.md)"),
     },
     "compression": {
         "Lx": Key(**_LENGTH, doc="stack length along the fibers"),

@@ -1,0 +1,542 @@
+"""Which stages run for a sample, in what order, and how samples run side by side.
+
+A sample folder is turned into a :class:`SampleResult` by :func:`analyse_sample`: each stage
+runs only when its inputs exist (otherwise it is listed in ``skipped`` with the reason), and
+one bad file is recorded in ``errors`` without losing the results of the good ones.
+:func:`run_experiment` runs the samples in processes (``jobs``) or on a Dask cluster
+(``scheduler``) and hands the results to :mod:`fiberlab.outputs`, which writes them atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import traceback
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .config import SampleConfig, load_sample_config
+from .errors import FiberlabError, InputError, StageError
+
+__all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_experiment",
+           "STAGES"]
+
+#: Speed–accuracy presets of every stage (measured by benchmarks/pipeline.py).
+QUALITY = {
+    "fast": {"passes": 1, "n_boot": 50, "theory": "fast"},
+    "standard": {"passes": 2, "n_boot": 200, "theory": "standard"},
+    "precise": {"passes": 3, "n_boot": 1000, "theory": "precise"},
+}
+
+STAGES = ("shapes", "oscillation", "stretching", "kappa", "compression")
+IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv")
+
+
+@dataclass
+class SampleResult:
+    """Everything one sample produced; plain data (picklable for processes and Dask)."""
+
+    name: str
+    folder: str
+    material: str = ""
+    settings: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)  # relative path → sha256
+    values: dict = field(default_factory=dict)  # results.json entries (SI)
+    skipped: dict = field(default_factory=dict)  # stage → reason
+    errors: dict = field(default_factory=dict)  # file → message
+    warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    tables: dict = field(default_factory=dict)  # name → DataFrame (written as CSV)
+    centerlines: dict = field(default_factory=dict)  # "<stem>_<i>" → (N, 2) px
+    figures: dict = field(default_factory=dict)  # data the report's figures are drawn from
+    failed: bool = False
+
+    def error(self, path, message):
+        self.errors[str(path)] = str(message)
+
+    def results_json(self) -> dict:
+        out = dict(self.values)
+        out["skipped"] = dict(self.skipped)
+        out["errors"] = dict(self.errors)
+        out["warnings"] = list(self.warnings)
+        return out
+
+
+def find_samples(experiment):
+    """Sample folders of an experiment (those with sample.toml) and notes on the others."""
+    experiment = Path(experiment)
+    if not experiment.exists():
+        raise InputError("experiment folder does not exist", experiment)
+    if not experiment.is_dir():
+        raise InputError("not a folder", experiment)
+    if (experiment / "sample.toml").is_file():
+        return [experiment], []
+    samples, notes = [], []
+    for sub in sorted(p for p in experiment.iterdir() if p.is_dir()):
+        if sub.name.startswith("."):
+            continue
+        if (sub / "sample.toml").is_file():
+            samples.append(sub)
+        else:
+            notes.append(f"{sub.name}: skipped (no sample.toml)")
+    if not samples:
+        raise InputError("no sample folders (sub-folders with a sample.toml) found", experiment)
+    return samples, notes
+
+
+def _files(folder: Path, exts):
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in exts)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
+    from .centerline import extract_centerlines
+    from .io.images import read_image
+    from .shapes import fiber_modes, fit_spectrum, modes_table
+
+    images = _files(folder / "shapes", IMAGE_EXT)
+    if not images:
+        res.skipped["shapes"] = "no photos in shapes/"
+        return None
+    pixel = cfg.pixel_size_m("shapes")
+    if pixel is None:
+        raise StageError("[shapes] pixel_size or dpi is needed to put the shapes in metres",
+                         cfg.path)
+    polarity = cfg.get("shapes", "polarity")
+    max_modes = cfg.get("shapes", "max_modes")
+    fibers, overlays, exclusions = [], {}, []
+    for path in images:
+        try:
+            img, _ = read_image(path)
+            lines, det = extract_centerlines(img, polarity=polarity, passes=q["passes"])
+        except FiberlabError as exc:
+            res.error(path, exc.reason)
+            continue
+        for cand in det.candidates:
+            if cand.status == "excluded":
+                exclusions.append({"image": path.name, "reason": cand.reason})
+        n_rej = sum(c.status == "rejected" for c in det.candidates)
+        if n_rej:
+            exclusions.append({"image": path.name,
+                               "reason": f"{n_rej} specks/blobs rejected (not fibers)"})
+        if not lines:
+            res.error(path, "no usable fiber found in the image")
+            continue
+        kept = []
+        for i, cl in enumerate(lines):
+            try:
+                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel, n_modes=None)
+            except (ValueError, FiberlabError) as exc:
+                exclusions.append({"image": path.name, "reason": f"fiber {i}: {exc}"})
+                continue
+            if max_modes is not None and fm.k.size > max_modes:
+                fm = _truncate_modes(fm, max_modes)
+            fibers.append((path.name, i, fm))
+            res.centerlines[f"{path.stem}_{i}"] = np.asarray(cl.points_px)
+            kept.append(np.asarray(cl.points_px))
+        overlays[path.name] = _overlay_thumbnail(img, kept)
+    if not fibers:
+        raise StageError("no fiber could be measured in any photo", folder / "shapes")
+    table = modes_table(fibers)
+    try:
+        fit = fit_spectrum(table, n_boot=q["n_boot"], rng=0)
+    except ValueError as exc:
+        raise StageError(f"power-law fit of the spectrum failed: {exc}",
+                         folder / "shapes") from exc
+    spec = fit.spectrum
+    res.tables["modes"] = table[["image", "fiber", "k", "q_per_m", "amplitude_m",
+                                 "resolved"]].copy()
+    res.tables["spectrum"] = spec
+    slopes = [fm.max_slope for _, _, fm in fibers]
+    res.values.update({
+        "alpha": fit.alpha,
+        "alpha_stderr": fit.alpha_stderr,
+        "alpha_fit_range_per_m": [fit.q_min_per_m, fit.q_max_per_m],
+        "zeta_rms_m": fit.zeta_rms_m,
+        "n_fibers": len(fibers),
+        "max_slope": float(np.max(slopes)),
+        "k_max_resolved": int(max(fm.k_max_resolved for _, _, fm in fibers)),
+    })
+    if np.max(slopes) > 0.3:
+        res.warnings.append(f"largest fiber slope |ζ0'| = {np.max(slopes):.2f}: the small-slope "
+                            "theory is stretched")
+    res.figures["spectrum"] = {"alpha": fit.alpha, "amplitude": fit.amplitude,
+                               "q_range": [fit.q_min_per_m, fit.q_max_per_m]}
+    res.figures["overlays"] = overlays
+    res.figures["exclusions"] = exclusions
+    return spec
+
+
+def _truncate_modes(fm, n):
+    from dataclasses import replace
+
+    sl = slice(0, n)
+    return replace(fm, k=fm.k[sl], q_per_m=fm.q_per_m[sl], amplitude_m=fm.amplitude_m[sl],
+                   floor_m2=fm.floor_m2[sl], leakage_m2=fm.leakage_m2[sl],
+                   resolved=fm.resolved[sl], in_band=fm.in_band[sl])
+
+
+def _overlay_thumbnail(img, centerlines, max_px=900):
+    """A small PNG (bytes) of the photo with the detected centerlines drawn on it."""
+    import cv2
+
+    g = np.asarray(img, float)
+    lo, hi = np.percentile(g, [0.5, 99.5])
+    g8 = np.clip((g - lo) / max(hi - lo, 1e-12) * 255, 0, 255).astype(np.uint8)
+    rgb = cv2.cvtColor(g8, cv2.COLOR_GRAY2BGR)
+    scale = min(1.0, max_px / max(rgb.shape[:2]))
+    for pts in centerlines:
+        p = np.round(np.asarray(pts) * 16).astype(np.int32)  # 4 fractional bits: sub-pixel
+        cv2.polylines(rgb, [p.reshape(-1, 1, 2)], False, (0, 0, 255),
+                      max(1, int(round(1.5 / scale))), cv2.LINE_AA, shift=4)
+    if scale < 1:
+        rgb = cv2.resize(rgb, (int(rgb.shape[1] * scale), int(rgb.shape[0] * scale)),
+                         interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".png", rgb)
+    return buf.tobytes() if ok else b""
+
+
+def _stage_oscillation(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
+    from .io.logs import read_oscillation_csv
+    from .io.video import track_tip
+    from .oscillation import (
+        combine_kappa,
+        fit_damped_sinusoid,
+        kappa_from_oscillation,
+        oscillation_table,
+        spectral_density,
+    )
+
+    files = _files(folder / "oscillation", (".csv",) + VIDEO_EXT)
+    if not files:
+        res.skipped["oscillation"] = "no recordings in oscillation/"
+        return None
+    mu = cfg.get("fiber", "linear_density")
+    if mu is None:
+        raise StageError("[fiber] linear_density is needed to turn frequencies into κ", cfg.path)
+    mu_err = cfg.get("fiber", "linear_density_stderr", 0.0)
+    results, traces = [], {}
+    for path in files:
+        length = cfg.oscillation_length_m(path.name)
+        if length is None:
+            res.error(path, "no free length: set [oscillation] length or "
+                            f"[oscillation.length] \"{path.name}\"")
+            continue
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                if path.suffix.lower() == ".csv":
+                    log = read_oscillation_csv(path)
+                    t, y, unit = log.time_s, log.position_m * 1e3, "mm"
+                else:
+                    tr = track_tip(path, fps=cfg.get("oscillation", "fps"))
+                    t, y, unit = tr.time_s, tr.position_px, "px"
+                    res.tables[f"trace_{path.stem}"] = pd.DataFrame(
+                        {"time_s": t, "position_px": y})
+                fit = fit_damped_sinusoid(t, y)
+                kap = kappa_from_oscillation(fit, linear_density_kg_m=mu, length_m=length,
+                                             linear_density_err_kg_m=mu_err, name=path.name)
+            for w in caught:
+                res.warnings.append(f"{path.name}: {w.message}")
+        except FiberlabError as exc:
+            res.error(path, exc.reason)
+            continue
+        except ValueError as exc:
+            res.error(path, str(exc))
+            continue
+        results.append(kap)
+        f, psd = spectral_density(t, y)
+        traces[path.name] = {"t": t, "y": y, "unit": unit, "fit": fit, "f": f, "psd": psd}
+    if not results:
+        raise StageError("no oscillation recording could be analysed", folder / "oscillation")
+    est = combine_kappa(results)
+    res.tables["oscillation"] = oscillation_table(results)
+    res.values["f0_Hz"] = [r.f0_Hz for r in results]
+    res.figures["oscillation"] = traces
+    return est
+
+
+def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
+    from .centerline import extract_centerlines
+    from .io.images import read_image
+    from .io.logs import read_stretching_csv
+    from .shapes import fiber_modes
+    from .stretching import ReferenceShape, fit_stretching, stretching_table, summarize_stretching
+
+    logs = _files(folder / "stretching", (".csv",))
+    if not logs:
+        res.skipped["stretching"] = "no logs in stretching/"
+        return None
+    pixel = cfg.pixel_size_m("stretching") or cfg.pixel_size_m("shapes")
+    method = cfg.get("stretching", "method")
+    fits = []
+    for path in logs:
+        photo = next((path.with_suffix(e) for e in IMAGE_EXT if path.with_suffix(e).is_file()),
+                     None)
+        if photo is None:
+            res.error(path, "no reference photo <name>.png|.jpg|.tif beside the log")
+            continue
+        if pixel is None:
+            res.error(path, "[stretching] pixel_size (or dpi) is needed for the reference photo")
+            continue
+        try:
+            log = read_stretching_csv(path)
+            img, _ = read_image(photo)
+            lines, _ = extract_centerlines(img, polarity=cfg.get("stretching", "polarity"),
+                                           passes=q["passes"])
+            if len(lines) != 1:
+                raise InputError(f"expected one fiber in the reference photo, found {len(lines)}",
+                                 photo)
+            pts = np.asarray(lines[0].points_px)
+            fm = fiber_modes(pts, lines[0].sigma_px, pixel)
+            if fm.k_max_resolved < 0:
+                raise InputError("no mode of the reference shape is above its noise floor",
+                                 photo)
+            # noise-floor modes would add a false length deficit and bias κ; the matrix law
+            # needs consecutive modes from k = 0, so unresolved ones are zeroed, not dropped
+            n = fm.k_max_resolved + 1
+            a = np.where(fm.resolved, fm.amplitude_m, 0.0)[:n]
+            shape = ReferenceShape(_contour_length(fm.length_m, a), fm.q_per_m[:n], a)
+            length = log.length_m(first_length_m=fm.length_m)
+            fits.append(fit_stretching(length, log.force_N, shape=shape, method=method,
+                                       name=path.name))
+        except FiberlabError as exc:
+            res.error(exc.path or path, exc.reason)
+        except ValueError as exc:
+            res.error(path, str(exc))
+    if not fits:
+        raise StageError("no stretching log could be analysed", folder / "stretching")
+    summary = summarize_stretching(fits)
+    res.tables["stretching"] = stretching_table(fits)
+    res.values.update({"mu0_N": summary.mu0_mean_N,
+                       "mu0_stderr_N": (summary.mu0_sd_N / np.sqrt(summary.n)
+                                        if summary.n > 1 else fits[0].mu0_err_N)})
+    res.figures["stretching"] = fits
+    return summary.kappa_estimate()
+
+
+def _contour_length(chord_m, a):
+    """∫₀^ℓ √(1 + ζ0'²) dx of the mode sum: a polyline through noisy centerline points would
+    be longer by ~σ²/h² per unit length, as large as the waviness the law measures."""
+    from .modes import clamped_modes
+
+    x, w = np.polynomial.legendre.leggauss(64)
+    edges = np.linspace(0.0, 1.0, 4 * a.size + 2)
+    h = np.diff(edges)[:, None]
+    s_q = (edges[:-1, None] + 0.5 * h * (x + 1)).ravel()
+    w_q = (0.5 * h * w).ravel()
+    slope = a @ clamped_modes(s_q, a.size, derivative=1) / chord_m
+    return float(chord_m * np.sum(w_q * np.sqrt(1.0 + slope**2)))
+
+
+def _stage_kappa(res, cfg, osc, stretch):
+    from .oscillation import choose_kappa
+
+    cfg_kappa = cfg.get("fiber", "kappa")
+    if osc is None and stretch is None and cfg_kappa is None:
+        res.skipped["kappa"] = ("no oscillation or stretching data and no [fiber] kappa: "
+                                "κ unknown")
+        return None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        choice = choose_kappa(oscillation=osc, stretching=stretch, config_kappa_J_m=cfg_kappa)
+    res.warnings.extend(str(w.message) for w in caught)
+    err = choice.kappa_err_J_m
+    if choice.source == "config":
+        err = cfg.get("fiber", "kappa_stderr", float("nan"))
+    res.values.update({"kappa_J_m": choice.kappa_J_m, "kappa_stderr_J_m": err,
+                       "kappa_source": choice.source})
+    return choice
+
+
+def _stage_compression(res, cfg, folder, q, spectrum, kappa):
+    from .compression import fit_compression, read_compression_log, stack_geometry
+
+    logs = _files(folder / "compression", (".csv",))
+    if not logs:
+        res.skipped["compression"] = "no logs in compression/"
+        return
+    if spectrum is None:
+        res.skipped["compression"] = "no measured spectrum (the shapes stage did not run)"
+        return
+    if kappa is None:
+        res.skipped["compression"] = "no bending modulus κ"
+        return
+    if len(logs) > 1:
+        res.notes.append(f"compression: {len(logs)} logs, fitting {logs[0].name}; "
+                         "others listed as not used")
+    geom = stack_geometry(
+        Lx_m=cfg.get("compression", "Lx"), Ly_m=cfg.get("compression", "Ly"),
+        fiber_count=cfg.get("compression", "fiber_count"),
+        stack_mass_kg=cfg.get("compression", "stack_mass"),
+        linear_density_kg_m=cfg.get("fiber", "linear_density"),
+        fiber_length_m=cfg.get("fiber", "length"), planes=cfg.get("compression", "planes"),
+        rho_per_m=cfg.get("compression", "rho"), path=cfg.path)
+    path = logs[0]
+    try:
+        log = read_compression_log(path, D0_m=cfg.get("compression", "D0"),
+                                   gap_start_m=cfg.get("compression", "gap_start"))
+        fit = fit_compression(
+            log, geometry=geom, q_per_m=spectrum["q_per_m"].to_numpy(),
+            z_m2=spectrum["z_m2"].to_numpy(), kappa_J_m=kappa.kappa_J_m,
+            D0_m=cfg.get("compression", "D0"), wavelength_m=cfg.get("compression", "wavelength"),
+            quality=q["theory"], fit_min_stress_Pa=cfg.get("compression", "fit_min_stress"),
+            fit_max_D0_over_D=cfg.get("compression", "fit_max_D0_over_D"))
+    except FiberlabError as exc:
+        res.error(exc.path or path, exc.reason)
+        res.skipped["compression"] = f"failed: {exc.reason}"
+        return
+    res.notes.extend(f"compression: {n}" for n in fit.notes)
+    res.tables["compression"] = fit.table.drop(columns="in_fit")
+    res.values.update({
+        "phi_exp": fit.phi_exp, "phi_exp_stderr": fit.phi_exp_stderr,
+        "rho_per_m": geom.rho_per_m, "fiber_count": geom.fiber_count,
+        "planes_count": geom.planes_count, "d0_m": fit.d0_m, "D0_m": fit.D0_m,
+        "D0_detected": fit.D0_detected, "wavelength_m": fit.wavelength_m,
+        "p_self_k_max_per_m": fit.k_max_per_m, "p_self_n_modes": fit.n_modes,
+        "compression_aic": fit.aic,
+        "peer_laws": {p.name: {"params": p.params, "stderr": p.stderr, "aic": p.aic}
+                      for p in fit.peers},
+    })
+    res.figures["compression"] = fit
+
+
+def analyse_sample(folder, quality="standard", *, debug=False) -> SampleResult:
+    """Run every stage whose inputs exist on one sample folder.
+
+    Never raises for bad data: errors go to ``errors`` (per file) and ``failed`` is set when
+    the sample's configuration is unusable or a stage that had inputs could not run at all.
+    """
+    folder = Path(folder)
+    q = QUALITY[quality]
+    res = SampleResult(name=folder.name, folder=str(folder))
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            res.inputs[str(p.relative_to(folder))] = _sha256(p)
+    try:
+        cfg = load_sample_config(folder / "sample.toml")
+    except FiberlabError as exc:
+        res.error(exc.path or folder / "sample.toml", exc.reason)
+        res.failed = True
+        return res
+    res.name, res.material = cfg.name, cfg.material
+    res.settings = cfg.to_dict()
+    outputs = {}
+
+    def guarded(stage, fn, *args):
+        try:
+            outputs[stage] = fn(*args)
+        except FiberlabError as exc:
+            res.error(exc.path or folder, exc.reason)
+            res.skipped.setdefault(stage, f"failed: {exc.reason}")
+            res.failed = True
+            outputs[stage] = None
+        except Exception as exc:  # a bug must not lose the other samples' results
+            if debug:
+                raise
+            res.error(folder, f"internal error in stage {stage}: {exc!r} "
+                              "(run with --debug for the traceback)")
+            res.notes.append(traceback.format_exc(limit=3))
+            res.skipped.setdefault(stage, "failed: internal error")
+            res.failed = True
+            outputs[stage] = None
+
+    guarded("shapes", _stage_shapes, res, cfg, folder, q)
+    guarded("oscillation", _stage_oscillation, res, cfg, folder, q)
+    guarded("stretching", _stage_stretching, res, cfg, folder, q)
+    guarded("kappa", _stage_kappa, res, cfg, outputs["oscillation"], outputs["stretching"])
+    guarded("compression", _stage_compression, res, cfg, folder, q, outputs["shapes"],
+            outputs["kappa"])
+    if res.errors:
+        res.failed = True
+    return res
+
+
+def _analyse_quietly(folder, quality, debug):
+    import os
+
+    # one process = one core: BLAS/numba threads would oversubscribe the pool
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    return analyse_sample(folder, quality, debug=debug)
+
+
+def run_experiment(experiment, *, quality="standard", jobs=1, scheduler=None, progress=None,
+                   debug=False):
+    """Analyse every sample of an experiment folder.
+
+    Parameters
+    ----------
+    experiment : path-like
+        Folder of sample folders (or one sample folder).
+    quality : {"fast", "standard", "precise"}
+    jobs : int
+        Worker processes (1: in this process).
+    scheduler : str, optional
+        ``"local"`` or ``"tcp://HOST:PORT"``: run the samples on a Dask cluster (``dask`` extra).
+    progress : callable(done, total, name), optional
+
+    Returns
+    -------
+    (list of SampleResult, list of notes)
+    """
+    if quality not in QUALITY:
+        raise ValueError(f"quality must be one of {', '.join(QUALITY)}")
+    samples, notes = find_samples(experiment)
+    total = len(samples)
+    results = [None] * total
+
+    def done(i, r):
+        results[i] = r
+        if progress:
+            progress(sum(x is not None for x in results), total, r.name)
+
+    if scheduler:
+        try:
+            from dask.distributed import Client, LocalCluster, as_completed
+        except ImportError as exc:
+            raise FiberlabError("--scheduler needs the dask extra: pip install 'fiberlab[dask]'"
+                                ) from exc
+        cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1,
+                               processes=True) if scheduler == "local" else None
+        with Client(cluster if cluster is not None else scheduler) as client:
+            futs = {client.submit(_analyse_quietly, str(s), quality, debug, pure=False): i
+                    for i, s in enumerate(samples)}
+            for fut in as_completed(futs):
+                done(futs[fut], fut.result())
+        if cluster is not None:
+            cluster.close()
+    elif jobs > 1 and total > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=min(jobs, total)) as pool:
+            futs = {pool.submit(_analyse_quietly, str(s), quality, debug): i
+                    for i, s in enumerate(samples)}
+            for fut in as_completed(futs):
+                done(futs[fut], fut.result())
+    else:
+        for i, s in enumerate(samples):
+            done(i, analyse_sample(s, quality, debug=debug))
+    seen = {}
+    for r in results:
+        seen.setdefault(r.name, []).append(r)
+    for name, group in seen.items():
+        if len(group) > 1:  # results are keyed by name: keep every sample, say so
+            for r in group:
+                r.name = f"{name} ({Path(r.folder).name})"
+                r.warnings.append(f"sample name {name!r} is used by {len(group)} folders; "
+                                  f"reported as {r.name!r}")
+    return results, notes

@@ -1,0 +1,138 @@
+"""End-to-end tests of the command line on temporary experiment folders."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fiberlab.cli import main
+from fiberlab.outputs import atomic_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "sample_images"
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "fiberlab.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_version_and_help():
+    r = run_cli("--version")
+    assert r.returncode == 0 and r.stdout.startswith("fiberlab ")
+    r = run_cli("--help")
+    assert r.returncode == 0 and "run" in r.stdout and "simulate" in r.stdout
+
+
+def test_usage_errors_exit_2(tmp_path):
+    r = run_cli("run", tmp_path / "missing")
+    assert r.returncode == 2
+    assert "missing" in r.stderr and "does not exist" in r.stderr
+    assert "Traceback" not in r.stderr
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r = run_cli("run", empty)
+    assert r.returncode == 2 and "no sample folders" in r.stderr
+    assert run_cli("run", DEMO, "--jobs", "0").returncode == 2
+
+
+def test_atomic_dir_keeps_the_old_output_on_failure(tmp_path):
+    target = tmp_path / "out"
+    target.mkdir()
+    (target / "report.html").write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_dir(target) as tmp:
+            (tmp / "report.html").write_text("half")
+            raise RuntimeError("boom")
+    assert (target / "report.html").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    with atomic_dir(target) as tmp:
+        (tmp / "report.html").write_text("new")
+    assert (target / "report.html").read_text() == "new"
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    """The README's main command on a copy of the demo plus three broken samples."""
+    exp = tmp_path_factory.mktemp("exp") / "experiment"
+    shutil.copytree(DEMO, exp)
+    # 1. a sample.toml with a typo'd key
+    bad = exp / "typo"
+    shutil.copytree(DEMO / "DEN", bad)
+    text = (bad / "sample.toml").read_text().replace("[compression]", "[compresion]")
+    (bad / "sample.toml").write_text(text)
+    # 2. a truncated photo and a log with wrong columns inside an otherwise good sample
+    broken = exp / "broken"
+    shutil.copytree(DEMO / "DEN", broken)
+    photo = sorted((broken / "shapes").iterdir())[0]
+    photo.write_bytes(photo.read_bytes()[: photo.stat().st_size // 3])
+    (broken / "compression" / "stack.csv").write_text("time_s,speed\n" + "1,2\n" * 20)
+    # 3. a folder without sample.toml
+    (exp / "notes").mkdir()
+    out = exp.parent / "out"
+    r = run_cli("run", exp, "--out", out, "--quality", "fast", "--jobs", "2")
+    return r, out, json.loads((out / "results.json").read_text())
+
+
+def test_demo_run_reports_good_samples_and_names_bad_files(demo_run):
+    r, out, res = demo_run
+    assert r.returncode == 1, r.stderr  # some samples failed, the rest is reported
+    assert "Traceback" not in r.stderr
+    samples = res["samples"]
+    for name in ("PP1", "SW1", "DEN (DEN)"):
+        s = samples[name]
+        assert s["errors"] == {}, s["errors"]
+        assert s["phi_exp"] > 0 and s["alpha"] > 1
+        for key in ("alpha_stderr", "zeta_rms_m", "n_fibers", "kappa_J_m", "kappa_source",
+                    "rho_per_m", "fiber_count", "d0_m", "D0_m", "phi_exp_stderr", "skipped"):
+            assert key in s
+    assert samples["PP1"]["kappa_source"] == "stretching" and "mu0_N" in samples["PP1"]
+    assert samples["SW1"]["kappa_source"] == "oscillation" and len(samples["SW1"]["f0_Hz"]) == 3
+    assert samples["DEN (DEN)"]["kappa_source"] == "config"
+    assert "oscillation" in samples["PP1"]["skipped"]
+    # the broken ones
+    typo = samples["typo"]
+    assert any("compresion" in m for m in typo["errors"].values())
+    assert "DEN (broken)" in samples and "DEN (DEN)" in samples  # same name in two folders
+    broken = samples["DEN (broken)"]
+    assert any(k.endswith(".jpg") or k.endswith(".png") for k in broken["errors"])
+    assert any("stack.csv" in k for k in broken["errors"])
+    assert "alpha" in broken  # the other photos still gave a spectrum
+    assert "notes: skipped (no sample.toml)" in res["notes"]
+
+
+def test_demo_outputs_are_complete_and_self_contained(demo_run):
+    _, out, res = demo_run
+    html = (out / "report.html").read_text()
+    assert "<img" in html and "src=\"http" not in html and "<script src" not in html
+    assert (out / "report.pdf").read_bytes()[:4] == b"%PDF"
+    spec = (out / "PP1" / "spectrum.csv").read_text().splitlines()[0]
+    assert spec == "q_per_m,z_m2,z_sem_m2,n_fibers" or spec.startswith(
+        "q_per_m,z_m2,z_sem_m2,n_fibers,")
+    assert (out / "PP1" / "modes.csv").read_text().startswith(
+        "image,fiber,k,q_per_m,amplitude_m")
+    assert (out / "SW1" / "compression.csv").read_text().startswith(
+        "gap_m,D0_over_D,P_Pa,P_ref_Pa,P_self_Pa,P_tot_Pa")
+    cl = sorted((out / "PP1" / "centerlines").glob("*.csv"))
+    assert cl and cl[0].read_text().startswith("x_px,y_px")
+    assert (out / "SW1" / "oscillation.csv").exists()
+    assert (out / "PP1" / "stretching.csv").exists()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".out.tmp")]
+
+
+def test_demo_recovers_its_truth(demo_run):
+    _, _, res = demo_run
+    for name, key in (("PP1", "PP1"), ("SW1", "SW1"), ("DEN", "DEN (DEN)")):
+        truth = json.loads((DEMO / name / "truth.json").read_text())
+        s = res["samples"][key]
+        # measured at --quality fast: |Δα| ≤ 0.07, κ within 2 %, Φ_exp within 4 %
+        assert s["alpha"] == pytest.approx(truth["alpha"], abs=0.2)
+        assert s["kappa_J_m"] == pytest.approx(truth["kappa_J_m"], rel=0.05)
+        assert s["phi_exp"] == pytest.approx(truth["phi_exp"], rel=0.1)
+
+
+def test_in_process_main_returns_exit_codes(tmp_path):
+    assert main(["run", str(tmp_path / "nope")]) == 2
