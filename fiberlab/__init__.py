@@ -6,8 +6,16 @@ The public API is flat: the functions below are the stable entry points; the mod
 
 from importlib.metadata import PackageNotFoundError, version
 
+from .compression import fit_compression, read_compression_log, stack_geometry
+from .config import load_sample_config
+from .errors import ConfigError, FiberlabError, InputError, StageError
+from .masses import read_masses, weighing_result
 from .modes import clamped_modes, clamped_roots, project, wavenumbers
+from .oscillation import choose_kappa, combine_kappa, fit_damped_sinusoid, kappa_from_oscillation
+from .pipeline import analyse_sample, run_experiment
+from .relaxation import fit_relaxation, read_relaxation_log, strain_rate_check
 from .spectra import average_spectrum, fit_alpha, pld_spectrum, random_pld_amplitudes
+from .stretching import ReferenceShape, fit_stretching, summarize_stretching
 from .theory import (
     SelfConsistentEOS,
     frequency_from_kappa,
@@ -27,6 +35,28 @@ except PackageNotFoundError:  # running from a source tree without install
 
 __all__ = [
     "__version__",
+    "FiberlabError",
+    "InputError",
+    "ConfigError",
+    "StageError",
+    "load_sample_config",
+    "run_experiment",
+    "analyse_sample",
+    "read_compression_log",
+    "stack_geometry",
+    "fit_compression",
+    "read_masses",
+    "weighing_result",
+    "read_relaxation_log",
+    "fit_relaxation",
+    "strain_rate_check",
+    "fit_damped_sinusoid",
+    "kappa_from_oscillation",
+    "combine_kappa",
+    "choose_kappa",
+    "ReferenceShape",
+    "fit_stretching",
+    "summarize_stretching",
     "clamped_roots",
     "clamped_modes",
     "project",

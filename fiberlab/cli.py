@@ -28,11 +28,15 @@ def _progress_printer(enabled):
 
     def update(done, total, name):
         if tqdm is None:
-            print(f"\r[{done}/{total}] {name}", end="\n" if done == total else "",
-                  file=sys.stderr, flush=True)
+            print(
+                f"\r[{done}/{total}] {name}",
+                end="\n" if done == total else "",
+                file=sys.stderr,
+                flush=True,
+            )
             return
         if "bar" not in state:
-            state["bar"] = tqdm(total=total, unit="sample", desc="samples", file=sys.stderr)
+            state["bar"] = tqdm(total=total, unit="stage", desc="fiberlab", file=sys.stderr)
         bar = state["bar"]
         bar.set_postfix_str(name)
         bar.update(done - bar.n)
@@ -49,13 +53,25 @@ def _cmd_run(args) -> int:
     experiment = Path(args.experiment)
     out = Path(args.out) if args.out else Path("reports") / experiment.resolve().name
     show = sys.stderr.isatty() and not args.quiet
-    results, notes = run_experiment(experiment, quality=args.quality, jobs=args.jobs,
-                                    scheduler=args.scheduler, progress=_progress_printer(show),
-                                    debug=args.debug)
+    results, notes = run_experiment(
+        experiment,
+        quality=args.quality,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        progress=_progress_printer(show),
+        debug=args.debug,
+    )
     settings = {"quality": args.quality, "jobs": args.jobs, "scheduler": args.scheduler}
-    write_experiment(results, out_dir=out, title=f"fiberlab report: {experiment.resolve().name}",
-                     command=" ".join(shlex.quote(a) for a in sys.argv), settings=settings,
-                     notes=notes, version=__version__, pdf=not args.no_pdf)
+    write_experiment(
+        results,
+        out_dir=out,
+        title=f"fiberlab report: {experiment.resolve().name}",
+        command=" ".join(shlex.quote(a) for a in sys.argv),
+        settings=settings,
+        notes=notes,
+        version=__version__,
+        pdf=not args.no_pdf,
+    )
     failed = [r for r in results if r.failed]
     for r in results:
         status = "FAILED" if r.failed else "ok"
@@ -77,8 +93,13 @@ def _cmd_run(args) -> int:
 def _cmd_simulate(args) -> int:
     from .sim.sweep import run_sweep
 
-    summary = run_sweep(args.sweep, out_dir=args.out, jobs=args.jobs, scheduler=args.scheduler,
-                        progress=sys.stderr.isatty() and not args.quiet)
+    summary = run_sweep(
+        args.sweep,
+        out_dir=args.out,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        progress=sys.stderr.isatty() and not args.quiet,
+    )
     print(summary.to_string(index=False) if hasattr(summary, "to_string") else summary)
     return 0
 
@@ -92,27 +113,36 @@ def _cmd_synth_demo(args) -> int:
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(prog="fiberlab", description="Fiber shapes → equation of state "
-                                 "of fiber stacks: image analysis, mechanics, compression fits.")
+    ap = argparse.ArgumentParser(
+        prog="fiberlab",
+        description="Fiber shapes → equation of state "
+        "of fiber stacks: image analysis, mechanics, compression fits.",
+    )
     ap.add_argument("--version", action="version", version=f"fiberlab {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", parents=[common],
-                         help="analyse an experiment folder and write the report")
+    run = sub.add_parser(
+        "run", parents=[common], help="analyse an experiment folder and write the report"
+    )
     run.add_argument("experiment", help="folder of sample folders (each with a sample.toml)")
     run.add_argument("--out", help="output folder (default: reports/<experiment name>)")
-    run.add_argument("--quality", choices=("fast", "standard", "precise"), default="standard",
-                     help="speed–accuracy preset of every stage (docs/benchmarks.md)")
+    run.add_argument(
+        "--quality",
+        choices=("fast", "standard", "precise"),
+        default="standard",
+        help="speed–accuracy preset of every stage (docs/benchmarks.md)",
+    )
     run.add_argument("--jobs", type=int, default=1, help="samples analysed in parallel")
     run.add_argument("--scheduler", help="'local' or tcp://HOST:PORT: run on Dask (dask extra)")
     run.add_argument("--no-pdf", action="store_true", help="skip report.pdf")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    sim = sub.add_parser("simulate", parents=[common],
-                         help="run a bead-spring simulation sweep (SWEEP.toml)")
+    sim = sub.add_parser(
+        "simulate", parents=[common], help="run a bead-spring simulation sweep (SWEEP.toml)"
+    )
     sim.add_argument("sweep")
     sim.add_argument("--out", help="output folder (default: next to the sweep file)")
     sim.add_argument("--jobs", type=int, default=None)
@@ -120,8 +150,9 @@ def build_parser():
     sim.add_argument("--quiet", action="store_true")
     sim.set_defaults(func=_cmd_simulate)
 
-    demo = sub.add_parser("synth-demo", parents=[common],
-                          help="regenerate the synthetic demo experiment")
+    demo = sub.add_parser(
+        "synth-demo", parents=[common], help="regenerate the synthetic demo experiment"
+    )
     demo.add_argument("out", nargs="?", default="sample_images")
     demo.add_argument("--seed", type=int, default=2026)
     demo.set_defaults(func=_cmd_synth_demo)

@@ -54,17 +54,21 @@ def read_compression_log(path, *, D0_m=None, gap_start_m=None) -> CompressionLog
     InputError
         Wrong columns, non-numeric cells, < 10 rows, a displacement log without D0/gap_start.
     """
-    cols = read_table(path, ["gap", "displacement", "force", "time"],
-                      required=[("gap", "displacement"), "force"],
-                      default_units={"gap": "mm", "displacement": "mm"})
+    cols = read_table(
+        path,
+        ["gap", "displacement", "force", "time"],
+        required=[("gap", "displacement"), "force"],
+        default_units={"gap": "mm", "displacement": "mm"},
+    )
     notes = []
     if "gap" in cols:
         gap = cols["gap"].values_si
     else:
         start = gap_start_m if gap_start_m is not None else D0_m
         if start is None:
-            raise InputError("displacement-only log: set [compression] gap_start or D0 in "
-                             "sample.toml", path)
+            raise InputError(
+                "displacement-only log: set [compression] gap_start or D0 in sample.toml", path
+            )
         disp = cols["displacement"].values_si
         gap = start - (disp - disp[0]) if gap_start_m is not None else start - disp
         notes.append(f"gap computed from displacement ({'gap_start' if gap_start_m else 'D0'})")
@@ -84,8 +88,9 @@ def read_compression_log(path, *, D0_m=None, gap_start_m=None) -> CompressionLog
     if gap.size < 10:
         raise InputError(f"only {gap.size} rows on the loading branch; need ≥ 10", path)
     order = np.argsort(-gap, kind="stable")
-    return CompressionLog(path, gap[order], force[order], None if t is None else t[order],
-                          tuple(notes))
+    return CompressionLog(
+        path, gap[order], force[order], None if t is None else t[order], tuple(notes)
+    )
 
 
 @dataclass(frozen=True)
@@ -99,20 +104,32 @@ class StackGeometry:
     Ly_m: float
 
 
-def stack_geometry(*, Lx_m, Ly_m, fiber_count=None, stack_mass_kg=None, linear_density_kg_m=None,
-                   fiber_length_m=None, planes=None, rho_per_m=None, path=None) -> StackGeometry:
+def stack_geometry(
+    *,
+    Lx_m,
+    Ly_m,
+    fiber_count=None,
+    stack_mass_kg=None,
+    linear_density_kg_m=None,
+    fiber_length_m=None,
+    planes=None,
+    rho_per_m=None,
+    path=None,
+) -> StackGeometry:
     """N from ``fiber_count`` or stack mass/(μ L); 𝒩 = √N and ρ = √N/L_y unless overridden."""
     if Lx_m is None or Ly_m is None:
         raise StageError("[compression] Lx and Ly are needed for the stress", path)
     if fiber_count is None:
         if None in (stack_mass_kg, linear_density_kg_m, fiber_length_m):
-            raise StageError("[compression] fiber_count, or stack_mass with [fiber] "
-                             "linear_density and length, is needed", path)
+            raise StageError(
+                "[compression] fiber_count, or stack_mass with [fiber] "
+                "linear_density and length, is needed",
+                path,
+            )
         fiber_count = stack_mass_kg / (linear_density_kg_m * fiber_length_m)
     n_planes = planes if planes is not None else np.sqrt(fiber_count)
     rho = rho_per_m if rho_per_m is not None else np.sqrt(fiber_count) / Ly_m
-    return StackGeometry(float(fiber_count), float(n_planes), float(rho), float(Lx_m),
-                         float(Ly_m))
+    return StackGeometry(float(fiber_count), float(n_planes), float(rho), float(Lx_m), float(Ly_m))
 
 
 def detect_contact(gap_m, force_N, *, n_sigma=5.0, baseline_fraction=0.1):
@@ -196,9 +213,19 @@ def _aic(resid, k):
     return n * np.log(rss / n) + 2 * k if rss > 0 else -np.inf
 
 
-def fit_compression(log: CompressionLog, *, geometry: StackGeometry, q_per_m, z_m2, kappa_J_m,
-                    D0_m=None, wavelength_m=None, quality="standard", fit_min_stress_Pa=None,
-                    fit_max_D0_over_D=None) -> CompressionFit:
+def fit_compression(
+    log: CompressionLog,
+    *,
+    geometry: StackGeometry,
+    q_per_m,
+    z_m2,
+    kappa_J_m,
+    D0_m=None,
+    wavelength_m=None,
+    quality="standard",
+    fit_min_stress_Pa=None,
+    fit_max_D0_over_D=None,
+) -> CompressionFit:
     """Fit Φ_exp of P_tot = ρ (P_ref^(2d) + Φ_exp P_self^(2d)) to a compression log.
 
     The fit is weighted least squares in log P over the points above the stress noise (5σ of
@@ -247,8 +274,9 @@ def fit_compression(log: CompressionLog, *, geometry: StackGeometry, q_per_m, z_
         pr = np.zeros_like(gap)
         ps = np.zeros_like(gap)
         pr[c] = p_ref_2d(gap[c], kappa=kappa_J_m, d0=d0, wavelength=lam, D0=D0)
-        eos = self_consistent_eos(q, z, kappa=kappa_J_m, d0=d0, quality=quality,
-                                  d_min=float(gap.min() / n_pl))
+        eos = self_consistent_eos(
+            q, z, kappa=kappa_J_m, d0=d0, quality=quality, d_min=float(gap.min() / n_pl)
+        )
         ps[c] = eos.pressure(gap[c] / n_pl)
         return rho * pr, rho * ps, eos
 
@@ -261,7 +289,7 @@ def fit_compression(log: CompressionLog, *, geometry: StackGeometry, q_per_m, z_
     def resid(params):
         pr, ps, _ = model_parts(params["D0"].value)
         model = pr[window] + params["phi"].value * ps[window]
-        return (np.log(np.maximum(model, 1e-300)) - logP) / np.sqrt(add_rel**2 + sigma["r"]**2)
+        return (np.log(np.maximum(model, 1e-300)) - logP) / np.sqrt(add_rel**2 + sigma["r"] ** 2)
 
     # Every point above the noise is in contact, so D0 lies above the largest such gap.  When
     # D0 is not given it is fitted together with Φ, starting from the detected first contact
@@ -292,25 +320,40 @@ def fit_compression(log: CompressionLog, *, geometry: StackGeometry, q_per_m, z_
     P_ref, P_self, eos = model_parts(D0)
     in_fit = window.copy()
     P_tot = P_ref + phi * P_self
-    table = pd.DataFrame({
-        "gap_m": gap,
-        "D0_over_D": D0 / gap,
-        "P_Pa": P,
-        "P_ref_Pa": P_ref,
-        "P_self_Pa": P_self,
-        "P_tot_Pa": P_tot,
-        "in_fit": in_fit,
-    })
+    table = pd.DataFrame(
+        {
+            "gap_m": gap,
+            "D0_over_D": D0 / gap,
+            "P_Pa": P,
+            "P_ref_Pa": P_ref,
+            "P_self_Pa": P_self,
+            "P_tot_Pa": P_tot,
+            "in_fit": in_fit,
+        }
+    )
     weights = 1.0 / np.sqrt(add_rel**2 + sigma["r"] ** 2)
     peers = fit_peer_laws(gap[in_fit], P[in_fit], D0, gap_all_m=gap, weights=weights)
     if D0_m is None:
-        notes.append(f"D0 fitted with Φ_exp: {D0:.4g} ± {D0_err:.2g} m (threshold detector: "
-                     f"{D0_det:.4g} m)")
+        notes.append(
+            f"D0 fitted with Φ_exp: {D0:.4g} ± {D0_err:.2g} m (threshold detector: {D0_det:.4g} m)"
+        )
     return CompressionFit(
-        table=table, phi_exp=phi, phi_exp_stderr=phi_err, D0_m=D0, D0_stderr_m=D0_err,
-        D0_detected=D0_m is None, d0_m=D0 / n_pl, wavelength_m=lam, geometry=geometry, kappa_J_m=float(kappa_J_m),
-        k_max_per_m=eos.k_max_q, n_modes=eos.n_modes, noise_Pa=noise_Pa,
-        aic=_aic(res.residual, 1 if D0_m is not None else 2), peers=peers, notes=tuple(notes),
+        table=table,
+        phi_exp=phi,
+        phi_exp_stderr=phi_err,
+        D0_m=D0,
+        D0_stderr_m=D0_err,
+        D0_detected=D0_m is None,
+        d0_m=D0 / n_pl,
+        wavelength_m=lam,
+        geometry=geometry,
+        kappa_J_m=float(kappa_J_m),
+        k_max_per_m=eos.k_max_q,
+        n_modes=eos.n_modes,
+        noise_Pa=noise_Pa,
+        aic=_aic(res.residual, 1 if D0_m is not None else 2),
+        peers=peers,
+        notes=tuple(notes),
     )
 
 
@@ -327,8 +370,10 @@ def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
     x_all = D0_m / np.asarray(gap_m if gap_all_m is None else gap_all_m, float)
     logP = np.log(P_Pa)
     out = []
-    for name, formula, free_n in (("van Wyk", "A((D0/D)^3 - 1)", False),
-                                  ("Toll", "A((D0/D)^n - 1)", True)):
+    for name, formula, free_n in (
+        ("van Wyk", "A((D0/D)^3 - 1)", False),
+        ("Toll", "A((D0/D)^n - 1)", True),
+    ):
         params = lmfit.Parameters()
         n0 = 3.0
         base = x**n0 - 1
@@ -346,9 +391,18 @@ def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
         A_err = res.params["log_A"].stderr
         n_err = res.params["n"].stderr
         params_out = {"A_Pa": A, "n": float(res.params["n"].value)}
-        stderr = {"A_Pa": A * A_err if A_err is not None else float("nan"),
-                  "n": float(n_err) if (free_n and n_err is not None) else float("nan")}
-        out.append(PeerFit(name, formula, params_out, stderr, _aic(res.residual, 2 if free_n
-                                                                     else 1),
-                           A * np.clip(x_all ** params_out["n"] - 1, 0.0, None)))
+        stderr = {
+            "A_Pa": A * A_err if A_err is not None else float("nan"),
+            "n": float(n_err) if (free_n and n_err is not None) else float("nan"),
+        }
+        out.append(
+            PeerFit(
+                name,
+                formula,
+                params_out,
+                stderr,
+                _aic(res.residual, 2 if free_n else 1),
+                A * np.clip(x_all ** params_out["n"] - 1, 0.0, None),
+            )
+        )
     return tuple(out)

@@ -45,12 +45,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "kappa": Key("quantity", "J*m", doc="fallback bending modulus κ"),
         "kappa_stderr": Key("quantity", "J*m", doc="its standard error"),
         "length": Key(**_LENGTH, doc="fiber length (with stack_mass → fiber count)"),
+        "length_stderr": Key(**_LENGTH, doc="its standard error"),
     },
     "shapes": {
         "pixel_size": Key(**_LENGTH, doc="size of one image pixel"),
         "dpi": Key("float", doc="scan resolution (dots per inch), instead of pixel_size"),
-        "polarity": Key("choice", choices=("dark", "light"), default="dark",
-                        doc="dark fiber on light background, or the reverse"),
+        "polarity": Key(
+            "choice",
+            choices=("dark", "light"),
+            default="dark",
+            doc="dark fiber on light background, or the reverse",
+        ),
         "max_modes": Key("int", doc="upper bound on the modes kept per fiber (default: data)"),
     },
     "oscillation": {
@@ -61,15 +66,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pixel_size": Key(**_LENGTH, doc="pixel size of the reference photos"),
         "dpi": Key("float", doc="scan resolution instead of pixel_size"),
         "polarity": Key("choice", choices=("dark", "light"), default="dark", doc="as [shapes]"),
-        "method": Key("choice", choices=("matrix", "diagonal"), default="matrix",
-                      doc="stretching law: exact small-slope (matrix) or the paper's diagonal "
-                          "form (κ 0.96–1.45× the matrix value, docs/mechanics.md)"),
+        "method": Key(
+            "choice",
+            choices=("matrix", "diagonal"),
+            default="matrix",
+            doc="stretching law: exact small-slope (matrix) or the paper's diagonal "
+            "form (κ 0.96–1.45× the matrix value, docs/mechanics.md)",
+        ),
     },
     "compression": {
         "Lx": Key(**_LENGTH, doc="stack length along the fibers"),
         "Ly": Key(**_LENGTH, doc="stack width across the fibers"),
         "fiber_count": Key("float", doc="number of fibers N in the stack"),
         "stack_mass": Key("quantity", "kg", doc="stack mass (N = mass/(μ L))"),
+        "stack_mass_stderr": Key("quantity", "kg", doc="its standard error"),
         "D0": Key(**_LENGTH, doc="gap at first contact (default: detected from the log)"),
         "gap_start": Key(**_LENGTH, doc="gap at the first row of a displacement-only log"),
         "wavelength": Key(**_LENGTH, doc="λ of P_ref (default: 2π/q of the first spectrum row)"),
@@ -115,7 +125,9 @@ def parse_quantity(value, unit: str, *, where: str, path=None, positive=True) ->
         try:
             q = ureg.Quantity(value.strip())
         except (pint.errors.PintError, ValueError, TypeError, AttributeError) as exc:
-            raise ConfigError(f"{where}: cannot parse {value!r} as a quantity ({exc})", path) from exc
+            raise ConfigError(
+                f"{where}: cannot parse {value!r} as a quantity ({exc})", path
+            ) from exc
         if isinstance(q, (int, float)) or q.dimensionless and unit not in ("", "1"):
             raise ConfigError(f"{where}: {value!r} has no unit (expected {unit})", path)
         try:
@@ -152,8 +164,9 @@ def _convert(key: Key, value, where, path):
         return value
     if key.kind == "choice":
         if value not in key.choices:
-            raise ConfigError(f"{where}: must be one of {', '.join(key.choices)}, got {value!r}",
-                              path)
+            raise ConfigError(
+                f"{where}: must be one of {', '.join(key.choices)}, got {value!r}", path
+            )
         return value
     raise AssertionError(key.kind)
 
@@ -233,8 +246,13 @@ def parse_sample_config(data: dict, *, path=None, default_name="sample") -> Samp
             raise ConfigError(f"[{sec}]: give pixel_size or dpi, not both", path)
     name = values[""].get("name", default_name)
     material = values[""].get("material", "")
-    return SampleConfig(path=None if path is None else Path(path), name=name, material=material,
-                        values=values, oscillation_lengths=osc_lengths)
+    return SampleConfig(
+        path=None if path is None else Path(path),
+        name=name,
+        material=material,
+        values=values,
+        oscillation_lengths=osc_lengths,
+    )
 
 
 def load_sample_config(path) -> SampleConfig:
@@ -255,9 +273,14 @@ def load_sample_config(path) -> SampleConfig:
 
 def describe_schema() -> str:
     """The schema as Markdown (used for docs/sample_toml.md)."""
-    lines = ["| section | key | type | SI unit of bare numbers | meaning |", "|---|---|---|---|---|"]
+    lines = [
+        "| section | key | type | SI unit of bare numbers | meaning |",
+        "|---|---|---|---|---|",
+    ]
     for sec, keys in SCHEMA.items():
         for name, k in keys.items():
             kind = k.kind if k.kind != "choice" else " / ".join(f'"{c}"' for c in k.choices)
-            lines.append(f"| {sec and f'[{sec}]'} | `{name}` | {kind} | {k.unit or '–'} | {k.doc} |")
+            lines.append(
+                f"| {sec and f'[{sec}]'} | `{name}` | {kind} | {k.unit or '–'} | {k.doc} |"
+            )
     return "\n".join(lines)

@@ -45,8 +45,9 @@ class atomic_dir:
 
     def __enter__(self):
         self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.tmp-",
-                                         dir=self.target.parent))
+        self.tmp = Path(
+            tempfile.mkdtemp(prefix=f".{self.target.name}.tmp-", dir=self.target.parent)
+        )
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb):
@@ -68,9 +69,11 @@ def _safe(name: str) -> str:
     return keep or "sample"
 
 
-_CSV_NAMES = {"spectrum": ["q_per_m", "z_m2", "z_sem_m2", "n_fibers"],
-              "modes": ["image", "fiber", "k", "q_per_m", "amplitude_m"],
-              "compression": ["gap_m", "D0_over_D", "P_Pa", "P_ref_Pa", "P_self_Pa", "P_tot_Pa"]}
+_CSV_NAMES = {
+    "spectrum": ["q_per_m", "z_m2", "z_sem_m2", "n_fibers"],
+    "modes": ["image", "fiber", "k", "q_per_m", "amplitude_m"],
+    "compression": ["gap_m", "D0_over_D", "P_Pa", "P_ref_Pa", "P_self_Pa", "P_tot_Pa"],
+}
 
 
 def _write_sample(folder: Path, res):
@@ -92,7 +95,8 @@ def _write_sample(folder: Path, res):
         cdir.mkdir(exist_ok=True)
         for key, pts in res.centerlines.items():
             pd.DataFrame({"x_px": pts[:, 0], "y_px": pts[:, 1]}).to_csv(
-                cdir / f"{key}.csv", index=False, float_format="%.4f")
+                cdir / f"{key}.csv", index=False, float_format="%.4f"
+            )
     overlays = res.figures.get("overlays", {})
     if overlays:
         qdir = folder / "qc"
@@ -101,8 +105,7 @@ def _write_sample(folder: Path, res):
             (qdir / f"{Path(name).stem}.png").write_bytes(png)
 
 
-def write_experiment(results, *, out_dir, title, command, settings, notes=(), version="",
-                     pdf=True):
+def write_experiment(results, *, out_dir, title, command, settings, notes=(), version="", pdf=True):
     """Write results.json, per-sample CSVs, report.html and report.pdf into ``out_dir``.
 
     Everything is written into a temporary sibling folder that replaces ``out_dir`` only
@@ -112,11 +115,19 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
     from .report.model import build_report
 
     started = datetime.now(UTC).isoformat(timespec="seconds")
-    provenance = [("fiberlab version", version), ("command", command), ("written", started),
-                  ("settings", json.dumps(to_jsonable(settings)))]
+    provenance = [
+        ("fiberlab version", version),
+        ("command", command),
+        ("written", started),
+        ("settings", json.dumps(to_jsonable(settings))),
+    ]
     for res in results:
-        provenance.append((f"{res.name}: sample settings",
-                           json.dumps(to_jsonable(res.settings), ensure_ascii=False)))
+        provenance.append(
+            (
+                f"{res.name}: sample settings",
+                json.dumps(to_jsonable(res.settings), ensure_ascii=False),
+            )
+        )
         for rel, digest in res.inputs.items():
             provenance.append((f"{res.name}: sha256 {rel}", digest))
         for w in res.warnings:
@@ -133,8 +144,9 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
     rep = build_report(results, title=title, provenance=provenance, experiment_notes=notes)
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
-        (tmp / "results.json").write_text(json.dumps(to_jsonable(doc), indent=2,
-                                                     ensure_ascii=False), encoding="utf-8")
+        (tmp / "results.json").write_text(
+            json.dumps(to_jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8"
+        )
         used = set()
         for res in results:
             name = _safe(res.name)

@@ -28,11 +28,25 @@ def main(argv=None):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None or shutil.which("pdftoppm") is None:
         sys.exit("needs chromium and pdftoppm on PATH")
-    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
-                    f"--screenshot={out / 'html.png'}", f"--window-size=1200,{args.height}",
-                    (rep / "report.html").as_uri()], check=True, capture_output=True, timeout=120)
-    subprocess.run(["pdftoppm", "-png", "-r", "60", str(rep / "report.pdf"), str(out / "pdf")],
-                   check=True, timeout=120)
+    subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            f"--screenshot={out / 'html.png'}",
+            f"--window-size=1200,{args.height}",
+            (rep / "report.html").as_uri(),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    subprocess.run(
+        ["pdftoppm", "-png", "-r", "60", str(rep / "report.pdf"), str(out / "pdf")],
+        check=True,
+        timeout=120,
+    )
     for p in sorted(out.glob("*.png")):
         print(p)
 

@@ -16,8 +16,13 @@ DEMO = ROOT / "sample_images"
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fiberlab.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "fiberlab.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 def test_version_and_help():
@@ -70,6 +75,7 @@ def demo_run(tmp_path_factory):
     photo = sorted((broken / "shapes").iterdir())[0]
     photo.write_bytes(photo.read_bytes()[: photo.stat().st_size // 3])
     (broken / "compression" / "stack.csv").write_text("time_s,speed\n" + "1,2\n" * 20)
+    (broken / "masses.csv").write_text("mass_mg,length_mm\n1.4,200\n-1.3,200\n")
     # 3. a folder without sample.toml
     (exp / "notes").mkdir()
     out = exp.parent / "out"
@@ -86,8 +92,19 @@ def test_demo_run_reports_good_samples_and_names_bad_files(demo_run):
         s = samples[name]
         assert s["errors"] == {}, s["errors"]
         assert s["phi_exp"] > 0 and s["alpha"] > 1
-        for key in ("alpha_stderr", "zeta_rms_m", "n_fibers", "kappa_J_m", "kappa_source",
-                    "rho_per_m", "fiber_count", "d0_m", "D0_m", "phi_exp_stderr", "skipped"):
+        for key in (
+            "alpha_stderr",
+            "zeta_rms_m",
+            "n_fibers",
+            "kappa_J_m",
+            "kappa_source",
+            "rho_per_m",
+            "fiber_count",
+            "d0_m",
+            "D0_m",
+            "phi_exp_stderr",
+            "skipped",
+        ):
             assert key in s
     assert samples["PP1"]["kappa_source"] == "stretching" and "mu0_N" in samples["PP1"]
     assert samples["SW1"]["kappa_source"] == "oscillation" and len(samples["SW1"]["f0_Hz"]) == 3
@@ -100,6 +117,7 @@ def test_demo_run_reports_good_samples_and_names_bad_files(demo_run):
     broken = samples["DEN (broken)"]
     assert any(k.endswith(".jpg") or k.endswith(".png") for k in broken["errors"])
     assert any("stack.csv" in k for k in broken["errors"])
+    assert any(k.endswith("masses.csv") and "line 3" in v for k, v in broken["errors"].items())
     assert "alpha" in broken  # the other photos still gave a spectrum
     assert "notes: skipped (no sample.toml)" in res["notes"]
 
@@ -107,15 +125,18 @@ def test_demo_run_reports_good_samples_and_names_bad_files(demo_run):
 def test_demo_outputs_are_complete_and_self_contained(demo_run):
     _, out, res = demo_run
     html = (out / "report.html").read_text()
-    assert "<img" in html and "src=\"http" not in html and "<script src" not in html
+    assert "<img" in html and 'src="http' not in html and "<script src" not in html
     assert (out / "report.pdf").read_bytes()[:4] == b"%PDF"
     spec = (out / "PP1" / "spectrum.csv").read_text().splitlines()[0]
     assert spec == "q_per_m,z_m2,z_sem_m2,n_fibers" or spec.startswith(
-        "q_per_m,z_m2,z_sem_m2,n_fibers,")
-    assert (out / "PP1" / "modes.csv").read_text().startswith(
-        "image,fiber,k,q_per_m,amplitude_m")
-    assert (out / "SW1" / "compression.csv").read_text().startswith(
-        "gap_m,D0_over_D,P_Pa,P_ref_Pa,P_self_Pa,P_tot_Pa")
+        "q_per_m,z_m2,z_sem_m2,n_fibers,"
+    )
+    assert (out / "PP1" / "modes.csv").read_text().startswith("image,fiber,k,q_per_m,amplitude_m")
+    assert (
+        (out / "SW1" / "compression.csv")
+        .read_text()
+        .startswith("gap_m,D0_over_D,P_Pa,P_ref_Pa,P_self_Pa,P_tot_Pa")
+    )
     cl = sorted((out / "PP1" / "centerlines").glob("*.csv"))
     assert cl and cl[0].read_text().startswith("x_px,y_px")
     assert (out / "SW1" / "oscillation.csv").exists()
@@ -136,3 +157,22 @@ def test_demo_recovers_its_truth(demo_run):
 
 def test_in_process_main_returns_exit_codes(tmp_path):
     assert main(["run", str(tmp_path / "nope")]) == 2
+
+
+def test_processes_and_dask_give_the_same_results(tmp_path):
+    pytest.importorskip("dask.distributed")
+    from fiberlab.pipeline import run_experiment
+
+    exp = tmp_path / "exp"
+    for name in ("DEN", "SW1"):
+        shutil.copytree(DEMO / name, exp / name)
+    ticks = []
+    serial, _ = run_experiment(exp, quality="fast", progress=lambda d, t, lab: ticks.append(d))
+    assert ticks == list(range(1, 2 * 7 + 1))  # every stage of both samples
+    pooled, _ = run_experiment(exp, quality="fast", jobs=2)
+    dasked, _ = run_experiment(exp, quality="fast", jobs=2, scheduler="local")
+    for a, b, c in zip(serial, pooled, dasked, strict=True):
+        assert a.name == b.name == c.name
+        for key in ("alpha", "kappa_J_m", "phi_exp"):
+            assert a.values[key] == pytest.approx(b.values[key], rel=1e-12)
+            assert a.values[key] == pytest.approx(c.values[key], rel=1e-12)

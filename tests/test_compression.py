@@ -18,8 +18,9 @@ STACK = dict(kappa_J_m=3e-9, fiber_count=900, Lx_m=0.06, Ly_m=0.012, D0_m=0.02)
 
 
 def _log(tmp_path, style="plain", phi=8.0, seed=1, **kw):
-    g, f, t, truth = synth_compression_log(q_per_m=Q, z_m2=Z, phi_exp=phi, rng=seed,
-                                           force_noise_N=1e-4, **STACK, **kw)
+    g, f, t, truth = synth_compression_log(
+        q_per_m=Q, z_m2=Z, phi_exp=phi, rng=seed, force_noise_N=1e-4, **STACK, **kw
+    )
     return write_compression_csv(tmp_path / f"{style}.csv", g, f, t, style=style), g, f, truth
 
 
@@ -56,8 +57,9 @@ def test_negative_forces_and_unloading_branch(tmp_path):
     p = tmp_path / "neg.csv"
     gaps = np.r_[np.linspace(20, 10, 30), np.linspace(10.5, 15, 10)]
     force = -np.r_[np.linspace(0, 3, 30), np.linspace(2.5, 0.5, 10)]
-    p.write_text("gap_mm,force_N\n" + "\n".join(f"{a},{b}" for a, b in zip(gaps, force,
-                                                                          strict=True)))
+    p.write_text(
+        "gap_mm,force_N\n" + "\n".join(f"{a},{b}" for a, b in zip(gaps, force, strict=True))
+    )
     log = read_compression_log(p)
     assert log.force_N.max() == pytest.approx(3.0)
     assert log.gap_m.size == 30
@@ -85,8 +87,9 @@ def test_bad_logs_name_the_file(tmp_path, content, match):
 def test_phi_recovered_with_known_D0(tmp_path):
     path, *_ = _log(tmp_path, phi=8.0)
     geo = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
-    fit = fit_compression(read_compression_log(path), geometry=geo, q_per_m=Q, z_m2=Z,
-                          kappa_J_m=3e-9, D0_m=0.02)
+    fit = fit_compression(
+        read_compression_log(path), geometry=geo, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9, D0_m=0.02
+    )
     assert fit.phi_exp == pytest.approx(8.0, abs=3 * fit.phi_exp_stderr + 0.05)
     assert fit.geometry.rho_per_m == pytest.approx(30 / 0.012)
     t = fit.table
@@ -98,8 +101,9 @@ def test_phi_recovered_with_known_D0(tmp_path):
 def test_phi_and_D0_recovered_when_D0_is_fitted(tmp_path, seed):
     path, *_ = _log(tmp_path, phi=8.0, seed=seed)
     geo = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
-    fit = fit_compression(read_compression_log(path), geometry=geo, q_per_m=Q, z_m2=Z,
-                          kappa_J_m=3e-9)
+    fit = fit_compression(
+        read_compression_log(path), geometry=geo, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9
+    )
     assert fit.D0_detected
     # measured over 12 seeds: D0 scatters by 6 % (the stress near contact is below noise)
     assert fit.D0_m == pytest.approx(0.02, rel=0.15)
@@ -119,8 +123,9 @@ def test_contact_detector_is_after_true_contact_but_close():
 
 
 def test_geometry_from_stack_mass_and_errors():
-    g = stack_geometry(Lx_m=0.06, Ly_m=0.01, stack_mass_kg=1.0e-3, linear_density_kg_m=1e-5,
-                       fiber_length_m=0.1)
+    g = stack_geometry(
+        Lx_m=0.06, Ly_m=0.01, stack_mass_kg=1.0e-3, linear_density_kg_m=1e-5, fiber_length_m=0.1
+    )
     assert g.fiber_count == pytest.approx(1000)
     assert g.planes_count == pytest.approx(np.sqrt(1000))
     with pytest.raises(StageError, match="fiber_count"):
@@ -132,8 +137,9 @@ def test_geometry_from_stack_mass_and_errors():
 def test_flat_log_without_contact_is_an_error(tmp_path):
     p = tmp_path / "flat.csv"
     rng = np.random.default_rng(0)
-    p.write_text("gap_mm,force_N\n" + "\n".join(f"{20 - i * 0.1},{rng.normal() * 1e-3}"
-                                                  for i in range(50)))
+    p.write_text(
+        "gap_mm,force_N\n" + "\n".join(f"{20 - i * 0.1},{rng.normal() * 1e-3}" for i in range(50))
+    )
     geo = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
     with pytest.raises(StageError):
         fit_compression(read_compression_log(p), geometry=geo, q_per_m=Q, z_m2=Z, kappa_J_m=1e-9)

@@ -30,8 +30,14 @@ ROLE_NAMES = {
     "length": ("length", "l", "fiber_length"),
 }
 #: SI unit per role, and the unit assumed when a header gives none (documented per file type)
-ROLE_UNITS = {"gap": "m", "displacement": "m", "force": "N", "time": "s", "mass": "kg",
-              "length": "m"}
+ROLE_UNITS = {
+    "gap": "m",
+    "displacement": "m",
+    "force": "N",
+    "time": "s",
+    "mass": "kg",
+    "length": "m",
+}
 
 _UNIT_RE = re.compile(r"^\s*(?P<name>.*?)\s*(?:[\(\[](?P<u1>[^\)\]]*)[\)\]])?\s*$")
 
@@ -42,6 +48,7 @@ class Column:
     header: str
     unit: str
     values_si: np.ndarray
+    lines: np.ndarray  # file line number of each value (for error messages)
 
 
 @lru_cache(maxsize=1)
@@ -82,8 +89,9 @@ def _factor(unit: str, si: str, path, header) -> float:
     try:
         return float(_ureg().Quantity(1.0, unit).to(si).magnitude)
     except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
-        raise InputError(f"column {header!r}: unit {unit!r} is not convertible to {si}",
-                         path) from None
+        raise InputError(
+            f"column {header!r}: unit {unit!r} is not convertible to {si}", path
+        ) from None
 
 
 def _rows(path: Path):
@@ -94,8 +102,11 @@ def _rows(path: Path):
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read as UTF-8 text ({exc.__class__.__name__})", path) from None
     sample = text[:4096]
-    delim = ";" if sample.count(";") > sample.count(",") else ("\t" if "\t" in sample and
-                                                               "," not in sample else ",")
+    delim = (
+        ";"
+        if sample.count(";") > sample.count(",")
+        else ("\t" if "\t" in sample and "," not in sample else ",")
+    )
     rows = []
     for lineno, cells in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
         cells = [c.strip().strip('"') for c in cells]
@@ -144,8 +155,9 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
     rows = _rows(path)
     default_units = default_units or {}
     # header: the last non-numeric row before the first all-numeric row
-    first_data = next((i for i, (_, c) in enumerate(rows) if all(_is_number(x) for x in c if x)),
-                      None)
+    first_data = next(
+        (i for i, (_, c) in enumerate(rows) if all(_is_number(x) for x in c if x)), None
+    )
     if first_data is None or first_data == 0:
         raise InputError("no header row naming the columns was found", path)
     head_idx = first_data - 1
@@ -167,9 +179,10 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
         options = (req,) if isinstance(req, str) else tuple(req)
         if not any(o in found for o in options):
             want = " or ".join(options)
+            accepted = ", ".join(sorted({n for o in options for n in ROLE_NAMES[o]}))
             raise InputError(
                 f"line {head_line}: no {want} column in header {','.join(header)!r} "
-                f"(accepted names: {', '.join(sorted({n for o in options for n in ROLE_NAMES[o]}))})",
+                f"(accepted names: {accepted})",
                 path,
             )
     body = rows[first_data:]
@@ -184,13 +197,17 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
             try:
                 v = float(cells[j])
             except ValueError:
-                raise InputError(f"line {lineno}, column {cell!r}: {cells[j]!r} is not a number",
-                                 path) from None
+                raise InputError(
+                    f"line {lineno}, column {cell!r}: {cells[j]!r} is not a number", path
+                ) from None
             if not np.isfinite(v):
-                raise InputError(f"line {lineno}, column {cell!r}: {cells[j]!r} is not finite",
-                                 path)
+                raise InputError(
+                    f"line {lineno}, column {cell!r}: {cells[j]!r} is not finite", path
+                )
             vals[i] = v
         si = ROLE_UNITS[role]
         unit = unit or default_units.get(role, si)
-        out[role] = Column(role, cell, unit, vals * _factor(unit, si, path, cell))
+        out[role] = Column(
+            role, cell, unit, vals * _factor(unit, si, path, cell), np.array([ln for ln, _ in body])
+        )
     return out

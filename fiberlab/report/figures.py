@@ -8,10 +8,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["spectrum_figure", "compression_figure", "phi_alpha_figure", "sample_figures"]
+__all__ = [
+    "spectrum_figure",
+    "compression_figure",
+    "relaxation_figure",
+    "phi_alpha_figure",
+    "sample_figures",
+]
 
-plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3,
-                     "font.size": 9, "axes.titlesize": 10})
+plt.rcParams.update(
+    {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9, "axes.titlesize": 10}
+)
 
 
 def spectrum_figure(spectrum, fit, *, title=""):
@@ -29,14 +36,34 @@ def spectrum_figure(spectrum, fit, *, title=""):
     z = spectrum["z_m2"].to_numpy() * 1e6  # mm²
     err = np.nan_to_num(spectrum["z_sem_m2"].to_numpy() * 1e6)
     in_fit = spectrum["in_fit"].to_numpy(bool) if "in_fit" in spectrum else np.ones_like(q, bool)
-    ax.errorbar(q[~in_fit], z[~in_fit], yerr=err[~in_fit], fmt="o", ms=3, color="0.6",
-                label="not fitted", lw=0.8)
-    ax.errorbar(q[in_fit], z[in_fit], yerr=err[in_fit], fmt="o", ms=3, color="C0",
-                label="⟨ζ²₀,q⟩ (fitted range)", lw=0.8)
+    ax.errorbar(
+        q[~in_fit],
+        z[~in_fit],
+        yerr=err[~in_fit],
+        fmt="o",
+        ms=3,
+        color="0.6",
+        label="not fitted",
+        lw=0.8,
+    )
+    ax.errorbar(
+        q[in_fit],
+        z[in_fit],
+        yerr=err[in_fit],
+        fmt="o",
+        ms=3,
+        color="C0",
+        label="⟨ζ²₀,q⟩ (fitted range)",
+        lw=0.8,
+    )
     lo, hi = fit["q_range"]
     qq = np.geomspace(lo, hi, 50)
-    ax.plot(qq * 1e-3, fit["amplitude"] * qq ** (-fit["alpha"]) * 1e6, "C3-",
-            label=f"q^−α, α = {fit['alpha']:.2f}")
+    ax.plot(
+        qq * 1e-3,
+        fit["amplitude"] * qq ** (-fit["alpha"]) * 1e6,
+        "C3-",
+        label=f"q^−α, α = {fit['alpha']:.2f}",
+    )
     if "floor_m2" in spectrum:
         ax.plot(q, spectrum["floor_m2"].to_numpy() * 1e6, "k:", lw=1, label="noise floor")
     ax.set(xscale="log", yscale="log", xlabel="q (1/mm)", ylabel="⟨ζ²₀,q⟩ (mm²)", title=title)
@@ -56,12 +83,16 @@ def compression_figure(fit, *, title=""):
     phi = fit.phi_exp
     ax.plot(x[c], t["P_ref_Pa"][c], ":", color="C2", label="ρ P_ref")
     ax.plot(x[c], t["P_self_Pa"][c], "-.", color="C1", label="ρ P_self")
-    ax.plot(x[c], phi * t["P_self_Pa"][c], "--", color="C1",
-            label=f"ρ Φ P_self, Φ = {phi:.3g} ± {fit.phi_exp_stderr:.2g}")
+    ax.plot(
+        x[c],
+        phi * t["P_self_Pa"][c],
+        "--",
+        color="C1",
+        label=f"ρ Φ P_self, Φ = {phi:.3g} ± {fit.phi_exp_stderr:.2g}",
+    )
     ax.plot(x[c], t["P_tot_Pa"][c], "-", color="C3", lw=1.5, label="P_tot")
     for p, style in zip(fit.peers, ("C4--", "C5:"), strict=False):
-        ax.plot(x[c], p.P_Pa[c], style, lw=1,
-                label=f"{p.name} (ΔAIC {p.aic - fit.aic:+.0f})")
+        ax.plot(x[c], p.P_Pa[c], style, lw=1, label=f"{p.name} (ΔAIC {p.aic - fit.aic:+.0f})")
     pos = t["P_Pa"].to_numpy()[m]
     if pos.size:
         ax.set_ylim(max(pos.min() * 0.3, fit.noise_Pa), pos.max() * 3)
@@ -71,12 +102,38 @@ def compression_figure(fit, *, title=""):
     return fig
 
 
+def relaxation_figure(fits, *, title=""):
+    """P(t)/P(t0) vs time on a log time axis with both fitted laws (paper's relaxation figure)."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    for i, f in enumerate(fits):
+        m = f.time_s > 0
+        ax.plot(
+            f.time_s[m], f.normalised[m], "o", ms=2, color=f"C{i}", alpha=0.6, label=f"{f.name}"
+        )
+        tt = np.geomspace(f.time_s[m].min(), f.time_s.max(), 200)
+        for law, style in (("logarithmic", ":"), ("stretched exponential", "-")):
+            best = " (best AIC)" if law == f.best else ""
+            ax.plot(tt, f.model(tt, law), style, color=f"C{i}", lw=1, label=f"{law}{best}")
+    ax.axvspan(0.1, 20.0, color="orange", alpha=0.12, label="first 20 s")
+    ax.set(xscale="log", xlabel="t (s)", ylabel="P(t)/P(t0)", title=title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def phi_alpha_figure(rows):
     """Φ_exp vs α across samples (paper Fig. 15); rows of dicts with alpha(±), phi_exp(±)."""
     fig, ax = plt.subplots(figsize=(4.6, 3.4))
     for r in rows:
-        ax.errorbar(r["alpha"], r["phi_exp"], xerr=r.get("alpha_stderr"),
-                    yerr=r.get("phi_exp_stderr"), fmt="o", capsize=3, label=r["name"])
+        ax.errorbar(
+            r["alpha"],
+            r["phi_exp"],
+            xerr=r.get("alpha_stderr"),
+            yerr=r.get("phi_exp_stderr"),
+            fmt="o",
+            capsize=3,
+            label=r["name"],
+        )
     ax.set(xlabel="α", ylabel="Φ_exp", yscale="log", title="Φ_exp vs roughness exponent")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -90,18 +147,47 @@ def sample_figures(res):
 
     out = []
     if "spectrum" in res.figures and "spectrum" in res.tables:
-        out.append(("Roughness spectrum with power-law fit (cf. paper Fig. 5)",
-                    spectrum_figure(res.tables["spectrum"], res.figures["spectrum"],
-                                    title=f"{res.name}: shape spectrum")))
+        out.append(
+            (
+                "Roughness spectrum with power-law fit (cf. paper Fig. 5)",
+                spectrum_figure(
+                    res.tables["spectrum"],
+                    res.figures["spectrum"],
+                    title=f"{res.name}: shape spectrum",
+                ),
+            )
+        )
     for name, tr in res.figures.get("oscillation", {}).items():
-        fig = plot_oscillation(tr["t"], tr["y"], tr["fit"], y_label=f"tip position ({tr['unit']})",
-                               y_scale=1.0, title=f"{res.name}: {name}")
+        fig = plot_oscillation(
+            tr["t"],
+            tr["y"],
+            tr["fit"],
+            y_label=f"tip position ({tr['unit']})",
+            y_scale=1.0,
+            title=f"{res.name}: {name}",
+        )
         out.append((f"Oscillation {name}: trace, fit and spectral density (cf. Fig. 6)", fig))
     if res.figures.get("stretching"):
-        out.append(("Stretching curves with fits (cf. Fig. 8)",
-                    plot_stretching(res.figures["stretching"], title=f"{res.name}: stretching")))
+        out.append(
+            (
+                "Stretching curves with fits (cf. Fig. 8)",
+                plot_stretching(res.figures["stretching"], title=f"{res.name}: stretching"),
+            )
+        )
     if "compression" in res.figures:
-        out.append(("Compression: data and laws (cf. Figs. 10–11)",
-                    compression_figure(res.figures["compression"],
-                                       title=f"{res.name}: compression")))
+        out.append(
+            (
+                "Compression: data and laws (cf. Figs. 10–11)",
+                compression_figure(res.figures["compression"], title=f"{res.name}: compression"),
+            )
+        )
+    if res.figures.get("relaxation"):
+        out.append(
+            (
+                "Stress relaxation at fixed deformation with the two fitted laws",
+                relaxation_figure(
+                    res.figures["relaxation"], title=f"{res.name}: stress relaxation"
+                ),
+            )
+        )
     return out

@@ -32,24 +32,29 @@ def _img(png: bytes, alt: str, style="") -> str:
 
 def _table(header, rows):
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
-                   for r in rows)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows
+    )
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def _list(items, cls):
     if not items:
         return ""
-    return f'<ul class="{cls}">' + "".join(f"<li>{html.escape(str(i))}</li>" for i in items) + \
-        "</ul>"
+    return (
+        f'<ul class="{cls}">' + "".join(f"<li>{html.escape(str(i))}</li>" for i in items) + "</ul>"
+    )
 
 
 def render_html(rep) -> str:
     """The report as one HTML document (str)."""
-    p = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-         f"<title>{html.escape(rep.title)}</title><style>{_CSS}</style></head><body>",
-         f"<h1>{html.escape(rep.title)}</h1>",
-         "<h2>Parameters (cf. paper Table 1)</h2>", _table(TABLE1_COLUMNS, rep.table1)]
+    p = [
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>{html.escape(rep.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{html.escape(rep.title)}</h1>",
+        "<h2>Parameters (cf. paper Table 1)</h2>",
+        _table(TABLE1_COLUMNS, rep.table1),
+    ]
     if rep.summary_figure:
         cap, png = rep.summary_figure
         p.append(f'<div class="fig">{_img(png, cap)}<p>{html.escape(cap)}</p></div>')
@@ -57,13 +62,19 @@ def render_html(rep) -> str:
     for s in rep.samples:
         p.append(f"<h2 id='{html.escape(s.name)}'>Sample {html.escape(s.name)}</h2>")
         if s.errors:
-            p.append("<h3 class='err'>Errors</h3>" + _list([f"{k}: {v}" for k, v in
-                                                           s.errors.items()], "err"))
+            p.append(
+                "<h3 class='err'>Errors</h3>"
+                + _list([f"{k}: {v}" for k, v in s.errors.items()], "err")
+            )
         if s.facts:
             p.append(_table(["quantity", "value"], s.facts))
+        for cap, header, rows in s.tables:
+            p.append(f"<h3>{html.escape(cap)}</h3>" + _table(header, rows))
         if s.skipped:
-            p.append("<h3>Stages not run</h3>" + _list([f"{k}: {v}" for k, v in
-                                                        s.skipped.items()], "skip"))
+            p.append(
+                "<h3>Stages not run</h3>"
+                + _list([f"{k}: {v}" for k, v in s.skipped.items()], "skip")
+            )
         if s.warnings:
             p.append("<h3 class='warn'>Warnings</h3>" + _list(s.warnings, "warn"))
         if s.notes:
@@ -74,12 +85,16 @@ def render_html(rep) -> str:
             p.append("<h3>Detected centerlines (QC; click for full size)</h3><div class='thumbs'>")
             for name, png in s.overlays.items():
                 b64 = base64.b64encode(png).decode("ascii")
-                p.append(f"<a href='data:image/png;base64,{b64}' target='_blank'>"
-                         f"{_img(png, name)}<br>{html.escape(name)}</a>")
+                p.append(
+                    f"<a href='data:image/png;base64,{b64}' target='_blank'>"
+                    f"{_img(png, name)}<br>{html.escape(name)}</a>"
+                )
             p.append("</div>")
         if s.exclusions:
-            p.append("<h3>Excluded objects</h3>" + _list(
-                [f"{e['image']}: {e['reason']}" for e in s.exclusions], "skip"))
+            p.append(
+                "<h3>Excluded objects</h3>"
+                + _list([f"{e['image']}: {e['reason']}" for e in s.exclusions], "skip")
+            )
     p.append("<h2>Provenance</h2>")
     p.append(_table(["item", "value"], rep.provenance))
     p.append("</body></html>")

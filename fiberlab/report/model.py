@@ -23,21 +23,40 @@ def format_pm(value, err=None, scale=1.0, digits=3):
     return f"{v:.{digits}g} ± {err * scale:.2g}"
 
 
-TABLE1_COLUMNS = ["sample", "material", "μ (µg/cm)", "κ (J·m)", "κ source", "μ0 (N)",
-                  "ρ (1/mm)", "α", "⟨ζ0²⟩^½ (µm)", "Φ_exp", "status"]
+TABLE1_COLUMNS = [
+    "sample",
+    "material",
+    "μ (µg/cm)",
+    "κ (J·m)",
+    "κ source",
+    "μ0 (N)",
+    "ρ (1/mm)",
+    "α",
+    "⟨ζ0²⟩^½ (µm)",
+    "Φ_exp",
+    "status",
+]
 
 
 def table1_row(res):
     v = res.values
     mu = res.settings.get("fiber", {}).get("linear_density")
-    return [res.name, res.material or "–", format_pm(mu, scale=1e7),
-            format_pm(v.get("kappa_J_m"), v.get("kappa_stderr_J_m")),
-            v.get("kappa_source", "–"), format_pm(v.get("mu0_N"), v.get("mu0_stderr_N")),
-            format_pm(v.get("rho_per_m"), scale=1e-3),
-            format_pm(v.get("alpha"), v.get("alpha_stderr")),
-            format_pm(v.get("zeta_rms_m"), scale=1e6),
-            format_pm(v.get("phi_exp"), v.get("phi_exp_stderr")),
-            "errors" if res.failed else "ok"]
+    mu_err = res.settings.get("fiber", {}).get("linear_density_stderr")
+    if mu is None and "linear_density_kg_per_m" in v:
+        mu, mu_err = v["linear_density_kg_per_m"], v["linear_density_sd_kg_per_m"]
+    return [
+        res.name,
+        res.material or "–",
+        format_pm(mu, mu_err, scale=1e7),
+        format_pm(v.get("kappa_J_m"), v.get("kappa_stderr_J_m")),
+        v.get("kappa_source", "–"),
+        format_pm(v.get("mu0_N"), v.get("mu0_stderr_N")),
+        format_pm(v.get("rho_per_m"), scale=1e-3),
+        format_pm(v.get("alpha"), v.get("alpha_stderr")),
+        format_pm(v.get("zeta_rms_m"), scale=1e6),
+        format_pm(v.get("phi_exp"), v.get("phi_exp_stderr")),
+        "errors" if res.failed else "ok",
+    ]
 
 
 def _png(fig) -> bytes:
@@ -58,6 +77,7 @@ class SampleSection:
     warnings: list
     notes: list
     exclusions: list
+    tables: list = field(default_factory=list)  # (caption, header, rows)
 
 
 @dataclass
@@ -75,31 +95,114 @@ def _facts(res):
     f = []
     if "alpha" in v:
         lo, hi = v["alpha_fit_range_per_m"]
-        f += [("α (bootstrap error)", format_pm(v["alpha"], v.get("alpha_stderr"))),
-              ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}"),
-              ("fibers measured", str(v["n_fibers"])),
-              ("⟨ζ0²⟩^½ (µm)", format_pm(v["zeta_rms_m"], scale=1e6)),
-              ("largest |ζ0'|", f"{v['max_slope']:.3g}")]
+        f += [
+            ("α (bootstrap error)", format_pm(v["alpha"], v.get("alpha_stderr"))),
+            ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}"),
+            ("fibers measured", str(v["n_fibers"])),
+            ("⟨ζ0²⟩^½ (µm)", format_pm(v["zeta_rms_m"], scale=1e6)),
+            ("largest |ζ0'|", f"{v['max_slope']:.3g}"),
+        ]
     if "f0_Hz" in v:
         f.append(("f0 per recording (Hz)", ", ".join(f"{x:.5g}" for x in v["f0_Hz"])))
     if "kappa_J_m" in v:
-        f.append(("κ (J·m)", f"{format_pm(v['kappa_J_m'], v.get('kappa_stderr_J_m'))} "
-                             f"from {v['kappa_source']}"))
+        f.append(
+            (
+                "κ (J·m)",
+                f"{format_pm(v['kappa_J_m'], v.get('kappa_stderr_J_m'))} from {v['kappa_source']}",
+            )
+        )
     if "mu0_N" in v:
         f.append(("μ0 (N)", format_pm(v["mu0_N"], v.get("mu0_stderr_N"))))
+    if "linear_density_kg_per_m" in v:
+        f.append(
+            (
+                "μ from weighing (µg/cm)",
+                f"{v['linear_density_kg_per_m'] * 1e7:.4g} (sd over {v['n_weighed']} fibers "
+                f"{v['linear_density_sd_kg_per_m'] * 1e7:.2g}, error of the mean "
+                f"{v['linear_density_stderr_kg_per_m'] * 1e7:.2g})",
+            )
+        )
+    if "fiber_count_from_mass" in v:
+        f.append(
+            ("N from stack mass", format_pm(v["fiber_count_from_mass"], v["fiber_count_stderr"]))
+        )
     if "phi_exp" in v:
-        f += [("Φ_exp", format_pm(v["phi_exp"], v.get("phi_exp_stderr"))),
-              ("D0 (mm)", f"{v['D0_m'] * 1e3:.4g} ({'fitted' if v['D0_detected'] else 'given'})"),
-              ("d0 (mm)", f"{v['d0_m'] * 1e3:.4g}"),
-              ("N, fibers per plane, ρ (1/mm)", f"{v['fiber_count']:.4g}, {v['planes_count']:.4g}, "
-                                  f"{v['rho_per_m'] * 1e-3:.4g}"),
-              ("P_self UV cutoff", f"k_max q = {v['p_self_k_max_per_m'] * 1e-3:.4g} 1/mm "
-                                   f"({v['p_self_n_modes']} modes)")]
+        parts = v.get("phi_exp_stderr_parts", {})
+        f += [
+            (
+                "Φ_exp",
+                format_pm(v["phi_exp"], v.get("phi_exp_stderr"))
+                + (
+                    " (error: fit ⊕ "
+                    + " ⊕ ".join(k for k in parts if k != "fit")
+                    + ", first-order propagation)"
+                    if len(parts) > 1
+                    else " (fit error)"
+                ),
+            ),
+            ("D0 (mm)", f"{v['D0_m'] * 1e3:.4g} ({'fitted' if v['D0_detected'] else 'given'})"),
+            ("d0 (mm)", f"{v['d0_m'] * 1e3:.4g}"),
+            (
+                "N, fibers per plane, ρ (1/mm)",
+                f"{v['fiber_count']:.4g}, {v['planes_count']:.4g}, {v['rho_per_m'] * 1e-3:.4g}",
+            ),
+            (
+                "P_self UV cutoff",
+                f"k_max q = {v['p_self_k_max_per_m'] * 1e-3:.4g} 1/mm "
+                f"({v['p_self_n_modes']} modes)",
+            ),
+        ]
+        if "compression_duration_s" in v:
+            f.append(
+                (
+                    "compression run",
+                    f"{v['compression_duration_s']:.3g} s, strain rate "
+                    f"{v['compression_strain_rate_per_s']:.3g}/s, relaxation over it "
+                    f"{100 * v['relaxation_over_compression']:.1f} %",
+                )
+            )
         for name, p in v.get("peer_laws", {}).items():
-            f.append((f"{name} law", f"A = {format_pm(p['params']['A_Pa'])} Pa, "
-                                      f"n = {p['params']['n']:.3g}, "
-                                      f"ΔAIC vs ours = {p['aic'] - v['compression_aic']:+.1f}"))
+            f.append(
+                (
+                    f"{name} law",
+                    f"A = {format_pm(p['params']['A_Pa'])} Pa, "
+                    f"n = {p['params']['n']:.3g}, "
+                    f"ΔAIC vs ours = {p['aic'] - v['compression_aic']:+.1f}",
+                )
+            )
+    for name, r in v.get("relaxation", {}).items():
+        ps = ", ".join(
+            f"{k} = {format_pm(val, r['params_stderr'].get(k))}" for k, val in r["params"].items()
+        )
+        f.append(
+            (
+                f"relaxation {name}",
+                f"{r['law']} ({ps}); relaxed "
+                f"{_pct(r['relaxed_at_20s'])} at 20 s, "
+                f"{_pct(r['relaxed_at_end'])} at {r['duration_s']:.3g} s",
+            )
+        )
     return f
+
+
+def _tables(res):
+    out = []
+    if "masses" in res.tables:
+        t = res.tables["masses"]
+        rows = [
+            [i + 1, f"{m * 1e6:.4g}", f"{L * 1e3:.4g}", f"{mu * 1e7:.4g}"]
+            for i, (m, L, mu) in enumerate(
+                zip(t["mass_kg"], t["length_m"], t["linear_density_kg_m"], strict=True)
+            )
+        ]
+        out.append(
+            ("Single-fiber weighing", ["fiber", "mass (mg)", "length (mm)", "μ (µg/cm)"], rows)
+        )
+    return out
+
+
+def _pct(x):
+    return "–" if x is None or not math.isfinite(x) else f"{100 * x:.1f} %"
 
 
 def build_report(results, *, title, provenance, experiment_notes=()):
@@ -109,13 +212,26 @@ def build_report(results, *, title, provenance, experiment_notes=()):
     if rows:
         fig = phi_alpha_figure([{"name": r.name, **r.values} for r in rows])
         summary = ("Φ_exp vs α across samples (cf. paper Fig. 15)", _png(fig))
-    rep = Report(title=title, provenance=provenance, table1=[table1_row(r) for r in results],
-                 summary_figure=summary, experiment_notes=list(experiment_notes))
+    rep = Report(
+        title=title,
+        provenance=provenance,
+        table1=[table1_row(r) for r in results],
+        summary_figure=summary,
+        experiment_notes=list(experiment_notes),
+    )
     for res in results:
         figs = [(cap, _png(fig)) for cap, fig in sample_figures(res)]
-        rep.samples.append(SampleSection(
-            name=res.name, facts=_facts(res), figures=figs,
-            overlays=res.figures.get("overlays", {}), skipped=res.skipped, errors=res.errors,
-            warnings=res.warnings, notes=[n for n in res.notes if "Traceback" not in n],
-            exclusions=res.figures.get("exclusions", [])))
+        rep.samples.append(
+            SampleSection(
+                name=res.name,
+                facts=_facts(res),
+                figures=figs,
+                overlays=res.figures.get("overlays", {}),
+                skipped=res.skipped,
+                errors=res.errors,
+                warnings=res.warnings,
+                notes=[n for n in res.notes if "Traceback" not in n],
+                exclusions=res.figures.get("exclusions", []),
+            )
+        )
     return rep

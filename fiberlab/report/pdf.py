@@ -45,8 +45,16 @@ class _Page:
             lines += textwrap.wrap(para, width) or [""]
         h = 0.016 * len(lines) * size / 9
         self.need(h)
-        self.fig.text(0.07, self.y, "\n".join(lines), fontsize=size, weight=weight, color=color,
-                      va="top", family="DejaVu Sans")
+        self.fig.text(
+            0.07,
+            self.y,
+            "\n".join(lines),
+            fontsize=size,
+            weight=weight,
+            color=color,
+            va="top",
+            family="DejaVu Sans",
+        )
         self.y -= h + 0.008
 
     def table(self, header, rows, col_widths=None, size=6.5):
@@ -54,9 +62,13 @@ class _Page:
         self.need(h)
         ax = self.fig.add_axes([0.05, self.y - h, 0.9, h])
         ax.axis("off")
-        tb = ax.table(cellText=[[str(c) for c in r] for r in rows] or [["–"] * len(header)],
-                      colLabels=header, loc="upper center", cellLoc="left",
-                      colWidths=col_widths)
+        tb = ax.table(
+            cellText=[[str(c) for c in r] for r in rows] or [["–"] * len(header)],
+            colLabels=header,
+            loc="upper center",
+            cellLoc="left",
+            colWidths=col_widths,
+        )
         tb.auto_set_font_size(False)
         tb.set_fontsize(size)
         tb.scale(1, 1.2)
@@ -93,6 +105,9 @@ def render_pdf(rep) -> bytes:
                 pg.text(f"error — {k}: {v}", size=8, color="#b00020")
             if s.facts:
                 pg.table(["quantity", "value"], s.facts, col_widths=[0.3, 0.7], size=7)
+            for cap, header, rows in s.tables:
+                pg.text(cap, size=9, weight="bold")
+                pg.table(header, rows, size=7)
             for k, v in s.skipped.items():
                 pg.text(f"not run — {k}: {v}", size=8, color="0.3")
             for w in s.warnings:

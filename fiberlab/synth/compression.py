@@ -22,9 +22,24 @@ class CompressionTruth:
     wavelength_m: float
 
 
-def synth_compression_log(*, q_per_m, z_m2, kappa_J_m, fiber_count, Lx_m, Ly_m, D0_m, phi_exp,
-                          D_min_over_D0=0.2, n_points=200, pre_contact=0.15, rel_noise=0.03,
-                          force_noise_N=1e-3, rng=None, duration_s=20.0):
+def synth_compression_log(
+    *,
+    q_per_m,
+    z_m2,
+    kappa_J_m,
+    fiber_count,
+    Lx_m,
+    Ly_m,
+    D0_m,
+    phi_exp,
+    D_min_over_D0=0.2,
+    n_points=200,
+    pre_contact=0.15,
+    rel_noise=0.03,
+    force_noise_N=1e-3,
+    rng=None,
+    duration_s=20.0,
+):
     """A loading curve F(D) from P_tot = ρ(P_ref + Φ P_self) with log-normal and additive noise.
 
     Gaps are geometric from (1 + pre_contact)·D0 down to D_min_over_D0·D0 (so the log starts
@@ -68,8 +83,11 @@ def write_compression_csv(path, gap_m, force_N, time_s=None, *, style="plain"):
     else:
         raise ValueError(f"unknown style {style!r}")
     if time_s is not None:
-        head = head.replace("\n", ',"Time"\n') + ',"(s)"' if style == "bluehill" else (
-            head + (",time_s" if style == "plain" else ",Time (s)"))
+        head = (
+            head.replace("\n", ',"Time"\n') + ',"(s)"'
+            if style == "bluehill"
+            else (head + (",time_s" if style == "plain" else ",Time (s)"))
+        )
         cols.append(np.asarray(time_s))
     body = "\n".join(",".join(f"{v:.9g}" for v in row) for row in zip(*cols, strict=True))
     preamble = '"Sample","synthetic"\n"Rate","1 mm/s"\n\n' if style == "bluehill" else ""

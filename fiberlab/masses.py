@@ -1,0 +1,140 @@
+"""Weighing → linear density μ, fiber count N, planes 𝒩 = √N and plane density ρ, with errors.
+
+Users weigh a few single fibers (``masses.csv``: one row per fiber, ``mass_mg,length_mm`` or any
+mass/length units in the header) and the whole stack (``[compression] stack_mass``), and give
+the fibers' length (``[fiber] length``).  Errors are propagated to first order with the
+`uncertainties` package (correlations included: N, 𝒩 and ρ all share μ).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from uncertainties import ufloat, umath
+
+from .errors import InputError
+from .io.tables import read_table
+
+__all__ = ["Weighing", "read_masses", "weighing_result", "WeighingResult"]
+
+
+@dataclass(frozen=True)
+class Weighing:
+    """The single-fiber weighing table in SI: one row per fiber."""
+
+    path: object
+    table: pd.DataFrame  # mass_kg, length_m, linear_density_kg_m, line
+
+
+def read_masses(path) -> Weighing:
+    """Read ``masses.csv`` (mass and length columns; units from the header, default mg and mm).
+
+    Raises
+    ------
+    InputError
+        Missing columns, non-numeric cells, fewer than 2 rows, a negative or zero mass or length
+        (the message names the file and the line).
+    """
+    cols = read_table(
+        path,
+        ["mass", "length"],
+        required=["mass", "length"],
+        min_rows=2,
+        default_units={"mass": "mg", "length": "mm"},
+    )
+    m, L = cols["mass"], cols["length"]
+    for col, what in ((m, "mass"), (L, "length")):
+        bad = np.flatnonzero(col.values_si <= 0)
+        if bad.size:
+            raise InputError(
+                f"line {col.lines[bad[0]]}: {what} must be positive, got "
+                f"{col.values_si[bad[0]] / _factor_display(what):g} "
+                f"{'mg' if what == 'mass' else 'mm'}",
+                path,
+            )
+    table = pd.DataFrame(
+        {
+            "mass_kg": m.values_si,
+            "length_m": L.values_si,
+            "linear_density_kg_m": m.values_si / L.values_si,
+            "line": m.lines,
+        }
+    )
+    return Weighing(path, table)
+
+
+def _factor_display(what):
+    return 1e-6 if what == "mass" else 1e-3
+
+
+def _u(value, err):
+    # exact inputs stay plain floats (uncertainties warns about zero-width UFloats)
+    return ufloat(value, err) if err and err > 0 else float(value)
+
+
+def _nom(x):
+    return float(getattr(x, "nominal_value", x))
+
+
+def _std(x):
+    return float(getattr(x, "std_dev", 0.0))
+
+
+@dataclass(frozen=True)
+class WeighingResult:
+    """μ (mean ± sd over fibers, and its standard error), N, 𝒩, ρ with propagated errors."""
+
+    n_weighed: int
+    linear_density_kg_m: float
+    linear_density_sd_kg_m: float  # spread over fibers (Table 1)
+    linear_density_stderr_kg_m: float  # error of the mean, used in propagation
+    fiber_count: float | None = None
+    fiber_count_stderr: float | None = None
+    planes_count: float | None = None
+    planes_count_stderr: float | None = None
+    rho_per_m: float | None = None
+    rho_stderr_per_m: float | None = None
+
+
+def weighing_result(
+    weighing: Weighing,
+    *,
+    stack_mass_kg=None,
+    stack_mass_stderr_kg=0.0,
+    fiber_length_m=None,
+    fiber_length_stderr_m=0.0,
+    Ly_m=None,
+) -> WeighingResult:
+    """μ from the single-fiber weighings; N = M/(μ L), 𝒩 = √N, ρ = √N/L_y when the stack is known.
+
+    The uncertainty of μ carried into N is the standard error of the mean over the weighed
+    fibers (the fiber-to-fiber spread is reported separately as sd).
+    """
+    mu_i = weighing.table["linear_density_kg_m"].to_numpy()
+    n = mu_i.size
+    mu_mean = float(mu_i.mean())
+    sd = float(mu_i.std(ddof=1))
+    mu = _u(mu_mean, sd / np.sqrt(n))
+    out = dict(
+        n_weighed=n,
+        linear_density_kg_m=mu_mean,
+        linear_density_sd_kg_m=sd,
+        linear_density_stderr_kg_m=_std(mu),
+    )
+    if stack_mass_kg is not None and fiber_length_m is not None:
+        N = _u(stack_mass_kg, stack_mass_stderr_kg) / (
+            mu * _u(fiber_length_m, fiber_length_stderr_m)
+        )
+        planes = umath.sqrt(N) if hasattr(N, "std_dev") else float(np.sqrt(N))
+        out.update(
+            fiber_count=_nom(N),
+            fiber_count_stderr=_std(N),
+            planes_count=_nom(planes),
+            planes_count_stderr=_std(planes),
+        )
+        if Ly_m is not None:
+            rho = planes / Ly_m
+            out.update(rho_per_m=_nom(rho), rho_stderr_per_m=_std(rho))
+    return WeighingResult(**out)

@@ -1,0 +1,181 @@
+"""Stress relaxation of a stack held at fixed deformation, and the strain-rate check.
+
+``relaxation/*.csv`` holds a time column and a force column (names and units recognised like the
+compression logs).  The normalised stress P(t)/P(t0) is fitted by two laws, chosen by AIC:
+
+* logarithmic: P/P0 = 1 − a ln(1 + t/τ);
+* stretched exponential: P/P0 = p∞ + (1 − p∞) exp(−(t/τ)^β).
+
+A compression run is valid (paper, "Experimental results") when the stress relaxes by less than
+10 % over its duration; :func:`strain_rate_check` evaluates that with the sample's own law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+
+from .errors import InputError, StageError
+from .io.tables import read_table
+
+__all__ = [
+    "RelaxationLog",
+    "read_relaxation_log",
+    "RelaxationFit",
+    "fit_relaxation",
+    "log_law",
+    "stretched_exponential",
+    "strain_rate_check",
+    "StrainRateCheck",
+    "MAX_RELAXATION",
+]
+
+#: Largest stress relaxation over a compression run's duration for the run to count as valid.
+MAX_RELAXATION = 0.10
+
+
+@dataclass(frozen=True, eq=False)
+class RelaxationLog:
+    path: object
+    time_s: np.ndarray
+    force_N: np.ndarray
+
+
+def read_relaxation_log(path) -> RelaxationLog:
+    """Read ``time`` and ``force`` columns (any units); time must increase row by row.
+
+    Raises
+    ------
+    InputError
+        Missing columns, non-numeric cells, < 10 rows, time not increasing (names the line),
+        no positive force.
+    """
+    cols = read_table(path, ["time", "force"], required=["time", "force"])
+    t, f = cols["time"], cols["force"]
+    bad = np.flatnonzero(np.diff(t.values_si) <= 0)
+    if bad.size:
+        raise InputError(f"line {t.lines[bad[0] + 1]}: time does not increase", path)
+    force = f.values_si
+    if np.median(force) < 0:
+        force = -force  # compressive loads logged as negative
+    if force[0] <= 0:
+        raise InputError("the force at the first row must be positive (the held stress)", path)
+    return RelaxationLog(path, t.values_si - t.values_si[0], force)
+
+
+def log_law(t, a, tau):
+    """P/P0 = 1 − a ln(1 + t/τ)."""
+    return 1.0 - a * np.log1p(t / tau)
+
+
+def stretched_exponential(t, p_inf, tau, beta):
+    """P/P0 = p∞ + (1 − p∞) exp(−(t/τ)^β)."""
+    return p_inf + (1.0 - p_inf) * np.exp(-((t / tau) ** beta))
+
+
+_MODELS = {
+    "logarithmic": (lmfit.Model(log_law), {"a": (0.02, 0, 10), "tau": (1.0, 1e-6, 1e9)}),
+    "stretched exponential": (
+        lmfit.Model(stretched_exponential),
+        {"p_inf": (0.5, 0, 1), "tau": (100.0, 1e-6, 1e12), "beta": (0.4, 0.05, 1.5)},
+    ),
+}
+
+
+@dataclass(frozen=True)
+class RelaxationFit:
+    """Fits of one relaxation log; ``best`` is the law with the lowest AIC."""
+
+    name: str
+    time_s: np.ndarray = field(repr=False)
+    normalised: np.ndarray = field(repr=False)
+    relaxed_at_20s: float
+    relaxed_at_end: float
+    duration_s: float
+    params: dict  # law → {param: (value, stderr)}
+    aic: dict  # law → AIC
+    best: str
+
+    def model(self, t, law=None):
+        """The fitted P/P0 of ``law`` (default: the best one) at times ``t`` (s)."""
+        law = law or self.best
+        fn = log_law if law == "logarithmic" else stretched_exponential
+        return fn(np.asarray(t, float), **{k: v for k, (v, _) in self.params[law].items()})
+
+
+def fit_relaxation(log: RelaxationLog, *, name="") -> RelaxationFit:
+    """Normalise by the first row's stress and fit both laws (weighted equally in time decades).
+
+    Points are weighted by the log-time span they cover, so the long tail (most points) does not
+    drown the first seconds.
+    """
+    t, y = log.time_s, log.force_N / log.force_N[0]
+    if t[-1] <= 0:
+        raise StageError("relaxation log spans no time", log.path)
+    lt = np.log(np.maximum(t, t[t > 0].min() if np.any(t > 0) else 1.0))
+    span = np.gradient(lt)
+    w = np.sqrt(np.maximum(span, 1e-12) / np.mean(np.maximum(span, 1e-12)))
+    params, aic = {}, {}
+    for law, (model, init) in _MODELS.items():
+        p = model.make_params()
+        for k, (v, lo, hi) in init.items():
+            p[k].set(value=v, min=lo, max=hi)
+        if law == "stretched exponential":
+            p["p_inf"].set(value=float(np.clip(y[-1] - 0.05, 0.0, 0.99)))
+            p["tau"].set(value=float(max(t[-1] / 10, 1e-3)))
+        res = model.fit(y, p, t=t, weights=w)
+        params[law] = {
+            k: (
+                float(res.params[k].value),
+                float(res.params[k].stderr) if res.params[k].stderr is not None else float("nan"),
+            )
+            for k in res.params
+        }
+        aic[law] = float(res.aic)
+    best = min(aic, key=aic.get)
+    at20 = float(1.0 - np.interp(20.0, t, y)) if t[-1] >= 20.0 else float("nan")
+    return RelaxationFit(
+        name=name,
+        time_s=t,
+        normalised=y,
+        relaxed_at_20s=at20,
+        relaxed_at_end=float(1.0 - y[-1]),
+        duration_s=float(t[-1]),
+        params=params,
+        aic=aic,
+        best=best,
+    )
+
+
+@dataclass(frozen=True)
+class StrainRateCheck:
+    duration_s: float
+    strain: float
+    strain_rate_per_s: float
+    predicted_relaxation: float
+    valid: bool
+
+
+def strain_rate_check(fit: RelaxationFit, *, time_s, gap_m, D0_m) -> StrainRateCheck:
+    """Duration and strain rate of a compression run, and the relaxation its length implies.
+
+    The run lasts from first contact (the last row with gap ≥ D0) to the end of the log; the
+    strain is (D0 − D_min)/D0.  The sample's best relaxation law gives the stress lost over that
+    duration; more than :data:`MAX_RELAXATION` makes the run invalid.
+    """
+    time_s = np.asarray(time_s, float)
+    gap_m = np.asarray(gap_m, float)
+    before = np.flatnonzero(gap_m >= D0_m)
+    t0 = time_s[before[-1]] if before.size else time_s[0]
+    duration = float(time_s[-1] - t0)
+    strain = float((D0_m - gap_m.min()) / D0_m)
+    lost = float(1.0 - fit.model(duration))
+    return StrainRateCheck(
+        duration,
+        strain,
+        strain / duration if duration > 0 else float("inf"),
+        lost,
+        lost <= MAX_RELAXATION,
+    )
