@@ -1,4 +1,5 @@
-"""Report assembly: figures drawn from results only, one HTML file, one PDF with the same content."""
+"""Report assembly: figures drawn from results only; one HTML file and a PDF with the same
+content."""
 
 from .figures import (
     compression_figure,
