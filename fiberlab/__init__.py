@@ -6,14 +6,17 @@ The public API is flat: the functions below are the stable entry points; the mod
 
 from importlib.metadata import PackageNotFoundError, version
 
+from .centerline import extract_centerlines
 from .compression import fit_compression, read_compression_log, stack_geometry
 from .config import load_sample_config
 from .errors import ConfigError, FiberlabError, InputError, StageError
+from .io.images import read_image
 from .masses import read_masses, weighing_result
 from .modes import clamped_modes, clamped_roots, project, wavenumbers
 from .oscillation import choose_kappa, combine_kappa, fit_damped_sinusoid, kappa_from_oscillation
 from .pipeline import analyse_sample, run_experiment
 from .relaxation import fit_relaxation, read_relaxation_log, strain_rate_check
+from .shapes import fiber_modes, fit_spectrum, measure_image, modes_table
 from .spectra import average_spectrum, fit_alpha, pld_spectrum, random_pld_amplitudes
 from .stretching import ReferenceShape, fit_stretching, summarize_stretching
 from .theory import (
@@ -40,6 +43,12 @@ __all__ = [
     "ConfigError",
     "StageError",
     "load_sample_config",
+    "read_image",
+    "extract_centerlines",
+    "fiber_modes",
+    "modes_table",
+    "fit_spectrum",
+    "measure_image",
     "run_experiment",
     "analyse_sample",
     "read_compression_log",

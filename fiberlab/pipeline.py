@@ -139,7 +139,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
         kept = []
         for i, cl in enumerate(lines):
             try:
-                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel, n_modes=None)
+                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel)
             except (ValueError, FiberlabError) as exc:
                 exclusions.append({"image": path.name, "reason": f"fiber {i}: {exc}"})
                 continue
@@ -147,8 +147,8 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
                 fm = _truncate_modes(fm, max_modes)
             fibers.append((path.name, i, fm))
             res.centerlines[f"{path.stem}_{i}"] = np.asarray(cl.points_px)
-            kept.append(np.asarray(cl.points_px))
-        overlays[path.name] = _overlay_thumbnail(img, kept)
+            kept.append(cl)
+        overlays[path.name] = _overlay_png(img, kept, det)
     if not fibers:
         raise StageError("no fiber could be measured in any photo", folder / "shapes")
     table = modes_table(fibers)
@@ -203,33 +203,13 @@ def _truncate_modes(fm, n):
     )
 
 
-def _overlay_thumbnail(img, centerlines, max_px=900):
-    """A small PNG (bytes) of the photo with the detected centerlines drawn on it."""
+def _overlay_png(img, centerlines, detection, max_px=1600):
+    """The QC picture (detected centerlines, exclusions with reasons) as PNG bytes."""
     import cv2
 
-    g = np.asarray(img, float)
-    lo, hi = np.percentile(g, [0.5, 99.5])
-    g8 = np.clip((g - lo) / max(hi - lo, 1e-12) * 255, 0, 255).astype(np.uint8)
-    rgb = cv2.cvtColor(g8, cv2.COLOR_GRAY2BGR)
-    scale = min(1.0, max_px / max(rgb.shape[:2]))
-    for pts in centerlines:
-        p = np.round(np.asarray(pts) * 16).astype(np.int32)  # 4 fractional bits: sub-pixel
-        cv2.polylines(
-            rgb,
-            [p.reshape(-1, 1, 2)],
-            False,
-            (0, 0, 255),
-            max(1, int(round(1.5 / scale))),
-            cv2.LINE_AA,
-            shift=4,
-        )
-    if scale < 1:
-        rgb = cv2.resize(
-            rgb,
-            (int(rgb.shape[1] * scale), int(rgb.shape[0] * scale)),
-            interpolation=cv2.INTER_AREA,
-        )
-    ok, buf = cv2.imencode(".png", rgb)
+    from .centerline import qc_overlay
+
+    ok, buf = cv2.imencode(".png", qc_overlay(img, centerlines, detection, max_side_px=max_px))
     return buf.tobytes() if ok else b""
 
 

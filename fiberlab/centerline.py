@@ -1,0 +1,1010 @@
+"""Fiber detection and sub-pixel centerlines in photos.
+
+Two stages, both pure functions of arrays:
+
+1. :func:`detect_fibers` — flatten the background (median of a block-averaged image), threshold
+   the smoothed fractional contrast at a multiple of the robust noise, label connected
+   components, reject specks and blobs, and *exclude* (with a reason) fibers that touch the
+   border, contain a closed loop, branch (touch or cross another fiber), or are not single-valued
+   along their chord.  Each surviving fiber comes with a seed path: the longest path through its
+   skeleton.
+2. :func:`refine_centerline` — sub-pixel centerline by fitting the raw pixels across the fiber
+   along the local normal, one strip of pixels per point: a Gaussian for thin fibers or an
+   edge-blurred bar for thick ones, plus a local constant background.  The profile shape (width,
+   blur) is fitted once per fiber from the pooled, aligned profiles; each point then has three
+   free parameters (centre, depth, background).  Tangents are updated from the refined points
+   and the fit repeated (``passes``).  Nothing is smoothed along the fiber: each point uses only
+   the pixels whose projection on the tangent lies within ±spacing/2 of it, so the point errors
+   are independent and the high-q spectrum is not filtered.  The ends are found to sub-pixel
+   precision by fitting a blurred step to the longitudinal profile.
+
+Coordinates: (x, y) in pixels with (0, 0) the centre of the top-left pixel, x to the right, y
+down; the pixel of row i, column j is at (j, i).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numba import njit
+from scipy import ndimage
+from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.special import erf, erfc
+
+__all__ = [
+    "Candidate",
+    "Detection",
+    "Centerline",
+    "flatten_background",
+    "estimate_noise",
+    "detect_fibers",
+    "skeleton_longest_path",
+    "refine_centerline",
+    "extract_centerlines",
+    "qc_overlay",
+]
+
+_SQRT2 = math.sqrt(2.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Detection
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One connected component of the thresholded image and what detection decided about it.
+
+    Attributes
+    ----------
+    label : int
+        Its value in :attr:`Detection.labels`.
+    bbox : tuple of int
+        (x0, y0, x1, y1), inclusive-exclusive, in pixels.
+    area_px : int
+    length_px : float
+        Length of the skeleton's longest path (NaN when not computed).
+    width_px : float
+        area / length, a threshold-dependent width estimate.
+    status : str
+        ``"fiber"`` (measured), ``"excluded"`` (a fiber that cannot be measured reliably) or
+        ``"rejected"`` (not a fiber: speck, blob).
+    reason : str
+        Why it was excluded or rejected ("" for fibers).
+    path_px : ndarray, shape (M, 2)
+        Seed path (x, y) in image pixels, ordered end to end (empty when not computed).
+    """
+
+    label: int
+    bbox: tuple
+    area_px: int
+    length_px: float
+    width_px: float
+    status: str
+    reason: str
+    path_px: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Output of :func:`detect_fibers`.
+
+    Attributes
+    ----------
+    signal : ndarray
+        Flattened fractional contrast, positive on fibers (e.g. 0.4 = 40 % darker than the
+        local background for dark fibers).
+    background : ndarray
+        Estimated illumination in the input's units.
+    noise_sigma : float
+        Robust per-pixel noise of ``signal``.
+    threshold : float
+        Threshold applied to the smoothed signal.
+    labels : ndarray of int32
+        Connected-component labels (0 = background).
+    candidates : tuple of Candidate
+    """
+
+    signal: np.ndarray = field(repr=False)
+    background: np.ndarray = field(repr=False)
+    noise_sigma: float
+    threshold: float
+    labels: np.ndarray = field(repr=False)
+    candidates: tuple
+
+    @property
+    def fibers(self) -> list[Candidate]:
+        """Candidates accepted for measurement."""
+        return [c for c in self.candidates if c.status == "fiber"]
+
+    @property
+    def excluded(self) -> list[Candidate]:
+        """Fiber-like candidates left out, each with its reason."""
+        return [c for c in self.candidates if c.status == "excluded"]
+
+
+def flatten_background(image, *, polarity="dark", scale_px=64):
+    """Fractional contrast image: (B − I)/B for dark fibers, (I − B)/B for light ones.
+
+    The background B is a degree-4 polynomial surface fitted to medians over blocks of about
+    ``scale_px``/2 of a 4× block-averaged copy, plus the smoothed residual of those medians: a
+    thin fiber or a speck covers a small fraction of every block, so B follows illumination
+    gradients and vignetting (up to the borders) but not the fibers.
+    Dividing (rather than subtracting) makes the contrast uniform under uneven illumination.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W)
+        Grey image (any positive scale).
+    polarity : {"dark", "light"}
+    scale_px : int
+        Median window (px); must be several times the fiber width.
+
+    Returns
+    -------
+    signal, background : ndarray, float32
+    """
+    # float32 is ample for contrast (~1e-7 relative) and halves the memory traffic
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim != 2:
+        raise ValueError("image must be 2-D grey")
+    h, w = img.shape
+    # 4× block average, then medians over blocks of about scale_px (cheap, and a thin fiber
+    # or a speck is a minority of every block)
+    f = 4 if min(h, w) >= 64 else 1
+    small = cv2.resize(img, (max(w // f, 1), max(h // f, 1)), interpolation=cv2.INTER_AREA)
+    # blocks of about scale_px / 2, but at least 12 of them across the short side so that the
+    # polynomial below is well determined
+    b = max(2, min(int(round(scale_px / (2 * f))), min(small.shape) // 12))
+    hs, ws = max(small.shape[0] // b, 1), max(small.shape[1] // b, 1)
+    cut = small[: hs * b, : ws * b] if small.shape[0] >= b and small.shape[1] >= b else small
+    if cut is small:
+        hs, ws, b = small.shape[0], small.shape[1], 1
+    blocks = cut.reshape(hs, b, ws, b).transpose(0, 2, 1, 3).reshape(hs, ws, b * b)
+    med = np.median(blocks, -1).astype(np.float64)
+    # A smooth polynomial (degree 4) carries the illumination trend right up to the borders,
+    # where a smoothing filter would flatten a gradient and bias the contrast; the filtered
+    # residual adds local detail.
+    deg = 4 if min(hs, ws) >= 10 else (2 if min(hs, ws) >= 5 else 0)
+    ys_ = np.linspace(-1, 1, hs)
+    xs_ = np.linspace(-1, 1, ws)
+    Ys = np.vander(ys_, deg + 1, increasing=True)
+    Xs = np.vander(xs_, deg + 1, increasing=True)
+    ii, jj = np.meshgrid(np.arange(deg + 1), np.arange(deg + 1), indexing="ij")
+    keep = (ii + jj) <= deg
+    design = (Ys[:, None, :, None] * Xs[None, :, None, :])[:, :, keep].reshape(hs * ws, -1)
+    # Robust fit: blocks dominated by a blob or a dense cluster of fibers are outliers of a
+    # smooth illumination; drop them (|residual| > 3 robust σ) and refit.
+    target = med.ravel()
+    use = np.ones(target.size, bool)
+    for _ in range(4):
+        d_use = design[use]
+        # normal equations: a 15×15 solve (LAPACK's lstsq is needlessly slow at this size)
+        coef = np.linalg.solve(d_use.T @ d_use, d_use.T @ target[use])
+        r = target - design @ coef
+        scale = 1.4826 * np.median(np.abs(r[use] - np.median(r[use])))
+        scale = max(scale, 1e-3 * abs(float(np.median(target))), 1e-12)
+        new_use = np.abs(r) < 3.0 * scale
+        if new_use.sum() < 2 * design.shape[1] or np.array_equal(new_use, use):
+            break
+        use = new_use
+    cmat = np.zeros((deg + 1, deg + 1))
+    cmat[keep] = coef
+    r = np.where(use, r, 0.0).reshape(hs, ws)
+    resid = cv2.GaussianBlur(r, (0, 0), 0.7)
+    # evaluate the polynomial at full resolution (separable: Y C Xᵀ); block i is centred on
+    # full-resolution pixel (i + 1/2) f b − 1/2
+    fb_y, fb_x = f * b, f * b
+    yf = ((np.arange(h) + 0.5) / fb_y - 0.5) / max(hs - 1, 1) * 2 - 1
+    xf = ((np.arange(w) + 0.5) / fb_x - 0.5) / max(ws - 1, 1) * 2 - 1
+    vy = np.vander(yf, deg + 1, increasing=True).astype(np.float32)
+    vx = np.vander(xf, deg + 1, increasing=True).astype(np.float32)
+    background = vy @ cmat.astype(np.float32) @ vx.T
+    # the residual on the block grid, bilinear to full resolution (cv2.resize uses the same
+    # centre convention), edge-replicated over any remainder of the cut
+    up = cv2.resize(
+        resid.astype(np.float32), (ws * fb_x, hs * fb_y), interpolation=cv2.INTER_LINEAR
+    )
+    if up.shape != (h, w):
+        up = cv2.copyMakeBorder(up, 0, h - up.shape[0], 0, w - up.shape[1], cv2.BORDER_REPLICATE)
+    background += up
+    floor = max(float(np.median(med)) * 1e-3, 1e-12)
+    safe = np.maximum(background, floor)
+    if polarity == "dark":
+        signal = (safe - img) / safe
+    elif polarity == "light":
+        signal = (img - safe) / safe
+    else:
+        raise ValueError(f"polarity must be 'dark' or 'light', got {polarity!r}")
+    return signal, background
+
+
+def estimate_noise(signal) -> float:
+    """Robust per-pixel noise σ from horizontal neighbour differences (MAD / √2).
+
+    Differences cancel smooth structure; fibers and specks are a small fraction of the pixels,
+    so the median absolute deviation ignores them.
+    """
+    s = np.asarray(signal, float)
+    # ~2e5 differences are plenty for a median (and keep this cheap on big images)
+    step = max(1, int(s.size // 200_000))
+    d = np.diff(s[::step], axis=1).ravel()
+    mad = np.median(np.abs(d - np.median(d)))
+    return float(1.4826 * mad / _SQRT2)
+
+
+def detect_fibers(
+    image,
+    *,
+    polarity="dark",
+    threshold_sigma=5.0,
+    smooth_px=1.0,
+    min_area_px=40,
+    min_length_px=150.0,
+    min_elongation=12.0,
+    max_branch_px=None,
+    background_scale_px=64,
+) -> Detection:
+    """Find fibers in a grey image and decide which can be measured.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W)
+        Grey image, e.g. from :func:`fiberlab.io.images.read_image`.
+    polarity : {"dark", "light"}
+        Dark fibers on a light background (default) or the reverse.
+    threshold_sigma : float
+        Threshold on the Gaussian-smoothed contrast, in units of its robust noise.
+    smooth_px : float
+        σ of that smoothing (px), for detection only.
+    min_area_px : int
+        Smaller components are specks.
+    min_length_px : float
+        Components whose bounding-box diagonal is shorter are specks/blobs, not fibers.
+    min_elongation : float
+        diagonal² / area below this is a blob (a fiber of length ℓ and width w has about
+        ℓ/w); so is anything whose pixel scatter is nearly isotropic (√(λ1/λ2) < 1.5).
+    max_branch_px : float, optional
+        Longest side branch off the skeleton's main path tolerated as an end spur or noise;
+        default max(3 × width, 10 px).  Longer branches mean a touching or crossing fiber.
+    background_scale_px : int
+        Window of :func:`flatten_background`.
+
+    Returns
+    -------
+    Detection
+    """
+    img = np.asarray(image)
+    signal, background = flatten_background(img, polarity=polarity, scale_px=background_scale_px)
+    noise = estimate_noise(signal)
+    sm = cv2.GaussianBlur(signal, (0, 0), smooth_px) if smooth_px > 0 else signal
+    sub = sm[:: max(1, sm.shape[0] // 300), :: max(1, sm.shape[1] // 300)]
+    sm_noise = 1.4826 * float(np.median(np.abs(sub - np.median(sub))))
+    threshold = float(np.median(sub) + threshold_sigma * max(sm_noise, 1e-12))
+    mask = (sm > threshold).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    h, w = img.shape
+    cands = []
+    for lab in range(1, n):
+        x0, y0, bw, bh, area = (int(v) for v in stats[lab])
+        bbox = (x0, y0, x0 + bw, y0 + bh)
+        diag = math.hypot(bw, bh)
+        empty = np.zeros((0, 2))
+        if area < min_area_px or diag < min_length_px:
+            why = f"speck or small blob ({diag:.0f} px across, {area} px)"
+            cands.append(Candidate(lab, bbox, area, np.nan, np.nan, "rejected", why, empty))
+            continue
+        crop = labels[y0 : y0 + bh, x0 : x0 + bw] == lab
+        # a fiber of any (single-valued or not) shape covers little of its bounding box
+        # diagonal squared; a blob is compact in both measures
+        if diag * diag / area < min_elongation or _elongation(crop) < 1.5:
+            cands.append(
+                Candidate(
+                    lab, bbox, area, np.nan, np.nan, "rejected", "blob (not elongated)", empty
+                )
+            )
+            continue
+        cands.append(_classify(crop, bbox, area, lab, (h, w), max_branch_px))
+    return Detection(signal, background, noise, threshold, labels, tuple(cands))
+
+
+def _elongation(crop) -> float:
+    """√(λ1/λ2) of the pixel scatter matrix: ≈ 1 for a blob, ≈ ℓ/(w/√3·…) ≫ 1 for a fiber."""
+    m = cv2.moments(crop.astype(np.uint8), binaryImage=True)
+    if m["m00"] == 0:
+        return 0.0
+    a, b, c = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+    root = math.sqrt(max((a - b) ** 2 + 4 * c * c, 0.0))
+    lam1, lam2 = 0.5 * (a + b + root), 0.5 * (a + b - root)
+    return math.sqrt(lam1 / lam2) if lam2 > 1e-12 else float("inf")
+
+
+def _classify(crop, bbox, area, lab, shape, max_branch_px) -> Candidate:
+    x0, y0, x1, y1 = bbox
+    h, w = shape
+    filled = _fill_holes(crop)
+    holes = filled & ~crop
+    hole_area = int(holes.sum())
+    path, skel, branch = skeleton_longest_path(filled)
+    length = float(np.sum(np.hypot(*np.diff(path, axis=0).T))) if len(path) > 1 else 0.0
+    width = area / max(length, 1.0)
+    path_img = path + np.array([x0, y0], float)
+
+    def make(status, reason):
+        return Candidate(lab, bbox, area, length, width, status, reason, path_img)
+
+    if x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h:
+        return make("excluded", "touches the image border (an end may be cut off)")
+    # a closed loop leaves a hole far larger than noise pinholes inside a thick fiber
+    if hole_area > max(4.0 * width * width, 25.0):
+        return make("excluded", f"crosses itself (closed loop enclosing {hole_area} px)")
+    limit = max(3.0 * width, 10.0) if max_branch_px is None else max_branch_px
+    if branch > limit:
+        return make(
+            "excluded",
+            f"branched skeleton (side branch {branch:.0f} px > {limit:.0f} px): touches or "
+            "crosses another fiber or itself",
+        )
+    if not _single_valued(path, width):
+        return make("excluded", "not single-valued along its chord (hook or fold-back)")
+    return make("fiber", "")
+
+
+def _fill_holes(mask):
+    """Binary hole filling: flood the background from outside (cv2, faster than ndimage)."""
+    h, w = mask.shape
+    pad = np.zeros((h + 2, w + 2), np.uint8)
+    pad[1:-1, 1:-1] = mask
+    flood = pad.copy()
+    cv2.floodFill(flood, np.zeros((h + 4, w + 4), np.uint8), (0, 0), 2)
+    return (flood != 2)[1:-1, 1:-1]
+
+
+def _single_valued(path, width) -> bool:
+    if len(path) < 3:
+        return False
+    chord = path[-1] - path[0]
+    norm = np.hypot(*chord)
+    if norm == 0:
+        return False
+    x = (path - path[0]) @ (chord / norm)
+    step = max(int(round(width)), 2)
+    xs = x[::step]
+    # the staircase of a skeleton can step back by about a pixel; a hook steps back much more
+    return bool(np.all(np.diff(xs) > -1.5) and np.all(np.minimum.accumulate(xs[::-1])[::-1] > -2))
+
+
+def skeleton_longest_path(mask):
+    """Longest path through the skeleton of a binary mask (the seed of a centerline).
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (H, W)
+
+    Returns
+    -------
+    path : ndarray, shape (M, 2)
+        (x, y) of the skeleton pixels along the longest geodesic path, end to end.
+    skeleton : ndarray of bool
+    longest_branch_px : float
+        Geodesic length of the longest skeleton branch hanging off that path (0 for a clean
+        curve): end spurs are short, a touching or crossing fiber gives a long one.
+    """
+    from skimage.morphology import skeletonize
+
+    skel = skeletonize(np.asarray(mask, bool))
+    ys, xs = np.nonzero(skel)
+    m = xs.size
+    if m == 0:
+        return np.zeros((0, 2)), skel, 0.0
+    if m == 1:
+        return np.array([[xs[0], ys[0]]], float), skel, 0.0
+    index = -np.ones(skel.shape, np.int64)
+    index[ys, xs] = np.arange(m)
+    rows, cols, wts = [], [], []
+    hh, ww = skel.shape
+    for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        yy, xx = ys + dy, xs + dx
+        ok = (yy < hh) & (xx >= 0) & (xx < ww)
+        nb = np.full(m, -1)
+        nb[ok] = index[yy[ok], xx[ok]]
+        good = nb >= 0
+        rows.append(np.arange(m)[good])
+        cols.append(nb[good])
+        wts.append(np.full(good.sum(), math.hypot(dx, dy)))
+    r, c, wv = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
+    graph = coo_matrix((np.r_[wv, wv], (np.r_[r, c], np.r_[c, r])), shape=(m, m)).tocsr()
+    ncomp, comp = connected_components(graph, directed=False)
+    if ncomp > 1:  # keep the largest skeleton piece
+        big = np.argmax(np.bincount(comp))
+        keep = np.flatnonzero(comp == big)
+        graph = graph[keep][:, keep]
+        xs, ys = xs[keep], ys[keep]
+        m = keep.size
+    d0 = dijkstra(graph, indices=0)
+    a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
+    da, pred = dijkstra(graph, indices=a, return_predecessors=True)
+    b = int(np.argmax(np.where(np.isfinite(da), da, -1)))
+    order = [b]
+    while order[-1] != a:
+        order.append(int(pred[order[-1]]))
+    order = np.array(order[::-1])
+    branch = 0.0
+    if order.size < m:
+        dpath = dijkstra(graph, indices=order, min_only=True)
+        dpath = dpath[np.isfinite(dpath)]
+        branch = float(dpath.max()) if dpath.size else 0.0
+    return np.column_stack([xs[order], ys[order]]).astype(float), skel, branch
+
+
+# --------------------------------------------------------------------------------------------
+# Sub-pixel centerline
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Centerline:
+    """Sub-pixel centerline of one fiber.
+
+    Attributes
+    ----------
+    points_px : ndarray, shape (N, 2)
+        Ordered (x, y) in image pixels; the first and last rows are the fitted ends.
+    sigma_px : ndarray, shape (N,)
+        1-σ uncertainty of each point perpendicular to the fiber (for the two ends, of the
+        extrapolated lateral position).
+    width_px : float
+        Fitted bar width (``model == "bar"``) or Gaussian FWHM (``"gaussian"``).
+    blur_px : float
+        Fitted edge blur σ (bar) or Gaussian σ.
+    model : str
+        ``"bar"`` or ``"gaussian"``.
+    contrast : float
+        Median fitted profile depth (fraction of the background).
+    noise_sigma : float
+        Median per-pixel residual noise of the profile fits (same units as contrast).
+    passes, half_width_px, spacing_px : int, float, float
+        The knobs used.
+    n_rejected_points : int
+        Profile fits that failed (e.g. a speck on the fiber) and were dropped.
+    end_sigma_along_px : (float, float)
+        1-σ uncertainty of the two end positions along the fiber (blurred-step fit).
+    """
+
+    points_px: np.ndarray = field(repr=False)
+    sigma_px: np.ndarray = field(repr=False)
+    width_px: float
+    blur_px: float
+    model: str
+    contrast: float
+    noise_sigma: float
+    passes: int
+    half_width_px: float
+    spacing_px: float
+    n_rejected_points: int = 0
+    end_sigma_along_px: tuple = (float("nan"), float("nan"))
+
+    @property
+    def snr(self) -> float:
+        """Contrast / per-pixel noise."""
+        return self.contrast / self.noise_sigma if self.noise_sigma > 0 else float("inf")
+
+    @property
+    def arc_length_px(self) -> float:
+        """Polyline length through the points."""
+        return float(np.sum(np.hypot(*np.diff(self.points_px, axis=0).T)))
+
+
+@njit(cache=True)
+def _gather(signal, px, py, ex, ey, half_width, spacing, kmax):
+    """Pixels of each point's strip: |along| ≤ spacing/2, |across| ≤ half_width."""
+    n = px.size
+    hh, ww = signal.shape
+    t_out = np.zeros((n, kmax))
+    v_out = np.zeros((n, kmax))
+    cnt = np.zeros(n, np.int64)
+    r = int(math.ceil(half_width + spacing)) + 1
+    for i in range(n):
+        cx = int(round(px[i]))
+        cy = int(round(py[i]))
+        k = 0
+        for yy in range(cy - r, cy + r + 1):
+            if yy < 0 or yy >= hh:
+                continue
+            for xx in range(cx - r, cx + r + 1):
+                if xx < 0 or xx >= ww:
+                    continue
+                dx = xx - px[i]
+                dy = yy - py[i]
+                a = dx * ex[i] + dy * ey[i]
+                if abs(a) > 0.5 * spacing:
+                    continue
+                t = -dx * ey[i] + dy * ex[i]
+                if abs(t) > half_width:
+                    continue
+                if k < kmax:
+                    t_out[i, k] = t
+                    v_out[i, k] = signal[yy, xx]
+                    k += 1
+        cnt[i] = k
+    return t_out, v_out, cnt
+
+
+def _profile_table(model, p1, p2, reach):
+    """Profile g and g' tabulated every 1/200 px on [−reach, reach] (for the compiled fit)."""
+    u = np.arange(-reach, reach + 0.0025, 0.005)
+    g = _profile_np(u, model, p1, p2)
+    if model == 0:
+        dg = -u / (p1 * p1) * g
+    else:
+        hw, s = 0.5 * p1, p2
+        c = 1.0 / (np.sqrt(2 * np.pi) * s * erf(hw / (_SQRT2 * s)))
+        dg = c * (np.exp(-((u + hw) ** 2) / (2 * s * s)) - np.exp(-((u - hw) ** 2) / (2 * s * s)))
+    return g, dg, float(-reach), 0.005
+
+
+@njit(cache=True)
+def _lookup(tab_g, tab_dg, u0, du, u):
+    x = (u - u0) / du
+    i = int(math.floor(x))
+    if i < 0:
+        return tab_g[0], 0.0
+    if i >= tab_g.size - 1:
+        return tab_g[-1], 0.0
+    f = x - i
+    return tab_g[i] + f * (tab_g[i + 1] - tab_g[i]), tab_dg[i] + f * (tab_dg[i + 1] - tab_dg[i])
+
+
+def _fit_centres(t, v, cnt, model, p1, p2, max_iter, max_shift):
+    """Per-strip Gauss–Newton fit of v = b + A g(t − c); returns c, A, b, (JᵀJ)⁻¹_cc, rss, ok."""
+    reach = float(np.max(np.abs(t))) + max_shift + 1.0 if t.size else 1.0
+    tab_g, tab_dg, u0, du = _profile_table(model, p1, p2, reach)
+    return _fit_centres_kernel(t, v, cnt, tab_g, tab_dg, u0, du, max_iter, max_shift)
+
+
+@njit(cache=True)
+def _fit_centres_kernel(t, v, cnt, tab_g, tab_dg, u0, du, max_iter, max_shift):
+    n = t.shape[0]
+    c_out = np.zeros(n)
+    a_out = np.zeros(n)
+    b_out = np.zeros(n)
+    var_out = np.full(n, np.inf)
+    rss_out = np.zeros(n)
+    ok = np.zeros(n, np.bool_)
+    for i in range(n):
+        m = cnt[i]
+        if m < 6:
+            continue
+        # linear start at c = 0: least squares for (A, b)
+        sg = 0.0
+        sgg = 0.0
+        sv = 0.0
+        sgv = 0.0
+        for j in range(m):
+            g, _ = _lookup(tab_g, tab_dg, u0, du, t[i, j])
+            sg += g
+            sgg += g * g
+            sv += v[i, j]
+            sgv += g * v[i, j]
+        det = m * sgg - sg * sg
+        if det <= 0:
+            continue
+        A = (m * sgv - sg * sv) / det
+        b = (sv - A * sg) / m
+        c = 0.0
+        good = A > 0
+        for _it in range(max_iter):
+            # normal equations for (c, A, b)
+            h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+            r0 = r1 = r2 = 0.0
+            for j in range(m):
+                g, dg = _lookup(tab_g, tab_dg, u0, du, t[i, j] - c)
+                res = v[i, j] - (b + A * g)
+                j0 = -A * dg
+                h00 += j0 * j0
+                h01 += j0 * g
+                h02 += j0
+                h11 += g * g
+                h12 += g
+                h22 += 1.0
+                r0 += j0 * res
+                r1 += g * res
+                r2 += res
+            # 3x3 solve by cofactors
+            c00 = h11 * h22 - h12 * h12
+            c01 = -(h01 * h22 - h12 * h02)
+            c02 = h01 * h12 - h11 * h02
+            det3 = h00 * c00 + h01 * c01 + h02 * c02
+            if not det3 > 0:
+                good = False
+                break
+            c11 = h00 * h22 - h02 * h02
+            c12 = -(h00 * h12 - h01 * h02)
+            c22 = h00 * h11 - h01 * h01
+            dc = (c00 * r0 + c01 * r1 + c02 * r2) / det3
+            da = (c01 * r0 + c11 * r1 + c12 * r2) / det3
+            db = (c02 * r0 + c12 * r1 + c22 * r2) / det3
+            if dc > 0.5:
+                dc = 0.5
+            elif dc < -0.5:
+                dc = -0.5
+            c += dc
+            A += da
+            b += db
+            var_out[i] = c00 / det3
+            if abs(dc) < 1e-6:
+                break
+        if not good or not (A > 0) or abs(c) > max_shift or not math.isfinite(c):
+            continue
+        rss = 0.0
+        for j in range(m):
+            g, _ = _lookup(tab_g, tab_dg, u0, du, t[i, j] - c)
+            rss += (v[i, j] - b - A * g) ** 2
+        c_out[i] = c
+        a_out[i] = A
+        b_out[i] = b
+        rss_out[i] = rss
+        ok[i] = True
+    return c_out, a_out, b_out, var_out, rss_out, ok
+
+
+def _resample(path, spacing):
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    s = np.r_[0.0, np.cumsum(seg)]
+    n = max(int(np.floor(s[-1] / spacing)), 1)
+    si = np.linspace(0.0, s[-1], n + 1)
+    return np.column_stack([np.interp(si, s, path[:, 0]), np.interp(si, s, path[:, 1])])
+
+
+def _extend(pts, span, length, spacing):
+    n_ext = int(np.ceil(length / spacing))
+    k = min(span * 2, len(pts) - 1)
+    e0 = pts[0] - pts[k]
+    e1 = pts[-1] - pts[-1 - k]
+    e0, e1 = e0 / np.hypot(*e0), e1 / np.hypot(*e1)
+    steps = spacing * np.arange(1, n_ext + 1)[:, None]
+    return np.vstack([pts[0] + steps[::-1] * e0, pts, pts[-1] + steps * e1])
+
+
+def _tangents(points, span):
+    """Unit tangents by central differences over ±span points (the positions stay untouched)."""
+    n = len(points)
+    i = np.arange(n)
+    lo = np.clip(i - span, 0, n - 1)
+    hi = np.clip(i + span, 0, n - 1)
+    d = points[hi] - points[lo]
+    return d / np.hypot(d[:, 0], d[:, 1])[:, None]
+
+
+def _profile_np(u, model, p1, p2):
+    if model == 0:
+        return np.exp(-0.5 * (u / p1) ** 2)
+    s2 = _SQRT2 * p2
+    return 0.5 * (erf((u + 0.5 * p1) / s2) - erf((u - 0.5 * p1) / s2)) / erf(0.5 * p1 / s2)
+
+
+def _fit_shape(t, v, cnt, c, a, b, ok, width0, blur0):
+    """Pooled profile shape (w, σ) from aligned, normalised strips; picks bar or Gaussian."""
+    idx = np.flatnonzero(ok)
+    if idx.size > 400:
+        idx = idx[np.linspace(0, idx.size - 1, 400).astype(int)]
+    mask = np.arange(t.shape[1])[None, :] < cnt[idx, None]
+    tt = (t[idx] - c[idx, None])[mask]
+    vv = ((v[idx] - b[idx, None]) / a[idx, None])[mask]
+
+    def resid(p):
+        amp, off, w, s = p
+        return off + amp * _profile_np(tt, 1, max(w, 1e-3), s) - vv
+
+    p0 = [1.0, 0.0, max(width0, 0.5), max(blur0, 0.4)]
+    res = least_squares(resid, p0, bounds=([0.2, -1, 0.0, 0.3], [5, 1, 60, 20]), x_scale="jac")
+    _, _, w, s = res.x
+    if w < 1.2 * s:  # the bar is unresolved: a Gaussian with the same second moment
+        return 0, float(np.sqrt(s * s + w * w / 12.0)), 0.0
+    return 1, float(w), float(s)
+
+
+def refine_centerline(
+    signal,
+    seed_path_px,
+    *,
+    passes=2,
+    half_width_px=None,
+    spacing_px=1.0,
+    width_guess_px=4.0,
+    fit_ends=True,
+) -> Centerline:
+    """Sub-pixel centerline from a seed path by cross-profile fits along the normals.
+
+    Parameters
+    ----------
+    signal : ndarray, shape (H, W)
+        Flattened contrast, fiber positive (:attr:`Detection.signal`).
+    seed_path_px : ndarray, shape (M, 2)
+        Ordered (x, y) seed points within about a pixel of the centerline (skeleton path).
+    passes : int
+        Fit passes; each re-fits the profile shape, the centres, then the tangents.  One pass
+        starts from the staircase seed's tangents; the second uses the refined ones.
+    half_width_px : float, optional
+        Pixels up to this distance across the fiber enter each fit.  Default: fiber half
+        width + 3 × blur + 2 px (enough background for the local level).
+    spacing_px : float
+        Arc spacing of the points.  Each point uses the pixels within ±spacing/2 along the
+        fiber, so larger spacing gives fewer, more precise points (same information).
+    width_guess_px : float
+        Starting width for the shape fit (detection's area/length is a good one).
+    fit_ends : bool
+        Locate the two ends by a blurred-step fit along the end tangents.
+
+    Returns
+    -------
+    Centerline
+    """
+    signal = np.ascontiguousarray(signal, dtype=np.float32)
+    seed = np.asarray(seed_path_px, float)
+    if seed.ndim != 2 or seed.shape[1] != 2 or len(seed) < 8:
+        raise ValueError("seed path must be an (M >= 8, 2) array of (x, y)")
+    if passes < 1:
+        raise ValueError("passes must be >= 1")
+    w0 = float(width_guess_px)
+    # the skeleton forks into the corners of a flat end: drop about half a width at each end
+    arc = np.r_[0.0, np.cumsum(np.hypot(*np.diff(seed, axis=0).T))]
+    trim = 0.5 * w0 + 1.0
+    keep = (arc >= trim) & (arc <= arc[-1] - trim)
+    if keep.sum() >= 8:
+        seed = seed[keep]
+    win = max(5, int(round(2 * w0)) | 1)
+    smooth = ndimage.uniform_filter1d(seed, win, axis=0, mode="nearest")
+    pts = _resample(smooth, spacing_px)
+    span = max(2, int(round(max(w0, 3.0) / spacing_px)))
+    # the seed stops short of the ends (skeleton and trim): extend it straight along the end
+    # tangents so that profile fits reach the true ends; strips past the end fail or come out
+    # weak and are dropped below
+    pts = _extend(pts, span, w0 + 6.0, spacing_px)
+    tan = _tangents(pts, span)
+    model, p1, p2 = 1, max(w0, 1.0), 0.8
+    hw_user = half_width_px
+    n_rej = 0
+    for _pass in range(int(passes)):
+        ext = (0.5 * p1 if model == 1 else 1.2 * p1) + 3.0 * (p2 if model == 1 else 0.0)
+        hw = hw_user if hw_user is not None else ext + 2.0 + (0.0 if _pass else 1.0)
+        kmax = int((2 * hw + 3) * (spacing_px + 2)) + 8
+        t, v, cnt = _gather(
+            signal, pts[:, 0], pts[:, 1], tan[:, 0], tan[:, 1], hw, spacing_px, kmax
+        )
+        # shape from the pooled profiles at the current positions, then centres with it fixed
+        # (a few iterations suffice here: these centres only align the profiles for the shape)
+        c, a, b, var, rss, ok = _fit_centres(t, v, cnt, model, p1, p2, 4, 0.5 * hw)
+        if ok.sum() < 8:
+            raise ValueError("profile fits failed along the whole fiber (no contrast?)")
+        model, p1, p2 = _fit_shape(t, v, cnt, c, a, b, ok, p1 if model else 2.35 * p1, p2)
+        c, a, b, var, rss, ok = _fit_centres(t, v, cnt, model, p1, p2, 12, 0.5 * hw)
+        # weak fits (ends, specks on the fiber) are dropped rather than trusted
+        med_a = np.median(a[ok]) if ok.any() else 0.0
+        ok &= a > 0.5 * med_a
+        # near an end the profile fades (blurred end face) and a slightly tilted strip sees it
+        # asymmetrically: drop the fading points at both ends, the end fit replaces them
+        strong = np.flatnonzero(ok & (a > 0.9 * med_a))
+        if strong.size >= 8:
+            ok[: strong[0]] = False
+            ok[strong[-1] + 1 :] = False
+        n_rej = int((~ok).sum())
+        pts = pts[ok] + c[ok, None] * np.column_stack([-tan[ok, 1], tan[ok, 0]])
+        dof = np.maximum(cnt[ok] - 3, 1)
+        noise_i = rss[ok] / dof
+        var_i = var[ok]
+        amp_i = a[ok]
+        tan = _tangents(pts, span)
+        # within about a half width of an end the strips see the end face and bias the points
+        # and hence the tangents: there, use the tangent just inside the end zone
+        wid = p1 if model == 1 else 2.3548 * p1
+        z = int(np.ceil((0.5 * wid + 2.0 * (p2 if model == 1 else p1) + 1.0) / spacing_px))
+        if len(pts) > 4 * z + 8:
+            tan[:z] = tan[z]
+            tan[-z:] = tan[-z - 1]
+        if len(pts) < 8:
+            raise ValueError("too few valid profile fits")
+    # per-point noise from a running median of the residual variance (smoothing the noise
+    # estimate, not the positions)
+    noise_loc = ndimage.median_filter(noise_i, size=min(31, len(noise_i) | 1), mode="nearest")
+    sigma = np.sqrt(var_i * noise_loc)
+    if fit_ends:
+        e0, s0, a0, pts, sigma = _end(signal, pts, sigma, 0, model, p1, p2)
+        e1, s1, a1, pts, sigma = _end(signal, pts, sigma, -1, model, p1, p2)
+        pts = np.vstack([e0, pts, e1])
+        sigma = np.r_[s0, sigma, s1]
+        end_along = (a0, a1)
+    else:
+        end_along = (float("nan"), float("nan"))
+    width = p1 if model == 1 else 2.3548 * p1
+    return Centerline(
+        points_px=pts,
+        sigma_px=sigma,
+        width_px=float(width),
+        blur_px=float(p2 if model == 1 else p1),
+        model="bar" if model == 1 else "gaussian",
+        contrast=float(np.median(amp_i)),
+        noise_sigma=float(np.sqrt(np.median(noise_loc))),
+        passes=int(passes),
+        half_width_px=float(hw),
+        spacing_px=float(spacing_px),
+        n_rejected_points=n_rej,
+        end_sigma_along_px=end_along,
+    )
+
+
+def _end(signal, pts, sigma, which, model, p1, p2):
+    """Fit a blurred step to the longitudinal profile at one end; trim points beyond it."""
+    width = p1 if model == 1 else 2.3548 * p1
+    blur = p2 if model == 1 else p1
+    n_fit = min(len(pts) // 4, max(8, int(3 * width)))
+    seg = pts[:n_fit] if which == 0 else pts[-n_fit:][::-1]
+    tip = seg[0]
+    d = seg[0] - seg[-1]
+    e = d / np.hypot(*d)  # outward
+    nrm = np.array([-e[1], e[0]])
+    reach_out = width + 6.0 * blur + 8.0
+    reach_in = max(3.0 * width, 8.0)
+    tau = np.arange(-reach_in, reach_out, 0.5)
+    half = 0.5 * width + 2.0 * blur + 0.5
+    off = np.arange(-half, half + 1e-9, 0.5)
+    # matched filter across the fiber: weight each normal offset by the fitted profile
+    wgt = _profile_np(off, model, p1, p2) if model == 0 else _profile_np(off, 1, p1, p2)
+    wgt = wgt / wgt.sum()
+    xy = tip[None, None, :] + tau[:, None, None] * e + off[None, :, None] * nrm
+    vals = ndimage.map_coordinates(signal, [xy[..., 1].ravel(), xy[..., 0].ravel()], order=1)
+    prof = vals.reshape(len(tau), len(off)) @ wgt
+
+    def resid(p):
+        amp, base, t0, s = p
+        return base + amp * 0.5 * erfc((tau - t0) / (_SQRT2 * s)) - prof
+
+    amp0 = float(np.median(prof[tau < -1])) - float(np.median(prof[tau > reach_out - 6]))
+    p0 = [max(amp0, 1e-3), float(np.median(prof[tau > reach_out - 6])), 0.0, max(blur, 0.5)]
+    try:
+        res = least_squares(resid, p0, x_scale="jac")
+        t0 = float(res.x[2])
+        jac = res.jac
+        dof = max(len(tau) - 4, 1)
+        # samples every 0.5 px along with bilinear interpolation: about 2 per independent pixel
+        cov = np.linalg.inv(jac.T @ jac) * (2.0 * np.sum(res.fun**2) / dof)
+        s_end = float(np.sqrt(max(cov[2, 2], 0.0)))
+        if not (-reach_in < t0 < reach_out) or res.x[0] <= 0:
+            raise ValueError
+    except (ValueError, np.linalg.LinAlgError):
+        t0, s_end = 0.0, float("nan")
+    # Lateral position of the end: the end point fixes the chord, and a lateral error there
+    # tilts it and leaks into every mode (∝ 1/β).  The last ~1.5 px before the end cannot be
+    # measured across (the profile fades); extrapolate a weighted straight line through the
+    # last max(w, 5) px.  (Compared on synthetic fibers: a quadratic over 8–16 px or a line
+    # over 8 px had larger errors, because the shape itself can curve sharply near an end;
+    # this choice is as good as the last point on noise and better on curved ends.)
+    rel = (pts if which == 0 else pts[::-1]) - tip
+    sig = sigma if which == 0 else sigma[::-1]
+    tau_p, lat_p = rel @ e, rel @ nrm
+    near = tau_p >= -max(width, 5.0)
+    lat, s_lat = 0.0, float(sig[0])
+    if near.sum() >= 3:
+        x_fit = tau_p[near] - t0
+        wts = 1.0 / np.maximum(sig[near], 1e-6)
+        design = np.column_stack([np.ones(x_fit.size), x_fit]) * wts[:, None]
+        coef, *_ = np.linalg.lstsq(design, lat_p[near] * wts, rcond=None)
+        cov = np.linalg.pinv(design.T @ design)
+        lat, s_lat = float(coef[0]), float(np.sqrt(max(cov[0, 0], 0.0)))
+    end = tip + t0 * e + lat * nrm
+    # drop fitted points that lie beyond (or within half a pixel of) the fitted end
+    along = (pts - end) @ (-e)
+    keep = along > 0.5
+    return end, s_lat, s_end, pts[keep], sigma[keep]
+
+
+def extract_centerlines(
+    image,
+    *,
+    polarity="dark",
+    passes=2,
+    half_width_px=None,
+    spacing_px=1.0,
+    **detect_kwargs,
+):
+    """Detect fibers and refine each accepted one: ``(centerlines, detection)``.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W)
+        Grey image.
+    polarity : {"dark", "light"}
+    passes, half_width_px, spacing_px
+        See :func:`refine_centerline`.
+    **detect_kwargs
+        Passed to :func:`detect_fibers`.
+
+    Returns
+    -------
+    centerlines : list of Centerline
+        One per entry of ``detection.fibers`` (same order); a fiber whose profile fits fail
+        is moved to ``detection.excluded`` with the reason instead of raising.
+    detection : Detection
+    """
+    det = detect_fibers(image, polarity=polarity, **detect_kwargs)
+    out, cands, changed = [], [], False
+    for cand in det.candidates:
+        if cand.status == "fiber":
+            try:
+                out.append(
+                    refine_centerline(
+                        det.signal,
+                        cand.path_px,
+                        passes=passes,
+                        half_width_px=half_width_px,
+                        spacing_px=spacing_px,
+                        width_guess_px=cand.width_px,
+                    )
+                )
+            except ValueError as exc:  # e.g. too faint to fit: exclude it, keep the others
+                cand = Candidate(**{**cand.__dict__, "status": "excluded",
+                                    "reason": f"centerline fit failed: {exc}"})  # fmt: skip
+                changed = True
+        cands.append(cand)
+    if changed:
+        det = Detection(**{**det.__dict__, "candidates": tuple(cands)})
+    return out, det
+
+
+def qc_overlay(image, centerlines, detection, *, max_side_px=None) -> np.ndarray:
+    """QC picture: the photo with measured centerlines (green), their ends (yellow), excluded
+    fibers' seed paths (red, with the reason) and rejected objects' boxes (grey).
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W)
+        Grey image (any scale; shown with a robust 0.5–99.5 % stretch).
+    centerlines : sequence of Centerline
+    detection : Detection
+    max_side_px : int, optional
+        Downscale so that the longer side is at most this (the drawing is done at full
+        resolution first, with sub-pixel coordinates).
+
+    Returns
+    -------
+    ndarray, uint8, shape (H', W', 3)
+        BGR picture (write it with ``cv2.imwrite``).
+    """
+    img = np.asarray(image, dtype=np.float64)
+    lo, hi = np.percentile(img[:: max(1, img.shape[0] // 500), :: max(1, img.shape[1] // 500)],
+                           [0.5, 99.5])  # fmt: skip
+    grey = np.clip((img - lo) / max(hi - lo, 1e-12) * 255, 0, 255).astype(np.uint8)
+    out = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+    shift = 4  # sub-pixel drawing: coordinates in 1/16 px
+    thick = max(1, int(round(max(img.shape) / 1500)))
+
+    def poly(points, colour):
+        # pixel centres at integer coordinates, as everywhere in fiberlab
+        p = np.round(np.asarray(points) * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(out, [p], False, colour, thick, cv2.LINE_AA, shift)
+
+    for c in detection.candidates:
+        if c.status == "rejected":
+            x0, y0, x1, y1 = c.bbox
+            cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), (160, 160, 160), 1)
+        elif c.status == "excluded" and len(c.path_px) > 1:
+            poly(c.path_px, (0, 0, 255))
+            org = tuple(int(v) for v in c.path_px[len(c.path_px) // 2])
+            cv2.putText(out, c.reason[:60], org, cv2.FONT_HERSHEY_SIMPLEX, 0.4 * thick,
+                        (0, 0, 255), thick, cv2.LINE_AA)  # fmt: skip
+    for c in centerlines:
+        poly(c.points_px, (0, 200, 0))
+        for end in (c.points_px[0], c.points_px[-1]):
+            centre = tuple(int(v) for v in np.round(end * (1 << shift)))
+            cv2.circle(out, centre, (3 * thick) << shift, (0, 220, 255), thick, cv2.LINE_AA, shift)
+    if max_side_px is not None and max(out.shape[:2]) > max_side_px:
+        f = max_side_px / max(out.shape[:2])
+        size = (max(1, int(out.shape[1] * f)), max(1, int(out.shape[0] * f)))
+        out = cv2.resize(out, size, interpolation=cv2.INTER_AREA)
+    return out

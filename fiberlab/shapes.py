@@ -1,0 +1,590 @@
+"""Centerline → chord frame → clamped-mode amplitudes, noise floor, end-slope leakage, α.
+
+Conventions (physics.md §1):
+
+* The chord joins the two end points; x runs along it from the first end, ζ0 is the distance to
+  the left of the direction of travel (in a y-down image), so ζ0(0) = ζ0(L) = 0 and L is the
+  projected length.  The traversal direction is made canonical (chord pointing to +x, or to +y
+  when vertical) so that amplitudes do not depend on the order the points came in; reversing a
+  fiber maps a_k → −(−1)^k a_k (:func:`reverse_amplitudes`), leaving a_k² unchanged.
+* Amplitudes are a_k = ∫₀¹ ζ0(sL) Φ_k(s) ds on the orthonormal clamped basis of
+  :mod:`fiberlab.modes`.
+* **Noise floor.** Independent perpendicular errors σ_i at points of weight w_i (in s) add
+  Σ w_i² σ_i² to every ⟨a_k²⟩ (flat in k, because Σ w_i Φ_k² ≈ 1).  A lateral error of an end
+  point tilts the chord and adds σ_end² (∫ ramp · Φ_k)² (falls as 1/β²).
+* **End-slope leakage.** A shape with ζ(0) = ζ(L) = 0 but end slopes θ0, θ1 (dζ/dx) does not
+  meet the clamped conditions; integrating by parts four times,
+  a_k = L [θ0 Φ_k''(0) − θ1 Φ_k''(1)] / β_k⁴ + (1/β_k⁴)∫ζ''''Φ_k, and Φ_k''(0) ≈ 2β_k², so the
+  slope part decays only as 1/β_k² (a_k² ∝ q⁻⁴).  The end slopes are measured as the modes see
+  them (a weighted fit of a_k to the two leakage patterns) and turned into a per-mode leakage
+  level; the automatic α range keeps only bins where the mean spectrum exceeds it 3× (a PLD
+  with α > 4 is otherwise swamped at high q).
+* **Resolved modes (per fiber).** A mode is resolved when its wavelength 2π/q_k is at least
+  ``min_wavelength_px`` (the optical transfer limit, measured in the benchmark) and a running
+  median of a_k² stays above ``floor_factor`` × floor.  The α fit decides on the *averaged*
+  spectrum instead (bins above 10 × the mean floor and 3 × the mean leakage, see
+  :func:`auto_range`): selecting modes fiber by fiber would bias the bin means upward.
+  Modes beyond ``min_wavelength_px`` (``in_band = False``) are never fitted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from numba import njit
+from scipy import ndimage
+from scipy.interpolate import make_interp_spline
+from scipy.signal import savgol_filter
+
+from .centerline import extract_centerlines
+from .errors import InputError
+from .modes import clamped_modes, clamped_roots
+from .spectra import AlphaFit, average_spectrum, fit_alpha
+
+__all__ = [
+    "FiberModes",
+    "chord_frame",
+    "project_uniform",
+    "end_slope_leakage",
+    "reverse_amplitudes",
+    "fiber_modes",
+    "modes_table",
+    "floor_function",
+    "auto_range",
+    "fit_spectrum",
+    "measure_image",
+]
+
+
+@dataclass(frozen=True)
+class FiberModes:
+    """Mode decomposition of one fiber.
+
+    Attributes
+    ----------
+    k : ndarray of int
+    q_per_m : ndarray
+        β_k / L.
+    amplitude_m : ndarray
+        a_k (m).
+    floor_m2 : ndarray
+        Expected ⟨a_k²⟩ from the centerline noise alone (m²).
+    leakage_m2 : ndarray
+        (a_k from the measured end slopes)² (m²).
+    leakage_m : ndarray
+        The signed leakage amplitudes themselves (m).
+    resolved : ndarray of bool
+    in_band : ndarray of bool
+        Wavelength ≥ ``min_wavelength_px`` (the optical limit); modes outside are computed only
+        to check the floor.
+    length_m : float
+        Projected (chord) length L.
+    max_slope : float
+        max |dζ0/dx| (Savitzky–Golay derivative over one shortest resolved wavelength).
+    end_slopes : (float, float)
+        dζ0/dx at x = 0 and x = L as seen by the modes (weighted fit of the amplitudes to the
+        slope-leakage pattern over the resolved band).
+    plateau_ratio : float
+        median a_k² / floor over the highest modes computed (≈ 1 when the floor estimate is
+        right and those modes are noise dominated; NaN when no mode is signal-free).
+    angle_rad : float
+        Chord direction in the image.
+    reversed : bool
+        Whether the input points were traversed backwards to make the orientation canonical.
+    x_m, zeta_m : ndarray
+        The shape in the chord frame.
+    """
+
+    k: np.ndarray
+    q_per_m: np.ndarray
+    amplitude_m: np.ndarray
+    floor_m2: np.ndarray
+    leakage_m2: np.ndarray
+    leakage_m: np.ndarray
+    resolved: np.ndarray
+    in_band: np.ndarray
+    length_m: float
+    max_slope: float
+    end_slopes: tuple
+    plateau_ratio: float
+    angle_rad: float
+    reversed: bool
+    x_m: np.ndarray = field(repr=False)
+    zeta_m: np.ndarray = field(repr=False)
+
+    @property
+    def k_max_resolved(self) -> int:
+        """Highest resolved mode index (−1 when none is)."""
+        idx = np.flatnonzero(self.resolved)
+        return int(self.k[idx[-1]]) if idx.size else -1
+
+
+def chord_frame(points_px, pixel_size_m, *, canonical=True):
+    """Chord-frame coordinates of an ordered centerline.
+
+    Parameters
+    ----------
+    points_px : array_like, shape (N, 2)
+        Ordered (x, y) image pixels; the first and last rows are the ends.
+    pixel_size_m : float
+    canonical : bool
+        Reverse the order if needed so that the chord points to +x (+y when vertical).
+
+    Returns
+    -------
+    x_m, zeta_m : ndarray
+        Position along the chord and signed distance to its left (m); x_m[0] = 0,
+        x_m[-1] = L, zeta_m[0] = zeta_m[-1] = 0.
+    length_m : float
+    angle_rad : float
+        Chord direction atan2(dy, dx) (after any reversal).
+    reversed : bool
+    """
+    p = np.asarray(points_px, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+        raise ValueError("points must be an (N >= 3, 2) array")
+    if not np.isfinite(pixel_size_m) or pixel_size_m <= 0:
+        raise ValueError(f"pixel_size_m must be positive, got {pixel_size_m!r}")
+    d = p[-1] - p[0]
+    rev = False
+    if canonical and (d[0] < 0 or (d[0] == 0 and d[1] < 0)):
+        p, d, rev = p[::-1], -d, True
+    length_px = float(np.hypot(*d))
+    if length_px == 0:
+        raise ValueError("the two ends coincide")
+    e = d / length_px
+    n = np.array([e[1], -e[0]])  # left of travel with y pointing down
+    rel = p - p[0]
+    x = rel @ e
+    zeta = rel @ n
+    zeta[0] = zeta[-1] = 0.0
+    x[0], x[-1] = 0.0, length_px
+    angle = float(np.arctan2(e[1], e[0]))
+    return x * pixel_size_m, zeta * pixel_size_m, length_px * pixel_size_m, angle, rev
+
+
+def project_uniform(x, zeta, n, *, samples_per_wavelength=8):
+    """Fast a_k = (1/L)∫ζΦ_k dx: cubic spline → uniform grid → composite Simpson.
+
+    The grid has at least as many points as the input and ``samples_per_wavelength`` per
+    shortest wavelength; Simpson's error is then ≈ (2π/n)⁴/180 relative (2e-3 at 8, 4e-4 at 12
+    per wavelength), so with ~1 px input spacing every mode of wavelength ≥ 12 px agrees with
+    :func:`fiberlab.modes.project` to better than 1e-3, at a fraction of the cost for
+    hundreds of modes.  ``zeta`` may be 2-D (one shape per row, same x): the basis is evaluated
+    once.
+    """
+    x = np.asarray(x, float)
+    zeta = np.atleast_2d(np.asarray(zeta, float))
+    L = x[-1] - x[0]
+    s = (x - x[0]) / L
+    beta_max = clamped_roots(n)[-1]
+    m = max(len(x), int(np.ceil(samples_per_wavelength * beta_max / (2 * np.pi))) + 1)
+    m += 1 - m % 2  # odd for Simpson
+    su = np.linspace(0.0, 1.0, m)
+    zu = make_interp_spline(s, zeta.T, k=3)(su).T
+    w = np.ones(m)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    w *= (su[1] - su[0]) / 3.0
+    out = _basis_project(su, zu * w, n)
+    return out[0] if np.ndim(zeta) == 2 and out.shape[0] == 1 else out
+
+
+_K_EXACT = 12  # below this mode index the basis is evaluated by modes.clamped_modes
+
+
+def _basis_project(s, wz, n):
+    """Σ_i wz[r, i] Φ_k(s_i) for all rows r and k < n, without forming the (n, m) basis.
+
+    For k ≥ 12, β_k = (k + 3/2)π to machine precision, so cos β_k s, sin β_k s, e^{−β_k s} and
+    e^{−β_k (1−s)} follow from the previous mode by one rotation / multiplication through πs
+    (no transcendental per element; a compiled loop).  Agrees with
+    :func:`fiberlab.modes.clamped_modes` to ~1e-13 relative (tested).
+    """
+    s = np.ascontiguousarray(s, dtype=float)
+    wz = np.ascontiguousarray(np.atleast_2d(wz), dtype=float)
+    out = np.zeros((wz.shape[0], n))
+    k0 = min(n, _K_EXACT)
+    out[:, :k0] = wz @ clamped_modes(s, k0).T
+    if n <= k0:
+        return out
+    beta = clamped_roots(n)
+    e1 = np.exp(-beta)
+    den = 1.0 - e1 * e1 - 2.0 * e1 * np.sin(beta)
+    sigma = (1.0 + e1 * e1 - 2.0 * e1 * np.cos(beta)) / den
+    a_coef = (np.cos(beta) - np.sin(beta) - e1) / den
+    c_coef = 0.5 * (1.0 + sigma)
+    _basis_kernel(s, wz, beta[k0], k0, n, sigma, a_coef, c_coef, out)
+    return out
+
+
+@njit(cache=True)
+def _basis_kernel(s, wz, b0, k0, n, sigma, a_coef, c_coef, out):
+    nr = wz.shape[0]
+    for i in range(s.size):
+        si = s[i]
+        cb = math.cos(b0 * si)
+        sb = math.sin(b0 * si)
+        cp = math.cos(math.pi * si)
+        sp = math.sin(math.pi * si)
+        el = math.exp(-b0 * si)  # e^{−βs}
+        er = math.exp(-b0 * (1.0 - si))  # e^{−β(1−s)}
+        fl = math.exp(-math.pi * si)
+        fr = math.exp(-math.pi * (1.0 - si))
+        for k in range(k0, n):
+            val = a_coef[k] * er + c_coef[k] * el - cb + sigma[k] * sb
+            for r in range(nr):
+                out[r, k] += wz[r, i] * val
+            cb, sb = cb * cp - sb * sp, sb * cp + cb * sp
+            el *= fl
+            er *= fr
+
+
+def end_slope_leakage(length, slope0, slope1, n) -> np.ndarray:
+    """Amplitudes a_k that end slopes θ0 = dζ/dx(0), θ1 = dζ/dx(L) leak into (units of length).
+
+    a_k = L (θ0 Φ_k''(0) − θ1 Φ_k''(1)) / β_k⁴ — exact for any shape with ζ(0) = ζ(L) = 0
+    and ζ'''' ≡ 0 (e.g. θ x (1 − x/L)), the leading term for any other; |a_k| ∝ 1/β_k².
+    """
+    beta = clamped_roots(n)
+    d2 = clamped_modes(np.array([0.0, 1.0]), n, derivative=2)
+    return length * (slope0 * d2[:, 0] - slope1 * d2[:, 1]) / beta**4
+
+
+def reverse_amplitudes(a) -> np.ndarray:
+    """Amplitudes of the same fiber traversed backwards: a_k → −(−1)^k a_k."""
+    a = np.asarray(a, float)
+    return -a * (-1.0) ** np.arange(a.size)
+
+
+def _end_slopes_from_modes(a, level, floor, length, use):
+    """End slopes (θ0, θ1) as the modes see them: weighted fit of a_k to the leakage pattern.
+
+    The slope leakage has a fixed, coherent pattern over k (:func:`end_slope_leakage`), while a
+    clamped shape's own amplitudes have random signs, so regressing a_k on the two patterns
+    (weights 1 / (local ⟨a_k²⟩ + floor)) measures the part of the shape that does not meet the
+    clamped end conditions.  A slope fitted to the first points instead would pick up the
+    shape's own curvature and roughness near the end, which the modes represent exactly.
+    """
+    n = a.size
+    if use.sum() < 6:
+        return 0.0, 0.0
+    l0 = end_slope_leakage(length, 1.0, 0.0, n)
+    l1 = end_slope_leakage(length, 0.0, 1.0, n)
+    w = 1.0 / (level + floor)
+    sel = np.flatnonzero(use)
+    design = np.column_stack([l0[sel], l1[sel]]) * np.sqrt(w[sel])[:, None]
+    coef, *_ = np.linalg.lstsq(design, a[sel] * np.sqrt(w[sel]), rcond=None)
+    return float(coef[0]), float(coef[1])
+
+
+def fiber_modes(
+    points_px,
+    sigma_px,
+    pixel_size_m,
+    *,
+    n_modes=None,
+    min_wavelength_px=12.0,
+    floor_factor=3.0,
+) -> FiberModes:
+    """Mode amplitudes, noise floor and resolved band of one fiber.
+
+    Parameters
+    ----------
+    points_px : array_like, shape (N, 2)
+        Ordered centerline (x, y) in pixels, ends first and last (e.g. ``Centerline.points_px``).
+    sigma_px : array_like, shape (N,)
+        Perpendicular 1-σ errors of the points (px), the ends included (their lateral error
+        tilts the chord).
+    pixel_size_m : float
+    n_modes : int, optional
+        Modes to compute; default all with wavelength ≥ ``min_wavelength_px`` / 2 (the part
+        beyond the resolved band serves to check the floor on the high-k plateau).
+    min_wavelength_px : float
+        Shortest wavelength counted as resolved (where the measured amplitude transfer is
+        still ≥ 0.95).
+    floor_factor : float
+        A mode is resolved while the running median of a_k² exceeds this × (floor + leakage).
+
+    Returns
+    -------
+    FiberModes
+    """
+    pts = np.asarray(points_px, float)
+    sig = np.asarray(sigma_px, float).copy()
+    if sig.shape != (len(pts),):
+        raise ValueError("sigma_px must have one entry per point")
+    x, zeta, L, angle, rev = chord_frame(pts, pixel_size_m)
+    if rev:
+        sig = sig[::-1]
+    if np.any(np.diff(x) <= 0):
+        raise ValueError("centerline is not single-valued along its chord")
+    L_px = L / pixel_size_m
+    if n_modes is None:
+        n_modes = max(int(np.floor(2.5 * L_px / min_wavelength_px - 1.5)), 1)
+        n_modes = min(n_modes, max(len(pts) // 3, 1))
+    k = np.arange(n_modes)
+    beta = clamped_roots(n_modes)
+    q = beta / L
+    s = x / L
+    # the two chord-tilt ramps share the basis evaluation with the shape itself
+    a, ramp0, ramp1 = project_uniform(x, np.vstack([zeta, 1.0 - s, s]), n_modes)
+    # noise floor: interior points (weights in s) plus the chord tilt from the ends' errors
+    w = np.gradient(s)
+    sig_lat = sig
+    floor_px = np.sum((w[1:-1] * sig_lat[1:-1]) ** 2) * np.ones(n_modes)
+    floor_px += (sig_lat[0] * ramp0) ** 2 + (sig_lat[-1] * ramp1) ** 2
+    floor = floor_px * pixel_size_m**2
+    wavelength_px = 2.0 * np.pi / beta * L_px
+    a2 = a * a
+    win = 9 if n_modes >= 9 else (n_modes | 1)
+    med = ndimage.median_filter(a2, size=win, mode="nearest")
+    above = (med > floor_factor * floor) & (wavelength_px >= min_wavelength_px)
+    resolved = np.zeros(n_modes, bool)
+    first_bad = np.flatnonzero(~above)
+    resolved[: first_bad[0] if first_bad.size else n_modes] = True
+    th0, th1 = _end_slopes_from_modes(a, med, floor, L, resolved)
+    leak_amp = end_slope_leakage(L, th0, th1, n_modes)
+    leak = leak_amp**2
+    # plateau check on the modes clearly beyond the resolved band
+    hi = ~resolved & (np.arange(n_modes) >= max(resolved.sum() * 1.3, n_modes * 0.6))
+    # (mean, not median: a_k² of pure noise is χ²₁-distributed, its median is 0.455 × mean)
+    plateau = float(np.mean(a2[hi]) / np.mean(floor[hi])) if hi.sum() >= 5 else np.nan
+    # max slope: derivative over about one shortest resolved wavelength
+    win_pts = max(5, int(round(min_wavelength_px / max(np.median(np.diff(x)) / pixel_size_m,
+                                                      1e-9))) | 1)  # fmt: skip
+    win_pts = min(win_pts, (len(x) - 1) | 1 if len(x) % 2 == 0 else len(x))
+    if win_pts >= 5 and len(x) > win_pts:
+        dzeta = savgol_filter(zeta, win_pts, 3, deriv=1)
+        dx = savgol_filter(x, win_pts, 3, deriv=1)
+        max_slope = float(np.max(np.abs(dzeta / dx)))
+    else:
+        max_slope = float(np.max(np.abs(np.diff(zeta) / np.diff(x))))
+    return FiberModes(
+        k=k,
+        q_per_m=q,
+        amplitude_m=a,
+        floor_m2=floor,
+        leakage_m2=leak,
+        leakage_m=leak_amp,
+        resolved=resolved,
+        in_band=wavelength_px >= min_wavelength_px,
+        length_m=float(L),
+        max_slope=max_slope,
+        end_slopes=(th0, th1),
+        plateau_ratio=plateau,
+        angle_rad=angle,
+        reversed=bool(rev),
+        x_m=x,
+        zeta_m=zeta,
+    )
+
+
+def modes_table(fibers) -> pd.DataFrame:
+    """The modes table of many fibers.
+
+    Parameters
+    ----------
+    fibers : iterable of (image, fiber, FiberModes)
+        ``image`` a name (str), ``fiber`` an index within it.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``image, fiber, k, q_per_m, amplitude_m, floor_m2, leakage_m2, resolved,
+        in_band, length_m`` — one row per computed mode (resolved or not).
+    """
+    frames = []
+    for image, fiber, fm in fibers:
+        frames.append(
+            pd.DataFrame(
+                {
+                    "image": str(image),
+                    "fiber": int(fiber),
+                    "k": fm.k,
+                    "q_per_m": fm.q_per_m,
+                    "amplitude_m": fm.amplitude_m,
+                    "floor_m2": fm.floor_m2,
+                    "leakage_m2": fm.leakage_m2,
+                    "leakage_m": fm.leakage_m,
+                    "resolved": fm.resolved,
+                    "in_band": fm.in_band,
+                    "length_m": fm.length_m,
+                }
+            )
+        )
+    if not frames:
+        raise ValueError("no fibers")
+    return pd.concat(frames, ignore_index=True)
+
+
+def _bin_means(table, qb, column):
+    """Mean of ``column`` over the table's rows in the bins around the q values ``qb``."""
+    qt = table["q_per_m"].to_numpy(float)
+    vals = table[column].to_numpy(float) if column in table.columns else np.zeros(qt.size)
+    qb = np.asarray(qb, float)
+    order = np.argsort(qb)
+    qs = qb[order]
+    mid = np.sqrt(qs[1:] * qs[:-1])
+    edges = np.r_[0.0, mid, np.inf]
+    idx = np.searchsorted(edges, qt, side="right") - 1
+    cnt = np.bincount(idx, minlength=qs.size)[: qs.size]
+    tot = np.bincount(idx, weights=vals, minlength=qs.size)[: qs.size]
+    out = np.empty_like(qb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out[order] = np.where(cnt > 0, tot / cnt, np.inf)
+    return out
+
+
+def floor_function(table: pd.DataFrame):
+    """Mean noise floor z_floor(q) over the fibers in each bin (a callable for ``fit_alpha``)."""
+    return lambda qb: _bin_means(table, qb, "floor_m2")
+
+
+def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_factor=3.0,
+               min_fibers=2):  # fmt: skip
+    """Fit range (q_lo, q_hi): the longest run of bins, from the spectral maximum on, where
+    z > ``floor_factor`` × noise, z > ``leakage_factor`` × leakage and ≥ ``min_fibers`` fibers.
+
+    A run, not "up to the first failure": for α < 4 the slope leakage (∝ q⁻⁴) can only matter
+    at low q, for α > 4 only at high q; the longest clean run covers both cases.
+    """
+    q = spectrum["q_per_m"].to_numpy(float)
+    z = spectrum["z_m2"].to_numpy(float)
+    n = spectrum["n_fibers"].to_numpy(int)
+    good = (z > floor_factor * noise_m2) & (z > leakage_factor * leakage_m2) & (n >= min_fibers)
+    good[: int(np.argmax(z))] = False
+    best, start = (0, -1), None
+    for i, g in enumerate(np.r_[good, False]):
+        if g and start is None:
+            start = i
+        elif not g and start is not None:
+            if i - start > best[0]:
+                best = (i - start, start)
+            start = None
+    length, i0 = best
+    if length < 3:
+        raise ValueError(
+            "fewer than 3 consecutive spectrum bins lie above the noise floor and the end-slope "
+            "leakage"
+        )
+    return float(q[i0]), float(q[i0 + length - 1])
+
+
+def fit_spectrum(
+    table: pd.DataFrame,
+    *,
+    q_range=None,
+    leakage="range",
+    leakage_factor=3.0,
+    n_boot=200,
+    rng=None,
+) -> AlphaFit:
+    """Spectrum ⟨a_k²⟩ and power-law α with the noise floor and end-slope leakage respected.
+
+    Rows beyond each fiber's optical limit (``in_band`` False) are dropped; rows below its noise
+    floor are kept (dropping them would bias the bin means upward: only the noisy fibers would
+    vanish).  The automatic range (:func:`auto_range`) is the longest run of bins where the
+    mean z beats 10 × the mean noise floor and ``leakage_factor`` × the mean leakage.
+
+    Parameters
+    ----------
+    table : DataFrame
+        From :func:`modes_table`.
+    q_range : (float, float), optional
+        Fixed fit range (1/m) instead of the automatic one.
+    leakage : {"range", "ignore"}
+        ``"range"``: limit the automatic range as above.  ``"ignore"``: noise floor only.
+        (Subtracting the estimated leakage amplitudes was tried and is worse: the end-slope
+        estimate is too noisy, and biased by the shape's own curvature near the end.)
+    leakage_factor : float
+        Required signal / leakage ratio in the automatic range.
+    n_boot : int
+        Bootstrap replicates over fibers.
+    rng : numpy.random.Generator or int, optional
+
+    Returns
+    -------
+    AlphaFit
+        ``spectrum`` gains ``floor_m2`` and ``leakage_m2`` columns (bin means).
+    """
+    if leakage not in ("range", "ignore"):
+        raise ValueError(f"leakage must be 'range' or 'ignore', got {leakage!r}")
+    if "in_band" in table.columns:
+        table = table[table["in_band"].to_numpy(bool)]
+    spec = average_spectrum(table)
+    qs = spec["q_per_m"].to_numpy(float)
+    noise = _bin_means(table, qs, "floor_m2")
+    leak = _bin_means(table, qs, "leakage_m2") if leakage == "range" else np.zeros(qs.size)
+    if q_range is None:
+        q_range = auto_range(spec, noise, leak, leakage_factor=leakage_factor)
+    fit = fit_alpha(table, q_range=q_range, n_boot=n_boot, rng=rng)
+    spec = fit.spectrum.assign(floor_m2=noise, leakage_m2=leak)
+    return AlphaFit(**{**fit.__dict__, "spectrum": spec})
+
+
+def measure_image(
+    path,
+    pixel_size_m,
+    *,
+    polarity="dark",
+    passes=2,
+    half_width_px=None,
+    spacing_px=1.0,
+    min_wavelength_px=12.0,
+    detect_kwargs=None,
+):
+    """Load one photo and measure every usable fiber in it: file → centerlines → modes.
+
+    Parameters
+    ----------
+    path : str or Path
+    pixel_size_m : float
+    polarity : {"dark", "light"}
+    passes, half_width_px, spacing_px
+        Centerline knobs (:func:`fiberlab.centerline.refine_centerline`).
+    min_wavelength_px : float
+        Optical limit of the resolved band (:func:`fiber_modes`).
+    detect_kwargs : dict, optional
+        Passed to :func:`fiberlab.centerline.detect_fibers`.
+
+    Returns
+    -------
+    modes : list of FiberModes
+    centerlines : list of Centerline
+    detection : Detection
+        Includes the excluded candidates with their reasons.
+
+    Raises
+    ------
+    InputError
+        Unreadable file (see :func:`fiberlab.io.images.read_image`), no fiber-like object at
+        all, or no measurable fiber (the message lists the exclusion reasons).
+    """
+    from .io.images import read_image
+
+    image, _meta = read_image(path)
+    cls, det = extract_centerlines(
+        image,
+        polarity=polarity,
+        passes=passes,
+        half_width_px=half_width_px,
+        spacing_px=spacing_px,
+        **(detect_kwargs or {}),
+    )
+    if not det.fibers:
+        if det.excluded:
+            why = "; ".join(sorted({c.reason for c in det.excluded}))
+            raise InputError(f"no measurable fiber: {len(det.excluded)} excluded ({why})", path)
+        raise InputError(
+            f"no fiber found (threshold {det.threshold:.3g} on contrast; "
+            f"{len(det.candidates)} specks/blobs rejected)",
+            path,
+        )
+    modes = [
+        fiber_modes(c.points_px, c.sigma_px, pixel_size_m, min_wavelength_px=min_wavelength_px)
+        for c in cls
+    ]
+    return modes, cls, det
