@@ -432,7 +432,8 @@ class SelfConsistentEOS:
         w_body = edges[jw] + 0.5 * (edges[jw + 1] - edges[jw]) * (x + 1.0)
         with np.errstate(divide="ignore"):
             w_tail = _tail_w(edges[-1], x)
-        return np.where(is_tail, w_tail, w_body)
+        # contact itself is w = 0 exactly (Newton may stop a few ulp away)
+        return np.where(delta <= 0, 0.0, np.where(is_tail, w_tail, w_body))
 
     def _check_d(self, d):
         d = _finite_array("d", d)
