@@ -176,3 +176,36 @@ def test_processes_and_dask_give_the_same_results(tmp_path):
         for key in ("alpha", "kappa_J_m", "phi_exp"):
             assert a.values[key] == pytest.approx(b.values[key], rel=1e-12)
             assert a.values[key] == pytest.approx(c.values[key], rel=1e-12)
+
+
+SIM_SWEEP = """
+[sweep]
+name = "cli"
+seeds = [0]
+jobs = 1
+
+[system]
+kind = "ref"
+n_fibers = 3
+n_beads = 120
+n_waves = 2
+d0 = 2.0
+kappa = 1000.0
+
+[protocol]
+D_end_ratio = 0.6
+n_steps = 2
+save_snapshots = false
+"""
+
+
+def test_simulate_command_runs_a_sweep_and_reports_bad_keys(tmp_path):
+    sweep = tmp_path / "SWEEP.toml"
+    sweep.write_text(SIM_SWEEP)
+    r = run_cli("simulate", sweep, "--out", tmp_path / "runs", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "runs" / "summary.csv").exists()
+    sweep.write_text(SIM_SWEEP.replace("n_steps = 2", "nsteps = 2"))
+    r = run_cli("simulate", sweep, "--out", tmp_path / "runs2", "--quiet")
+    assert r.returncode == 2
+    assert "nsteps" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,160 @@
+"""Compare simulated compression curves with the theory: P_ref, the SMD integral, P_self, Φ_num.
+
+Everything here is a pure function of a run table (:func:`fiberlab.sim.protocol.run_compression`)
+and its :class:`~fiberlab.sim.systems.Stack`.  Units: reduced LJ (σ, ε); P^(2d) in ε/σ², κ in
+ε σ.  The theory functions of :mod:`fiberlab.theory` are unit-agnostic, so they are called
+with σ as the length unit and ε as the energy unit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import minimize_scalar
+
+from ..theory import p_ref_2d, p_self_2d, p_smd_2d
+from .systems import Stack, realised_spectrum
+
+__all__ = [
+    "first_contact_gap",
+    "compare_ref",
+    "compare_smd",
+    "compare_pld",
+    "fit_phi",
+    "PhiFit",
+    "energy_check",
+]
+
+
+def first_contact_gap(run: pd.DataFrame) -> float:
+    """D0 (σ) of a run: D / (D/D0) of its first row."""
+    row = run.iloc[0]
+    return float(row["D"] / row["D_over_D0"])
+
+
+def _converged(run):
+    return run[run["status"] == "converged"]
+
+
+def compare_ref(run: pd.DataFrame, stack: Stack) -> pd.DataFrame:
+    """Add ``P_theory`` = P_ref^(2d) (no fit) and ``ratio`` = P2d/P_theory to a ref run.
+
+    D0 is the run's own first-contact gap (= 𝒩 d0 by construction), d0 = D0/𝒩 and λ the
+    stack's wavelength.
+    """
+    D0 = first_contact_gap(run)
+    out = run.copy()
+    out["P_theory"] = p_ref_2d(
+        np.clip(out["D"], 0, None), kappa=stack.kappa, d0=D0 / stack.n_fibers,
+        wavelength=stack.wavelength, D0=D0,
+    )  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["ratio"] = out["P2d"] / out["P_theory"]
+    return out
+
+
+def compare_smd(run: pd.DataFrame, stack: Stack) -> pd.DataFrame:
+    """Add ``P_theory`` = 192 κ A/λ⁴ · I(d/A) (single-mode-disorder integral, no fit).
+
+    d = D/𝒩 is the thin-fiber distance per layer and A the sinusoid amplitude (the D0 of
+    :func:`fiberlab.theory.p_smd_2d`: an antiphase pair touches at d = 2A).
+    """
+    A = float(stack.params["amplitude"])
+    out = run.copy()
+    d = np.clip(out["d"].to_numpy(float), 1e-12, None)
+    out["P_theory"] = p_smd_2d(d, kappa=stack.kappa, wavelength=stack.wavelength, D0=A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["ratio"] = out["P2d"] / out["P_theory"]
+    return out
+
+
+def compare_pld(run: pd.DataFrame, stack: Stack, *, quality="standard") -> pd.DataFrame:
+    """Add ``P_ref``, ``P_self`` (from the stack's own realised spectrum) and ``zeta_rms``.
+
+    P_self^(2d)(d) uses z_k = ⟨a_k²⟩ over the stack's fibers (projection of the built shapes,
+    :func:`~fiberlab.sim.systems.realised_spectrum`), κ, and d0 = D0/𝒩 from the run's first
+    contact; P_ref uses λ = 2π/q_kmin (the first mode kept) and the same D0.  Rows with
+    d ≤ 0 (beyond the thin-fiber limit) get NaN theory.
+    """
+    D0 = first_contact_gap(run)
+    d0 = D0 / stack.n_fibers
+    q, z, _ = realised_spectrum(stack)
+    out = run.copy()
+    d = out["d"].to_numpy(float)
+    ok = (d > 0) & (d <= d0 * (1 + 1e-12))
+    p_self = np.full(d.shape, np.nan)
+    if ok.any():
+        p_self[ok] = p_self_2d(np.minimum(d[ok], d0), q=q, z=z, kappa=stack.kappa, d0=d0,
+                               quality=quality)  # fmt: skip
+    out["P_self"] = p_self
+    out["P_ref"] = np.where(
+        ok,
+        p_ref_2d(np.clip(out["D"], 0, None), kappa=stack.kappa, d0=d0,
+                 wavelength=stack.wavelength, D0=D0),
+        np.nan,
+    )  # fmt: skip
+    out["zeta_rms"] = float(np.sqrt(z.sum()))
+    out["k_max_q"] = float(q.max())
+    return out
+
+
+@dataclass(frozen=True)
+class PhiFit:
+    """Φ_num of one run: P_sim ≈ P_ref + Φ P_self, least squares in log stress.
+
+    Attributes
+    ----------
+    phi : float
+    rms_log : float
+        Root-mean-square residual in ln P over the points used.
+    n_points : int
+    d_range : (float, float)
+        Smallest and largest d used (σ).
+    """
+
+    phi: float
+    rms_log: float
+    n_points: int
+    d_range: tuple
+
+
+def fit_phi(table: pd.DataFrame, *, d_over_d0=(0.1, 0.4)) -> PhiFit:
+    """Fit Φ_num on a :func:`compare_pld` table over d/d0 in ``d_over_d0`` (converged rows).
+
+    The default range leaves out the first contacts (few touching fibers: the mean-field
+    theory is not meant to hold there, as the paper notes) and the excluded-volume regime
+    (d ≤ 0).
+    """
+    t = _converged(table)
+    r = t["D_over_D0"].to_numpy(float)
+    lo, hi = d_over_d0
+    m = (r >= lo) & (r <= hi) & (t["P2d"].to_numpy(float) > 0)
+    m &= np.isfinite(t["P_self"].to_numpy(float)) & (t["P_self"].to_numpy(float) > 0)
+    if m.sum() < 2:
+        raise ValueError(f"fewer than 2 converged points with d/d0 in {d_over_d0}")
+    P = t["P2d"].to_numpy(float)[m]
+    Pr = t["P_ref"].to_numpy(float)[m]
+    Ps = t["P_self"].to_numpy(float)[m]
+
+    def cost(log_phi):
+        return np.sum((np.log(P) - np.log(Pr + np.exp(log_phi) * Ps)) ** 2)
+
+    res = minimize_scalar(cost, bounds=(-12.0, 12.0), method="bounded",
+                          options={"xatol": 1e-10})  # fmt: skip
+    d = t["d"].to_numpy(float)[m]
+    return PhiFit(phi=float(np.exp(res.x)), rms_log=float(np.sqrt(res.fun / m.sum())),
+                  n_points=int(m.sum()), d_range=(float(d.min()), float(d.max())))  # fmt: skip
+
+
+def energy_check(run: pd.DataFrame) -> pd.Series:
+    """Relative difference between P_E = −ΔE/(L_x ΔD) and the mean wall stress of the two steps.
+
+    P_E is a finite difference centred between consecutive steps, so it is compared with the
+    average of their P2d (second-order accurate in the step).  Returns one value per step
+    (NaN at the first row and where the stress is zero).
+    """
+    Pm = 0.5 * (run["P2d"] + run["P2d"].shift(1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (run["P_energy"] - Pm) / Pm

@@ -1,0 +1,243 @@
+"""Regenerate the paper's numerical-simulation figures (Figs. 12–15) with fiberlab.sim.
+
+    python pipelines/simulate_paper.py [--out DIR] [--jobs N] [--paper]
+
+The default settings are small (minutes on 2 cores); ``--paper`` uses paper-size stacks
+(κ = 2000 ε σ, 20 fibers × 500 beads, 5 realisations per α; hours on 2 cores, use a Dask
+cluster through ``fiberlab simulate`` for those).  Everything is resumable: a rerun skips the
+runs already finished in DIR.
+
+Outputs in DIR (default ``sim-paper/``):
+  fig12_ref_smd.png   normalised stress vs D0/D, ref (two parameter sets) and SMD, with
+                      P_ref and the SMD integral (no fit);
+  fig13_spectra.png   realised PLD spectra for α = 2, 3.5, 5 and typical shapes;
+  fig14_pld.png       P L⁴/(κ⟨ζ0²⟩^½) vs ⟨ζ0²⟩^½/d for each α, with P_ref, P_self, P_tot;
+  fig15_phi.png       Φ_num vs α (mean ± standard error over realisations);
+  ref_smd.csv, pld.csv, phi.csv   the numbers behind the figures;
+  runs/…              per-run CSV and npz (see docs/simulations.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from fiberlab.sim.sweep import run_sweep  # noqa: E402
+from fiberlab.sim.systems import make_stack, realised_spectrum  # noqa: E402
+
+SMALL = dict(
+    kappa=2000.0,
+    ref=[
+        dict(n_fibers=4, n_beads=200, n_waves=4, d0=2.0),
+        dict(n_fibers=4, n_beads=200, n_waves=2, d0=3.0),
+    ],
+    smd=dict(n_fibers=16, n_beads=200, n_waves=4, amplitude=1.0, seeds=[0, 1]),
+    pld=dict(n_fibers=8, n_beads=256, zeta_rms=1.5, kmin=1, kmax=16, seeds=[0, 1, 2]),
+    protocol=dict(D_end_ratio=0.1, n_steps=12),
+    ref_protocol=dict(D_end_ratio=-0.03, n_steps=12),
+)
+PAPER = dict(
+    kappa=2000.0,
+    ref=[
+        dict(n_fibers=20, n_beads=500, n_waves=5, d0=2.0),
+        dict(n_fibers=20, n_beads=500, n_waves=4, d0=4.0),
+    ],
+    smd=dict(n_fibers=40, n_beads=500, n_waves=5, amplitude=2.0, seeds=[0, 1, 2]),
+    pld=dict(n_fibers=20, n_beads=500, zeta_rms=3.0, kmin=1, kmax=40, seeds=[0, 1, 2, 3, 4]),
+    protocol=dict(D_end_ratio=0.05, n_steps=30),
+    ref_protocol=dict(D_end_ratio=-0.02, n_steps=30),
+)
+ALPHAS = [2.0, 3.5, 5.0]
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _write_sweep(path: Path, name, system: dict, protocol: dict, seeds=(0,), max_iter=300_000):
+    lines = ["[sweep]", f'name = "{name}"', f"seeds = {_toml_value(list(seeds))}", "",
+             "[system]"]  # fmt: skip
+    lines += [f"{k} = {_toml_value(v)}" for k, v in system.items()]
+    lines += ["", "[protocol]"] + [f"{k} = {_toml_value(v)}" for k, v in protocol.items()]
+    lines += ["", "[fire]", f"max_iter = {max_iter}", ""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _task_table(summary, i):
+    if summary.loc[i, "status"] == "error":
+        raise SystemExit(f"task {summary.loc[i, 'task']} failed: {summary.loc[i, 'error']}")
+    return pd.read_csv(Path(summary.loc[i, "folder"]) / "compare.csv")
+
+
+def run(out: Path, settings: dict, jobs=None, progress=True):
+    out.mkdir(parents=True, exist_ok=True)
+    kappa = settings["kappa"]
+    sweeps = out / "sweeps"
+    sweeps.mkdir(exist_ok=True)
+    # --- ref and SMD (Fig. 12)
+    ref_tables = []
+    for i, r in enumerate(settings["ref"]):
+        p = _write_sweep(sweeps / f"ref{i}.toml", f"ref{i}", dict(kind="ref", kappa=kappa, **r),
+                         settings["ref_protocol"])  # fmt: skip
+        s = run_sweep(p, out_dir=out / "runs" / f"ref{i}", jobs=jobs, progress=progress)
+        t = _task_table(s, 0)
+        t["set"] = f"ref κ={kappa:g} λ={r['n_beads'] / r['n_waves']:g} d0={r['d0']:g}"
+        t["norm"] = t["P2d"] * (r["n_beads"] / r["n_waves"]) ** 4 / (192 * kappa * r["d0"])
+        ref_tables.append(t)
+    smd = dict(settings["smd"])
+    seeds = smd.pop("seeds")
+    p = _write_sweep(sweeps / "smd.toml", "smd", dict(kind="smd", kappa=kappa, **smd),
+                     settings["protocol"], seeds)  # fmt: skip
+    s = run_sweep(p, out_dir=out / "runs" / "smd", jobs=jobs, progress=progress)
+    lam = smd["n_beads"] / smd["n_waves"]
+    for i in range(len(s)):
+        t = _task_table(s, i)
+        t["set"] = f"smd seed {s.loc[i, 'seed']}"
+        t["norm"] = t["P2d"] * lam**4 / (192 * kappa * smd["amplitude"])
+        ref_tables.append(t)
+    ref_smd = pd.concat(ref_tables, ignore_index=True)
+    ref_smd.to_csv(out / "ref_smd.csv", index=False)
+    _fig12(ref_smd, out / "fig12_ref_smd.png", kappa, smd, lam)
+    # --- PLD (Figs. 13–15)
+    pld = dict(settings["pld"])
+    seeds = pld.pop("seeds")
+    p = _write_sweep(sweeps / "pld.toml", "pld",
+                     dict(kind="pld", kappa=kappa, alpha=ALPHAS, **pld),
+                     settings["protocol"], seeds)  # fmt: skip
+    s = run_sweep(p, out_dir=out / "runs" / "pld", jobs=jobs, progress=progress)
+    tables = []
+    for i in range(len(s)):
+        if s.loc[i, "status"] == "error":
+            print(f"task {s.loc[i, 'task']} failed: {s.loc[i, 'error']}", file=sys.stderr)
+            continue
+        t = _task_table(s, i)
+        t["alpha"] = s.loc[i, "alpha"]
+        t["seed"] = s.loc[i, "seed"]
+        t["phi"] = s.loc[i, "phi"]
+        tables.append(t)
+    pld_t = pd.concat(tables, ignore_index=True)
+    pld_t.to_csv(out / "pld.csv", index=False)
+    g = s.groupby("alpha")["phi"]
+    phi = pd.DataFrame({"phi_mean": g.mean(), "phi_std": g.std(ddof=1), "n": g.count()})
+    phi["phi_sem"] = phi["phi_std"] / np.sqrt(phi["n"])
+    phi.reset_index().to_csv(out / "phi.csv", index=False)
+    _fig13(pld, kappa, seeds[0], out / "fig13_spectra.png")
+    _fig14(pld_t, pld, kappa, out / "fig14_pld.png")
+    _fig15(phi, out / "fig15_phi.png")
+    return ref_smd, pld_t, phi
+
+
+def _fig12(t, path, kappa, smd, lam):
+    from fiberlab.theory import p_smd_normalised
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
+    ref = t[t["set"].str.startswith("ref")]
+    for name, g in ref.groupby("set", sort=False):
+        a1.plot(1 - g["D_over_D0"], g["norm"], "*", ms=5, label=name)
+    x = np.linspace(0, 1, 50)
+    a1.plot(x, x, "k--", lw=1, label="P_ref (no fit)")
+    a1.set_ylim(0, 3.0)
+    a1.set_xlabel("(D0 − D)/D0  (> 1: contacts squeezed, D < 0)")
+    a1.set_ylabel("P λ⁴ / (192 κ d0)")
+    a1.legend(fontsize=7)
+    a1.set_title("ordered stacks", fontsize=9)
+    g_all = t[t["set"].str.startswith("smd")]
+    for name, g in g_all.groupby("set", sort=False):
+        g = g[g["P2d"] > 1e-9 * g["P2d"].max()]
+        a2.loglog(g["d"] / smd["amplitude"], g["norm"], "o", ms=4, label=name)
+    r = np.geomspace(0.05, 1.999, 200)
+    a2.loglog(r, p_smd_normalised(r), "b-", lw=1, label="SMD integral (no fit)")
+    a2.set_xlabel("d / A")
+    a2.set_ylabel("P λ⁴ / (192 κ A)")
+    a2.set_title("single-mode disorder", fontsize=9)
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _fig13(pld, kappa, seed, path):
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    for alpha, mk in zip(ALPHAS, ["D", "o", "s"], strict=True):
+        st = make_stack("pld", kappa=kappa, alpha=alpha, seed=seed, **pld)
+        q, z, _ = realised_spectrum(st)
+        keep = z > 1e-8 * z.max()  # modes k < kmin are absent (projection noise only)
+        a1.loglog(q[keep], np.sqrt(z[keep]), mk, ms=4, label=f"α = {alpha:g} (realised)")
+        a1.loglog(st.design_q, np.sqrt(st.design_z), "k-", lw=0.6)
+        a2.plot(st.x, st.zeta0[0] + 4 * ALPHAS.index(alpha), lw=1, label=f"α = {alpha:g}")
+    a1.set_xlabel("q (1/σ)")
+    a1.set_ylabel("⟨ζ²_{0,q}⟩^½ (σ)")
+    a1.legend(fontsize=7)
+    a2.set_xlabel("x (σ)")
+    a2.set_ylabel("ζ0 (σ), offset")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _fig14(t, pld, kappa, path):
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    L = pld["n_beads"]
+    colors = dict(zip(ALPHAS, ["tab:blue", "tab:red", "k"], strict=True))
+    for (alpha, seed), g in t.groupby(["alpha", "seed"]):
+        g = g[(g["P2d"] > 1e-9 * g["P2d"].max()) & (g["d"] > 0)]
+        zr = g["zeta_rms"].iloc[0]
+        norm = L**4 / (kappa * zr)
+        x = zr / g["d"]
+        lab = f"α = {alpha:g}" if seed == t[t["alpha"] == alpha]["seed"].min() else None
+        ax.loglog(x, g["P2d"] * norm, "o", ms=3, color=colors[alpha], label=lab, alpha=0.7)
+        if lab:
+            ok = g["P_self"] > 0
+            phi = g["phi"].iloc[0]
+            ax.loglog(x[ok], g["P_self"][ok] * norm, "--", color=colors[alpha], lw=0.8)
+            ax.loglog(x[ok], (g["P_ref"] + phi * g["P_self"])[ok] * norm, "-",
+                      color=colors[alpha], lw=1)  # fmt: skip
+            ax.loglog(x[ok], g["P_ref"][ok] * norm, ":", color=colors[alpha], lw=0.8)
+    ax.set_xlabel("⟨ζ0²⟩^½ / d")
+    ax.set_ylabel("P L⁴ / (κ ⟨ζ0²⟩^½)")
+    ax.set_title("dashed P_self, dotted P_ref, solid P_ref + Φ P_self", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _fig15(phi, path):
+    fig, ax = plt.subplots(figsize=(4.5, 3.6))
+    ax.errorbar(phi.index, phi["phi_mean"], yerr=phi["phi_sem"].fillna(0), fmt="*", ms=9,
+                capsize=3)  # fmt: skip
+    ax.set_xlabel("α")
+    ax.set_ylabel("Φ_num")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="sim-paper", type=Path)
+    ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--paper", action="store_true", help="paper-size settings (hours)")
+    args = ap.parse_args(argv)
+    _, _, phi = run(args.out, PAPER if args.paper else SMALL, jobs=args.jobs)
+    print(phi.to_string())
+    print(f"figures and CSV in {args.out}")
+
+
+if __name__ == "__main__":
+    main()

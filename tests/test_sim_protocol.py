@@ -1,0 +1,130 @@
+"""Compression runs: the ordered stack against P_ref, records, resume and bad input."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fiberlab.errors import ConfigError, InputError
+from fiberlab.sim.analysis import compare_pld, compare_ref, energy_check, fit_phi
+from fiberlab.sim.minimize import FireParams
+from fiberlab.sim.protocol import (
+    RUN_COLUMNS,
+    Protocol,
+    StackModel,
+    contact_positions,
+    run_compression,
+)
+from fiberlab.sim.systems import pld_stack, ref_stack
+
+FAST = Protocol(D_end_ratio=0.3, n_steps=6, save_snapshots=True)
+
+
+@pytest.mark.parametrize(
+    "kappa, n_waves, d0",
+    [(2000.0, 4, 2.0), (1000.0, 2, 3.0)],  # λ = 50 σ and 100 σ
+)
+def test_ref_follows_p_ref_without_fit(kappa, n_waves, d0):
+    st = ref_stack(4, 200, n_waves=n_waves, d0=d0, kappa=kappa)
+    run = compare_ref(run_compression(st, FAST), st)
+    assert (run["status"] == "converged").all()
+    assert run["D"].iloc[0] == pytest.approx(4 * d0)  # D0 = 𝒩 d0 by construction
+    lin = run[run["D_over_D0"] < 1]
+    assert np.all(np.abs(lin["ratio"] - 1) < 0.05), lin[["D_over_D0", "ratio"]]
+    # energy cross-check P = −ΔE/(L_x ΔD)
+    assert np.nanmax(np.abs(energy_check(run).iloc[2:])) < 1e-3
+
+
+def test_ref_excluded_volume_stiffens_beyond_bending_law():
+    st = ref_stack(2, 120, n_waves=2, d0=1.0, kappa=1000.0)
+    run = compare_ref(run_compression(st, Protocol(D_end_ratio=-0.1, n_steps=8)), st)
+    # below D = 0 the fibers are flat and the squeezed contacts carry the load
+    assert run["D"].iloc[-1] == pytest.approx(-0.2)
+    assert (run["status"] == "converged").all()
+    assert run["ratio"].iloc[-1] > 3
+    lin = run[(run["D_over_D0"] < 1) & (run["D_over_D0"] > 0.3)]
+    assert np.all(np.abs(lin["ratio"] - 1) < 0.05)
+
+
+def test_run_columns_and_files(tmp_path):
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    run = run_compression(st, FAST, out_dir=tmp_path / "r")
+    assert list(run.columns) == list(RUN_COLUMNS)
+    assert set(p.name for p in (tmp_path / "r").iterdir()) == {"run.csv", "final.npz", "meta.json"}
+    fin = np.load(tmp_path / "r" / "final.npz")
+    assert fin["snapshots"].shape == (FAST.n_steps + 1, 360, 2)
+    assert np.allclose(fin["pos_final"], fin["snapshots"][-1], atol=1e-5)
+    back = run_compression(st, FAST, out_dir=tmp_path / "r")  # finished: read back
+    pd.testing.assert_frame_equal(back, pd.read_csv(tmp_path / "r" / "run.csv"))
+    with pytest.raises(ConfigError, match="different"):
+        run_compression(st, Protocol(D_end_ratio=0.5, n_steps=6), out_dir=tmp_path / "r")
+    # a run written before a settings field existed (here: boost) is still recognised
+    meta_path = tmp_path / "r" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["protocol"]["fire"]["boost"]
+    meta_path.write_text(json.dumps(meta))
+    pd.testing.assert_frame_equal(run_compression(st, FAST, out_dir=tmp_path / "r"), back)
+
+
+def test_interrupted_run_resumes_to_the_same_result(tmp_path):
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    full = run_compression(st, FAST)
+
+    def stop_after_3(step, n):
+        if step == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_compression(st, FAST, out_dir=tmp_path, progress=stop_after_3)
+    assert len(pd.read_csv(tmp_path / "run.csv")) == 4 and (tmp_path / "state.npz").exists()
+    resumed = run_compression(st, FAST, out_dir=tmp_path)
+    assert len(resumed) == len(full)
+    assert resumed["step"].tolist() == list(range(FAST.n_steps + 1))
+    assert np.allclose(resumed["P2d"], full["P2d"], rtol=1e-6)
+
+
+def test_iteration_cap_is_reported_not_hung():
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    proto = Protocol(D_end_ratio=0.5, n_steps=3, fire=FireParams(max_iter=20))
+    run = run_compression(st, proto)
+    assert (run["status"].iloc[1:] == "max_iter").all()
+    assert (run["iterations"].iloc[1:] == 20).all()
+
+
+def test_overlapping_start_is_an_error_and_mild_overlap_is_relaxed():
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    with pytest.raises(InputError, match="overlapping initial beads"):
+        run_compression(st, Protocol(spacing=2.3, n_steps=2))
+    # spacing 2.9 < d0 + 2^(1/6): beads 0.9 σ apart, pushed apart by the pre-relaxation
+    run = run_compression(st, Protocol(spacing=2.9, n_steps=2, D_end_ratio=0.8))
+    assert run["P2d"].iloc[0] == pytest.approx(0.0, abs=1e-6)
+    assert run["D"].iloc[0] == pytest.approx(6.0, abs=0.05)
+
+
+def test_gap_too_small_for_the_fibers(tmp_path):
+    st = ref_stack(4, 120, n_waves=2, d0=0.2, kappa=1000.0)
+    with pytest.raises(InputError, match="smaller than 4 fibers"):
+        run_compression(st, Protocol(D_end_ratio=-2.0, n_steps=2), out_dir=tmp_path)
+    # the rejected run left nothing behind, so the corrected one may use the same folder
+    assert not (tmp_path / "meta.json").exists()
+    run = run_compression(st, Protocol(D_end_ratio=0.5, n_steps=2), out_dir=tmp_path)
+    assert (run["status"] == "converged").all()
+    model = StackModel(st)
+    pos, _ = contact_positions(st)
+    with pytest.raises(InputError, match="smaller than 4 fibers"):
+        model.minimize(pos, 3.0)
+
+
+def test_pld_small_run_against_self_consistent_theory():
+    st = pld_stack(6, 200, alpha=2.0, zeta_rms=1.0, kmin=1, kmax=12, kappa=1000.0, seed=0)
+    run = run_compression(st, Protocol(D_end_ratio=0.1, n_steps=10))
+    table = compare_pld(run, st)
+    conv = table[table["status"] == "converged"]
+    assert len(conv) >= 9
+    assert np.all(np.diff(conv["P2d"].to_numpy()) > 0)  # stress rises with compression
+    assert np.all(np.diff(conv["P_self"].to_numpy()[1:]) > 0)
+    fit = fit_phi(table)
+    # Φ_num is O(1) at α = 2 (paper Fig. 15).  This 6-fiber stack is far too small for the
+    # mean-field law to hold closely (measured rms 0.38 in ln P); pipelines/ has the real check
+    assert 0.3 < fit.phi < 3 and fit.rms_log < 0.5

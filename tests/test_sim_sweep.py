@@ -1,0 +1,102 @@
+"""SWEEP.toml parsing and sweeps in local processes."""
+
+import importlib.util
+import sys
+
+import pandas as pd
+import pytest
+
+from fiberlab.errors import ConfigError
+from fiberlab.sim.sweep import load_sweep, run_sweep
+
+SWEEP = """
+[sweep]
+name = "tiny"
+seeds = [0, 1]
+
+[system]
+kind = "smd"
+n_fibers = 3
+n_beads = 120
+n_waves = 2
+amplitude = [0.5, 1.0]
+kappa = 1000.0
+
+[protocol]
+D_end_ratio = 0.5
+n_steps = 3
+
+[fire]
+max_iter = 50000
+"""
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "SWEEP.toml"
+    p.write_text(text)
+    return p
+
+
+def test_expands_lists_and_seeds(tmp_path):
+    cfg = load_sweep(_write(tmp_path, SWEEP))
+    ids = [t["id"] for t in cfg["tasks"]]
+    assert ids == [
+        "smd_amplitude0.5_s0",
+        "smd_amplitude0.5_s1",
+        "smd_amplitude1_s0",
+        "smd_amplitude1_s1",
+    ]
+    assert cfg["protocol"].n_steps == 3 and cfg["protocol"].fire.max_iter == 50000
+    assert cfg["out_dir"] == tmp_path / "tiny-runs"
+
+
+@pytest.mark.parametrize(
+    "old, new, match",
+    [
+        ("n_steps = 3", "n_steps = 3\nnsteps = 4", "unknown key 'nsteps' in \\[protocol\\]"),
+        ("[fire]", "[fires]", "unknown table"),
+        ('kind = "smd"', 'kind = "smd"\nalpha = 2.0', "unknown key 'alpha' in \\[system\\]"),
+        ('kind = "smd"', 'kind = "blob"', "kind must be one of"),
+        ("seeds = [0, 1]", 'seeds = ["a"]', "seeds"),
+        ("n_steps = 3", "n_steps = 0", "n_steps"),
+        ("max_iter = 50000", "max_iter = 50000\ncolour = 1", "unknown key 'colour' in \\[fire\\]"),
+    ],
+)
+def test_bad_keys_raise_config_error(tmp_path, old, new, match):
+    p = _write(tmp_path, SWEEP.replace(old, new))
+    with pytest.raises(ConfigError, match=match) as exc:
+        load_sweep(p)
+    assert exc.value.path == p
+
+
+def test_sweep_runs_and_rerun_skips(tmp_path):
+    p = _write(tmp_path, SWEEP)
+    out = tmp_path / "out"
+    s1 = run_sweep(p, out_dir=out, jobs=2, progress=False)
+    assert len(s1) == 4 and (s1["status"] == "converged").all()
+    assert (out / "summary.csv").exists() and (out / "summary.png").stat().st_size > 1000
+    assert not s1["skipped"].any()
+    s2 = run_sweep(p, out_dir=out, jobs=1, progress=False)
+    assert s2["skipped"].all()
+    pd.testing.assert_series_equal(s1["iterations"], s2["iterations"])
+    per_task = pd.read_csv(out / "tasks" / "smd_amplitude1_s0" / "compare.csv")
+    assert {"P2d", "P_theory", "ratio"} <= set(per_task.columns)
+
+
+def test_dask_scheduler_without_dask_is_a_clear_error(tmp_path, monkeypatch):
+    # a None entry in sys.modules makes the import fail exactly as if dask were absent
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    p = _write(tmp_path, SWEEP)
+    with pytest.raises(ConfigError, match="needs dask.distributed"):
+        run_sweep(p, out_dir=tmp_path / "o", scheduler="tcp://127.0.0.1:8786", progress=False)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="needs dask")
+def test_dask_local_cluster_matches_local_processes(tmp_path):
+    p = _write(tmp_path, SWEEP.replace("seeds = [0, 1]", "seeds = [0]"))
+    s_dask = run_sweep(p, out_dir=tmp_path / "dask", scheduler="local", progress=False)
+    s_proc = run_sweep(p, out_dir=tmp_path / "proc", jobs=1, progress=False)
+    assert (s_dask["status"] == "converged").all()
+    assert s_dask["task"].tolist() == s_proc["task"].tolist()
+    pd.testing.assert_series_equal(s_dask["iterations"], s_proc["iterations"])
+    assert (tmp_path / "dask" / "tasks" / "smd_amplitude1_s0" / "final.npz").exists()

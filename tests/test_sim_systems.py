@@ -1,0 +1,70 @@
+"""Intrinsic shapes of the simulated stacks."""
+
+import numpy as np
+import pytest
+
+from fiberlab.errors import InputError
+from fiberlab.modes import clamped_modes
+from fiberlab.sim.systems import make_stack, pld_stack, realised_spectrum, ref_stack, smd_stack
+
+
+def test_ref_alternates_phase_and_has_peak_to_trough_d0():
+    st = ref_stack(4, 200, n_waves=4, d0=2.0, kappa=1500.0)
+    assert st.Lx == 200 and st.wavelength == 50
+    assert np.allclose(st.zeta0[0], -st.zeta0[1]) and np.allclose(st.zeta0[0], st.zeta0[2])
+    assert np.ptp(st.zeta0[0]) == pytest.approx(2.0)
+    assert st.kappa == 1500.0
+
+
+def test_smd_phases_are_random_and_seeded():
+    a = smd_stack(6, 160, n_waves=4, amplitude=1.0, seed=3)
+    b = smd_stack(6, 160, n_waves=4, amplitude=1.0, seed=3)
+    c = smd_stack(6, 160, n_waves=4, amplitude=1.0, seed=4)
+    assert np.array_equal(a.zeta0, b.zeta0) and not np.allclose(a.zeta0, c.zeta0)
+    assert np.allclose(np.max(np.abs(a.zeta0), axis=1), 1.0, atol=4e-3)  # 40 beads per wave
+
+
+def test_smd_wavelength_spread_keeps_whole_waves():
+    st = smd_stack(30, 400, n_waves=8, amplitude=1.0, seed=0, wavelength_spread=0.1)
+    # every fiber closes on itself: the value after the last bead equals the first
+    spec = np.abs(np.fft.rfft(st.zeta0, axis=1))
+    m = np.argmax(spec, axis=1)
+    assert len(set(m)) > 1 and np.all(spec[np.arange(30), m] > 0.49 * 400)
+
+
+def test_pld_shapes_are_clamped_mode_sums_and_periodic():
+    st = pld_stack(5, 300, alpha=3.0, zeta_rms=1.0, kmin=1, kmax=20, seed=1)
+    assert np.allclose(st.zeta0[:, 0], 0.0, atol=1e-12)  # Φ_k(0) = 0: closes at the seam
+    # slope continuity across the seam (C¹-periodic): both one-sided slopes tend to 0
+    dz_end = st.zeta0[:, -1] - st.zeta0[:, -2]
+    dz_start = st.zeta0[:, 1] - st.zeta0[:, 0]
+    assert np.abs(dz_end).max() < 0.02 and np.abs(dz_start).max() < 0.02
+    u = np.arange(300) / 300
+    basis = clamped_modes(u, 21)
+    a = np.linalg.lstsq(basis.T, st.zeta0.T, rcond=None)[0]
+    assert np.abs(a[0]).max() < 1e-10  # k < kmin removed
+
+
+def test_realised_spectrum_recovers_drawn_amplitudes():
+    st = pld_stack(40, 400, alpha=3.5, zeta_rms=1.0, kmin=1, kmax=15, seed=2)
+    q, z, a = realised_spectrum(st)
+    assert z.size == 16 and z[0] < 1e-10
+    # ⟨a_k²⟩ over 40 fibers scatters by √(2/40) ≈ 22 % around the design spectrum
+    ratio = z[1:] / st.design_z
+    assert np.all(np.abs(np.log(ratio)) < np.log(2.2)) and abs(np.mean(ratio) - 1) < 0.25
+    assert q[1:] == pytest.approx(st.design_q, rel=1e-12)
+
+
+def test_bad_inputs():
+    with pytest.raises(InputError, match="slope"):
+        pld_stack(2, 100, alpha=2.0, zeta_rms=5.0, kmin=1, kmax=20)
+    with pytest.raises(InputError, match="beads per"):
+        ref_stack(2, 40, n_waves=10, d0=1.0)
+    with pytest.raises(InputError):
+        ref_stack(2, 100, n_waves=2, d0=-1.0)
+    with pytest.raises(InputError, match="alpha"):
+        pld_stack(2, 100, alpha=0.5, zeta_rms=1.0, kmax=10)
+    with pytest.raises(InputError, match="unknown system"):
+        make_stack("wavy", n_fibers=2)
+    with pytest.raises(InputError, match="pld system"):
+        make_stack("pld", n_fibers=2, n_beads=100, alpha=2.0, zeta_rms=1.0, colour="red")
