@@ -16,13 +16,13 @@ Values are returned in SI units (s, m, N).
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from .tables import csv_rows
 
 __all__ = [
     "MIN_ROWS",
@@ -100,22 +100,8 @@ class StretchingLog:
 
 
 def _rows(path):
-    """(line number, cells) of the non-blank, non-comment lines of a CSV file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read as UTF-8 text ({exc.__class__.__name__})", path) from None
-    out = []
-    for lineno, cells in enumerate(csv.reader(text.splitlines()), start=1):
-        if not cells or all(not c.strip() for c in cells) or cells[0].lstrip().startswith("#"):
-            continue
-        out.append((lineno, [c.strip() for c in cells]))
-    if not out:
-        raise InputError("file is empty (no header, no data)", path)
-    return path, out
+    """(path, [(line number, cells)]) of the non-blank, non-comment lines of a CSV file."""
+    return Path(path), csv_rows(path)
 
 
 def _numeric(path, rows, ncol, names):

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Column", "read_table", "ROLE_NAMES"]
+__all__ = ["Column", "read_table", "csv_rows", "ROLE_NAMES"]
 
 #: accepted column names per role (lower case, without unit)
 ROLE_NAMES = {
@@ -94,7 +94,13 @@ def _factor(unit: str, si: str, path, header) -> float:
         ) from None
 
 
-def _rows(path: Path):
+def csv_rows(path):
+    """(line number, stripped cells) of the non-blank, non-``#`` lines of a CSV file.
+
+    The delimiter is sniffed (``,``, ``;`` or tab); quotes are removed.  Shared by every
+    log reader so that all of them fail the same way on unreadable or empty files.
+    """
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
@@ -102,11 +108,12 @@ def _rows(path: Path):
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read as UTF-8 text ({exc.__class__.__name__})", path) from None
     sample = text[:4096]
-    delim = (
-        ";"
-        if sample.count(";") > sample.count(",")
-        else ("\t" if "\t" in sample and "," not in sample else ",")
-    )
+    if sample.count(";") > sample.count(","):
+        delim = ";"
+    elif "\t" in sample and "," not in sample:
+        delim = "\t"
+    else:
+        delim = ","
     rows = []
     for lineno, cells in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
         cells = [c.strip().strip('"') for c in cells]
@@ -114,7 +121,7 @@ def _rows(path: Path):
             continue
         rows.append((lineno, cells))
     if not rows:
-        raise InputError("file is empty", path)
+        raise InputError("file is empty (no header, no data)", path)
     return rows
 
 
@@ -152,7 +159,7 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
         too few rows, unknown unit.
     """
     path = Path(path)
-    rows = _rows(path)
+    rows = csv_rows(path)
     default_units = default_units or {}
     # header: the last non-numeric row before the first all-numeric row
     first_data = next(
