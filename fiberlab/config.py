@@ -57,6 +57,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
             doc="dark fiber on light background, or the reverse",
         ),
         "max_modes": Key("int", doc="upper bound on the modes kept per fiber (default: data)"),
+        "subtract_floor": Key(
+            "bool", default=False, doc="subtract the noise floor from ⟨a_k²⟩ before the α fit"
+        ),
     },
     "oscillation": {
         "fps": Key("quantity", "Hz", doc="video frame rate (default: from the container)"),

@@ -153,7 +153,9 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
         raise StageError("no fiber could be measured in any photo", folder / "shapes")
     table = modes_table(fibers)
     try:
-        fit = fit_spectrum(table, n_boot=q["n_boot"], rng=0)
+        fit = fit_spectrum(
+            table, n_boot=q["n_boot"], rng=0, subtract_floor=cfg.get("shapes", "subtract_floor")
+        )
     except ValueError as exc:
         raise StageError(f"power-law fit of the spectrum failed: {exc}", folder / "shapes") from exc
     spec = fit.spectrum
@@ -336,7 +338,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dic
         return None
     pixel = cfg.pixel_size_m("stretching") or cfg.pixel_size_m("shapes")
     method = cfg.get("stretching", "method")
-    fits = []
+    fits, shapes = [], []
     for path in logs:
         photo = next(
             (path.with_suffix(e) for e in IMAGE_EXT if path.with_suffix(e).is_file()), None
@@ -370,6 +372,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dic
             fits.append(
                 fit_stretching(length, log.force_N, shape=shape, method=method, name=path.name)
             )
+            shapes.append((fm.x_m, fm.zeta_m))
         except FiberlabError as exc:
             res.error(exc.path or path, exc.reason)
         except ValueError as exc:
@@ -387,6 +390,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dic
         }
     )
     res.figures["stretching"] = fits
+    res.figures["stretching_shapes"] = shapes
     return summary.kappa_estimate()
 
 

@@ -481,6 +481,7 @@ def fit_spectrum(
     leakage_factor=3.0,
     n_boot=200,
     rng=None,
+    subtract_floor=False,
 ) -> AlphaFit:
     """Spectrum ⟨a_k²⟩ and power-law α with the noise floor and end-slope leakage respected.
 
@@ -504,6 +505,9 @@ def fit_spectrum(
     n_boot : int
         Bootstrap replicates over fibers.
     rng : numpy.random.Generator or int, optional
+    subtract_floor : bool
+        Subtract the (bin-mean) noise floor from ⟨a_k²⟩ before fitting — in the bootstrap too.
+        The automatic range is chosen on the raw spectrum either way.
 
     Returns
     -------
@@ -520,7 +524,14 @@ def fit_spectrum(
     leak = _bin_means(table, qs, "leakage_m2") if leakage == "range" else np.zeros(qs.size)
     if q_range is None:
         q_range = auto_range(spec, noise, leak, leakage_factor=leakage_factor)
-    fit = fit_alpha(table, q_range=q_range, n_boot=n_boot, rng=rng)
+    sub = None
+    if subtract_floor:
+        lq = np.log(qs)
+
+        def sub(q):
+            return np.interp(np.log(q), lq, noise)
+
+    fit = fit_alpha(table, q_range=q_range, n_boot=n_boot, rng=rng, subtract_m2=sub)
     spec = fit.spectrum.assign(floor_m2=noise, leakage_m2=leak)
     return AlphaFit(**{**fit.__dict__, "spectrum": spec})
 

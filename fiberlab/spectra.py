@@ -270,6 +270,7 @@ def fit_alpha(
     n_boot: int = 200,
     rng=None,
     bins=None,
+    subtract_m2=None,
 ) -> AlphaFit:
     """Fit the power-law exponent α of ⟨a_k²⟩ ∝ q^(−α), with a bootstrap error over fibers.
 
@@ -287,6 +288,10 @@ def fit_alpha(
     rng : numpy.random.Generator or int, optional
     bins : array_like, optional
         Bin edges passed to :func:`average_spectrum`.
+    subtract_m2 : float or callable, optional
+        A floor (m², or a function of q) subtracted from every bin mean before the fit, in the
+        bootstrap replicates too; bins left ≤ 0 are not fitted.  ``spectrum`` then also holds
+        ``z_fit_m2``, the values fitted.
 
     Returns
     -------
@@ -303,15 +308,17 @@ def fit_alpha(
         if not q_lo < q_hi:
             raise ValueError(f"q_range must be increasing, got {q_range!r}")
     q = spec["q_per_m"].to_numpy()
-    in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (spec["z_m2"] > 0)
+    z_fit = spec["z_m2"].to_numpy() - _subtracted(subtract_m2, q)
+    in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z_fit > 0)
     if in_fit.sum() < 3:
         raise ValueError(f"only {int(in_fit.sum())} spectrum bins inside q_range {q_lo, q_hi}")
-    sel = spec[in_fit]
-    res = _fit_log(sel["q_per_m"].to_numpy(), sel["z_m2"].to_numpy(), sel["z_sem_m2"].to_numpy())
+    res = _fit_log(q[in_fit], z_fit[in_fit], spec["z_sem_m2"].to_numpy()[in_fit])
     alpha = float(res.params["alpha"].value)
     alpha_fit_err = res.params["alpha"].stderr
-    boot = _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng)
-    spec = spec.assign(in_fit=in_fit.to_numpy())
+    boot = _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2)
+    spec = spec.assign(in_fit=in_fit)
+    if subtract_m2 is not None:
+        spec = spec.assign(z_fit_m2=z_fit)
     return AlphaFit(
         alpha=alpha,
         alpha_stderr=float(np.std(boot, ddof=1)) if boot.size > 1 else float("nan"),
@@ -326,7 +333,13 @@ def fit_alpha(
     )
 
 
-def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng):
+def _subtracted(subtract_m2, q):
+    if subtract_m2 is None:
+        return np.zeros_like(q)
+    return np.broadcast_to(subtract_m2(q) if callable(subtract_m2) else subtract_m2, q.shape)
+
+
+def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2=None):
     if n_boot <= 0:
         return np.array([])
     rng = np.random.default_rng(rng)
@@ -346,11 +359,11 @@ def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng):
             sample = sample.drop(columns="image")
         spec = average_spectrum(sample, bins=bins)
         q = spec["q_per_m"].to_numpy()
-        m = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (spec["z_m2"] > 0)
+        z = spec["z_m2"].to_numpy() - _subtracted(subtract_m2, q)
+        m = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z > 0)
         if m.sum() < 3:
             continue
-        s = spec[m]
-        r = _fit_log(s["q_per_m"].to_numpy(), s["z_m2"].to_numpy(), s["z_sem_m2"].to_numpy())
+        r = _fit_log(q[m], z[m], spec["z_sem_m2"].to_numpy()[m])
         out.append(r.params["alpha"].value)
     return np.asarray(out, dtype=float)
 

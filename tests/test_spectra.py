@@ -129,3 +129,19 @@ def test_average_rejects_bad_tables():
         average_spectrum(pd.DataFrame(columns=["fiber", "k", "q_per_m", "amplitude_m"]))
     with pytest.raises(ValueError):
         random_pld_amplitudes([-1.0], 3)
+
+
+def test_floor_subtraction_removes_a_known_white_floor():
+    rng = np.random.default_rng(11)
+    L = 0.01
+    q, z = pld_spectrum(L, 1e-4, 4.0, 0, 39, exact_q=True)
+    floor = z[15]  # signal falls to the floor at mode 15
+    a = random_pld_amplitudes(z + floor, 400, rng)
+    table = _modes_table(a, [L] * 400)
+    rng_fit = (q[0], q[25])  # well into the floor
+    raw = fit_alpha(table, q_range=rng_fit, n_boot=0)
+    sub = fit_alpha(table, q_range=rng_fit, n_boot=20, subtract_m2=floor, rng=0)
+    assert abs(raw.alpha - 4.0) > 0.5  # the floor flattens the raw spectrum
+    assert sub.alpha == pytest.approx(4.0, abs=0.15)
+    assert "z_fit_m2" in sub.spectrum
+    np.testing.assert_allclose(sub.spectrum["z_fit_m2"], sub.spectrum["z_m2"] - floor)

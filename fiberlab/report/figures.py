@@ -64,6 +64,10 @@ def spectrum_figure(spectrum, fit, *, title=""):
         "C3-",
         label=f"q^−α, α = {fit['alpha']:.2f}",
     )
+    if "z_fit_m2" in spectrum:
+        zf = spectrum["z_fit_m2"].to_numpy() * 1e6
+        ok = zf > 0
+        ax.plot(q[ok], zf[ok], "s", ms=3, mfc="none", color="C0", label="floor subtracted")
     if "floor_m2" in spectrum:
         ax.plot(q, spectrum["floor_m2"].to_numpy() * 1e6, "k:", lw=1, label="noise floor")
     ax.set(xscale="log", yscale="log", xlabel="q (1/mm)", ylabel="⟨ζ²₀,q⟩ (mm²)", title=title)
@@ -143,7 +147,7 @@ def phi_alpha_figure(rows):
 def sample_figures(res):
     """(caption, Figure) pairs of one sample, in report order."""
     from ..oscillation import plot_oscillation
-    from ..stretching import plot_stretching
+    from ..stretching import plot_reference_shape, plot_stretching
 
     out = []
     if "spectrum" in res.figures and "spectrum" in res.tables:
@@ -174,6 +178,18 @@ def sample_figures(res):
                 plot_stretching(res.figures["stretching"], title=f"{res.name}: stretching"),
             )
         )
+        shapes = res.figures.get("stretching_shapes", [])
+        for fit, (x_m, zeta_m) in zip(res.figures["stretching"], shapes, strict=False):
+            fig = plot_reference_shape(
+                fit.shape, x_m=x_m, zeta_m=zeta_m, title=f"{res.name}: {fit.name} reference shape"
+            )
+            out.append(
+                (
+                    f"Reference shape of {fit.name}: measured centerline (chord frame) and "
+                    "the resolved-mode reconstruction used in the fit",
+                    fig,
+                )
+            )
     if "compression" in res.figures:
         out.append(
             (

@@ -95,9 +95,11 @@ def _facts(res):
     f = []
     if "alpha" in v:
         lo, hi = v["alpha_fit_range_per_m"]
+        sub = res.settings.get("shapes", {}).get("subtract_floor")
+        subtracted = " (noise floor subtracted)" if sub else ""
         f += [
             ("α (bootstrap error)", format_pm(v["alpha"], v.get("alpha_stderr"))),
-            ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}"),
+            ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}" + subtracted),
             ("fibers measured", str(v["n_fibers"])),
             ("⟨ζ0²⟩^½ (µm)", format_pm(v["zeta_rms_m"], scale=1e6)),
             ("largest |ζ0'|", f"{v['max_slope']:.3g}"),
