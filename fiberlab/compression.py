@@ -225,6 +225,7 @@ def fit_compression(
     quality="standard",
     fit_min_stress_Pa=None,
     fit_max_D0_over_D=None,
+    _window_D0_m=None,
 ) -> CompressionFit:
     """Fit Φ_exp of P_tot = ρ (P_ref^(2d) + Φ_exp P_self^(2d)) to a compression log.
 
@@ -248,6 +249,21 @@ def fit_compression(
     quality : str
         Quadrature preset of P_self.
     """
+    args = dict(
+        geometry=geometry,
+        q_per_m=q_per_m,
+        z_m2=z_m2,
+        kappa_J_m=kappa_J_m,
+        wavelength_m=wavelength_m,
+        quality=quality,
+        fit_min_stress_Pa=fit_min_stress_Pa,
+    )
+    if D0_m is None and fit_max_D0_over_D is not None and _window_D0_m is None:
+        # the D0/D window needs D0: take it from a fit over all points, then refit inside it
+        first = fit_compression(log, **args)
+        return fit_compression(
+            log, **args, fit_max_D0_over_D=fit_max_D0_over_D, _window_D0_m=first.D0_m
+        )
     notes = list(log.notes)
     gap = log.gap_m
     D0_det, base, noise_N = detect_contact(gap, log.force_N)
@@ -262,8 +278,8 @@ def fit_compression(
     rho = geometry.rho_per_m
     floor = max(5 * noise_Pa, fit_min_stress_Pa or 0.0)
     window = P > floor
-    if fit_max_D0_over_D is not None and D0_m is not None:
-        window &= D0_m / gap <= fit_max_D0_over_D
+    if fit_max_D0_over_D is not None:
+        window &= (D0_m if D0_m is not None else _window_D0_m) / gap <= fit_max_D0_over_D
     if window.sum() < 3:
         raise StageError("fewer than 3 points above the stress noise inside the fit window")
     g_fit, logP = gap[window], np.log(P[window])

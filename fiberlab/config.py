@@ -89,7 +89,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "planes": Key("float", doc="fibers per plane 𝒩 (default √N)"),
         "rho": Key("quantity", "1/m", doc="density of stress planes ρ (default √N/Ly)"),
         "fit_min_stress": Key("quantity", "Pa", doc="lower stress bound of the Φ_exp fit"),
-        "fit_max_D0_over_D": Key("float", doc="upper D0/D bound of the Φ_exp fit"),
+        "fit_max_D0_over_D": Key(
+            "float", doc="upper D0/D bound of the Φ_exp fit (D0 as given, else from a first fit)"
+        ),
     },
 }
 

@@ -143,3 +143,18 @@ def test_flat_log_without_contact_is_an_error(tmp_path):
     geo = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
     with pytest.raises(StageError):
         fit_compression(read_compression_log(p), geometry=geo, q_per_m=Q, z_m2=Z, kappa_J_m=1e-9)
+
+
+def test_fit_window_upper_bound(tmp_path):
+    path, *_ = _log(tmp_path, phi=8.0)
+    geo = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
+    log = read_compression_log(path)
+    for D0 in (0.02, None):
+        fit = fit_compression(
+            log, geometry=geo, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9, D0_m=D0, fit_max_D0_over_D=2.0
+        )
+        used = fit.table[fit.table["in_fit"]]
+        # with D0 fitted the window comes from a first fit's D0, a few % from the final one
+        assert used["D0_over_D"].max() <= 2.0 * (1.0 if D0 else 1.05)
+        assert 0 < len(used) < (fit.table["D0_over_D"] > 1).sum()
+        assert fit.phi_exp == pytest.approx(8.0, rel=0.1)
