@@ -149,7 +149,7 @@ def test_demo_recovers_its_truth(demo_run):
     for name, key in (("PP1", "PP1"), ("SW1", "SW1"), ("DEN", "DEN (DEN)")):
         truth = json.loads((DEMO / name / "truth.json").read_text())
         s = res["samples"][key]
-        # measured at --quality fast: |Δα| ≤ 0.07, κ within 2 %, Φ_exp within 4 %
+        # measured at --quality fast: |Δα| ≤ 0.06, κ within 1.7 %, Φ_exp within 4.2 %
         assert s["alpha"] == pytest.approx(truth["alpha"], abs=0.2)
         assert s["kappa_J_m"] == pytest.approx(truth["kappa_J_m"], rel=0.05)
         assert s["phi_exp"] == pytest.approx(truth["phi_exp"], rel=0.1)
