@@ -493,7 +493,7 @@ def _stage_compression(res, cfg, folder, q, spectrum, kappa, weighing=None):
     # Φ_exp's error includes κ and N (hence 𝒩, ρ and d): first-order propagation with
     # sensitivities from refits at ±1σ of each input, added in quadrature to the fit error.
     parts = {"fit": fit.phi_exp_stderr}
-    k_err = kappa.kappa_err_J_m if kappa.source != "config" else cfg.get("fiber", "kappa_stderr")
+    k_err = res.values.get("kappa_stderr_J_m")  # as resolved by the kappa stage
     try:
         if k_err and np.isfinite(k_err) and k_err > 0:
             hi = fit_with(kappa.kappa_J_m + k_err, geom).phi_exp
@@ -530,7 +530,8 @@ def _stage_compression(res, cfg, folder, q, spectrum, kappa, weighing=None):
     )
     if n_err:
         res.values["fiber_count_stderr"] = n_err
-        res.values["rho_stderr_per_m"] = geom.rho_per_m * 0.5 * n_err / n_fib
+        if cfg.get("compression", "rho") is None:  # an overridden ρ carries no N error
+            res.values["rho_stderr_per_m"] = weighing.rho_stderr_per_m
     res.figures["compression"] = fit
     return log, fit
 

@@ -297,9 +297,9 @@ def fit_alpha(
     -------
     AlphaFit
     """
-    spec = average_spectrum(modes, bins=bins)
     if bins is None:
-        bins = _bins_from_reference(modes)
+        bins = _bins_from_reference(modes)  # once: the bootstrap reuses the same bins
+    spec = average_spectrum(modes, bins=bins)
     floor = floor_m2(spec["q_per_m"].to_numpy()) if callable(floor_m2) else floor_m2
     if q_range is None:
         q_lo, q_hi = auto_fit_range(spec, floor)
