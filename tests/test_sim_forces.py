@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fiberlab.sim.forces import R_WCA, bonded_geometry
+from fiberlab.sim.forces import R_WCA, bonded_geometry, signed_angle
 from fiberlab.sim.protocol import StackModel, contact_positions
 from fiberlab.sim.systems import pld_stack, ref_stack
 
@@ -82,3 +82,22 @@ def test_signed_angle_is_smooth_through_straight():
     # the unsigned angle (LAMMPS/OpenMM harmonic styles) has a kink there: for contrast
     kinked = np.diff(0.5 * (np.abs(phis) - 0.05) ** 2, 2)
     assert kinked.min() < 0
+
+
+def test_fast_signed_angle_matches_atan2_to_an_ulp():
+    # the rational fast path (|cross/dot| ≤ 0.66, dot > 0) against 40-digit atan, and every
+    # branch (fast path edge, large angles, dot ≤ 0, zero) against np.arctan2
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 40
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        t = rng.uniform(-0.66, 0.66)
+        d = 10.0 ** rng.uniform(-3, 3)
+        exact = float(mpmath.atan2(mpmath.mpf(t * d), mpmath.mpf(d)))
+        assert abs(signed_angle(t * d, d) - exact) <= 2.3e-16 * max(abs(exact), 1e-300)
+    phi = np.concatenate([np.linspace(-np.pi, np.pi, 20001), [0.0, 0.583, -0.583, 0.5834]])
+    for a in phi:
+        c, d = np.sin(a), np.cos(a)
+        assert signed_angle(c, d) == pytest.approx(np.arctan2(c, d), rel=3e-16, abs=1e-300)
+    assert signed_angle(0.0, 0.0) == np.arctan2(0.0, 0.0)
+    assert signed_angle(1.0, -1.0) == np.arctan2(1.0, -1.0)

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .forces import K_BOND, R_WCA, SIGMA_WALL
+from .forces import K_BOND, R_WCA, SIGMA_WALL, signed_angle
 from .minimize import FireParams
 
 __all__ = [
@@ -315,7 +315,7 @@ def _bend_forces(pos, fb, nf, nb, lx, phi0, k_theta):
             b2x = pos[i2, 0] - pos[i1, 0]
             b2x -= lx * np.floor(b2x / lx + 0.5)
             b2y = pos[i2, 1] - pos[i1, 1]
-            dphi = np.arctan2(b1x * b2y - b1y * b2x, b1x * b2x + b1y * b2y) - phi0[i1]
+            dphi = signed_angle(b1x * b2y - b1y * b2x, b1x * b2x + b1y * b2y) - phi0[i1]
             e += 0.5 * k_theta * dphi * dphi
             c = k_theta * dphi
             l1 = b1x * b1x + b1y * b1y

@@ -32,6 +32,7 @@ __all__ = [
     "build_neighbor_list",
     "compute_forces",
     "bonded_geometry",
+    "signed_angle",
 ]
 
 #: Bond stiffness k_b (ε/σ²).
@@ -47,6 +48,41 @@ CONTACT_DIAMETER = R_WCA
 @njit(cache=True)
 def _min_image(dx, lx):
     return dx - lx * np.floor(dx / lx + 0.5)
+
+
+# Cephes atan: x + x z P(z)/Q(z), z = x², for |x| ≤ 0.66 (within 1 ulp of the correctly
+# rounded atan there; measured against mpmath in tests/test_sim_forces.py)
+_AP = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+       -1.228866684490136173410e2, -6.485021904942025371773e1)  # fmt: skip
+_AQ = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+       4.853903996359136964868e2, 1.945506571482613964425e2)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def signed_angle(cross, dot):
+    """atan2(cross, dot): the signed turning angle between two bonds (rad).
+
+    Consecutive bonds of a fiber turn by far less than 33°, so the angle is almost always
+    atan(cross/dot) with cross/dot ≤ 0.66 in magnitude, where a rational approximation is
+    as accurate as libm and about twice as fast (it is a third of the force evaluation);
+    anything else goes to ``np.arctan2``.
+    """
+    if dot > 0.0:
+        x = cross / dot
+        if -0.66 <= x <= 0.66:
+            z = x * x
+            p = (((_AP[0] * z + _AP[1]) * z + _AP[2]) * z + _AP[3]) * z + _AP[4]
+            q = ((((z + _AQ[0]) * z + _AQ[1]) * z + _AQ[2]) * z + _AQ[3]) * z + _AQ[4]
+            return x + x * z * p / q
+    return np.arctan2(cross, dot)
+
+
+@njit(cache=True, inline="always")
+def _wall_wca(h):
+    """WCA energy (ε) and repulsive force (ε/σ) of a bead at distance h < 2^(1/6)σ_w."""
+    s2 = SIGMA_WALL * SIGMA_WALL / (h * h)
+    s6 = s2 * s2 * s2
+    return 4.0 * (s6 * s6 - s6) + 1.0, 24.0 * (2.0 * s6 * s6 - s6) / h
 
 
 @njit(cache=True)
@@ -71,7 +107,7 @@ def bonded_geometry(pos, n_fibers, n_beads, lx):
             b2x = _min_image(pos[i2, 0] - pos[i1, 0], lx)
             b2y = pos[i2, 1] - pos[i1, 1]
             r[i1] = np.sqrt(b2x * b2x + b2y * b2y)
-            phi[i1] = np.arctan2(b1x * b2y - b1y * b2x, b1x * b2x + b1y * b2y)
+            phi[i1] = signed_angle(b1x * b2y - b1y * b2x, b1x * b2x + b1y * b2y)
     return r, phi
 
 
@@ -191,52 +227,91 @@ def compute_forces(
     e_bond = 0.0
     e_bend = 0.0
     vir = 0.0
+    e_wall = 0.0
+    f_lo = 0.0
+    f_hi = 0.0
+    hc = R_WCA * SIGMA_WALL
+    inv_lx = 1.0 / lx
     for f in range(n_fibers):
         base = f * n_beads
+        last = base + n_beads - 1
+        # One pass per fiber, bond j → j+1 built once: bond j−1 and its angle gradient are
+        # carried over from the previous bead (∂φ_j/∂b1 = −∂φ_{j−1}/∂b2), and the forces on
+        # beads j and j+1 are accumulated in registers; bead j−1 is complete after bead j.
+        b1x = pos[base, 0] - pos[last, 0]
+        b1x -= lx * np.floor(b1x * inv_lx + 0.5)
+        b1y = pos[base, 1] - pos[last, 1]
+        inv_l1sq = 1.0 / (b1x * b1x + b1y * b1y)
+        g1x = b1y * inv_l1sq  # ∂φ/∂b1 = −(−b1y, b1x)/|b1|²
+        g1y = -b1x * inv_l1sq
+        a1x = 0.0  # force on bead j so far
+        a1y = 0.0
+        first_x = 0.0  # force on bead 0 from bead 0's own terms (added at the end)
+        first_y = 0.0
         for j in range(n_beads):
-            i0 = base + (j - 1) % n_beads
             i1 = base + j
-            i2 = base + (j + 1) % n_beads
-            b1x = _min_image(pos[i1, 0] - pos[i0, 0], lx)
-            b1y = pos[i1, 1] - pos[i0, 1]
-            b2x = _min_image(pos[i2, 0] - pos[i1, 0], lx)
+            i2 = i1 + 1 if j < n_beads - 1 else base
+            b2x = pos[i2, 0] - pos[i1, 0]
+            b2x -= lx * np.floor(b2x * inv_lx + 0.5)
             b2y = pos[i2, 1] - pos[i1, 1]
             # bond j -> j+1 (= b2)
             l2 = b2x * b2x + b2y * b2y
             l = np.sqrt(l2)
+            inv_l = 1.0 / l
             dl = l - r0[i1]
             e_bond += 0.5 * k_bond * dl * dl
-            g = k_bond * dl / l
+            g = k_bond * dl * inv_l
             vir += g * b2x * b2x
-            forces[i1, 0] += g * b2x
-            forces[i1, 1] += g * b2y
-            forces[i2, 0] -= g * b2x
-            forces[i2, 1] -= g * b2y
             # signed bending at bead j: φ = θ(b2) − θ(b1), ∂θ(b)/∂b = (−b_y, b_x)/|b|²
-            cross = b1x * b2y - b1y * b2x
-            dot = b1x * b2x + b1y * b2y
-            dphi = np.arctan2(cross, dot) - phi0[i1]
+            dphi = signed_angle(b1x * b2y - b1y * b2x, b1x * b2x + b1y * b2y) - phi0[i1]
             e_bend += 0.5 * k_theta * dphi * dphi
             c = k_theta * dphi
-            l1sq = b1x * b1x + b1y * b1y
-            g1x = b1y / l1sq  # ∂φ/∂b1 = −(−b1y, b1x)/|b1|²
-            g1y = -b1x / l1sq
-            g2x = -b2y / l2
-            g2y = b2x / l2
+            inv_l2 = inv_l * inv_l
+            g2x = -b2y * inv_l2
+            g2y = b2x * inv_l2
             vir += c * (g1x * b1x + g2x * b2x)
             # b1 = r_j − r_{j−1} and b2 = r_{j+1} − r_j, so F = −c ∂φ/∂r by the chain rule
-            forces[i0, 0] += c * g1x
-            forces[i0, 1] += c * g1y
-            forces[i1, 0] -= c * (g1x - g2x)
-            forces[i1, 1] -= c * (g1y - g2y)
-            forces[i2, 0] -= c * g2x
-            forces[i2, 1] -= c * g2y
+            if j > 0:
+                forces[i1 - 1, 0] += c * g1x
+                forces[i1 - 1, 1] += c * g1y
+            else:
+                forces[last, 0] += c * g1x
+                forces[last, 1] += c * g1y
+            a1x += g * b2x - c * (g1x - g2x)
+            a1y += g * b2y - c * (g1y - g2y)
+            # walls (in this pass: one read of the bead instead of a second loop)
+            y1 = pos[i1, 1]
+            if y1 - y_lo < hc:
+                ew, gw = _wall_wca(y1 - y_lo)
+                e_wall += ew
+                a1y += gw
+                f_lo += gw
+            if y_hi - y1 < hc:
+                ew, gw = _wall_wca(y_hi - y1)
+                e_wall += ew
+                a1y -= gw
+                f_hi += gw
+            if j > 0:
+                forces[i1, 0] += a1x
+                forces[i1, 1] += a1y
+            else:
+                first_x = a1x
+                first_y = a1y
+            a1x = -g * b2x - c * g2x  # the next bead's share of this bond and angle
+            a1y = -g * b2y - c * g2y
+            b1x = b2x
+            b1y = b2y
+            g1x = -g2x
+            g1y = -g2y
+        forces[base, 0] += first_x + a1x
+        forces[base, 1] += first_y + a1y
     e_wca = 0.0
     rc2 = R_WCA * R_WCA
     for p in range(npair):
         i = pi[p]
         j = pj[p]
-        dx = _min_image(pos[j, 0] - pos[i, 0], lx)
+        dx = pos[j, 0] - pos[i, 0]
+        dx -= lx * np.floor(dx * inv_lx + 0.5)
         dy = pos[j, 1] - pos[i, 1]
         r2 = dx * dx + dy * dy
         if r2 < rc2:
@@ -250,26 +325,4 @@ def compute_forces(
             forces[i, 1] -= g * dy
             forces[j, 0] += g * dx
             forces[j, 1] += g * dy
-    e_wall = 0.0
-    f_lo = 0.0
-    f_hi = 0.0
-    hc = R_WCA * SIGMA_WALL
-    sw2 = SIGMA_WALL * SIGMA_WALL
-    for i in range(n):
-        h = pos[i, 1] - y_lo
-        if h < hc:
-            s2 = sw2 / (h * h)
-            s6 = s2 * s2 * s2
-            e_wall += 4.0 * (s6 * s6 - s6) + 1.0
-            g = 24.0 * (2.0 * s6 * s6 - s6) / h
-            forces[i, 1] += g
-            f_lo += g
-        h = y_hi - pos[i, 1]
-        if h < hc:
-            s2 = sw2 / (h * h)
-            s6 = s2 * s2 * s2
-            e_wall += 4.0 * (s6 * s6 - s6) + 1.0
-            g = 24.0 * (2.0 * s6 * s6 - s6) / h
-            forces[i, 1] -= g
-            f_hi += g
     return e_bond, e_bend, e_wca, e_wall, f_lo, f_hi, vir
