@@ -1,12 +1,13 @@
 """Time fiberlab's bead-spring engine: one compression step to full convergence.
 
-    python benchmarks/sim.py [--sizes 1000 10000 50000] [--systems ref pld] [--csv FILE]
+    python benchmarks/sim.py [--sizes 1000 10000 50000] [--systems ref pld]
+                             [--precondition on off] [--boost 0 10] [--csv FILE]
 
 For each size N = 𝒩 × N_b (𝒩 fibers of N_b beads, table below) and system, the stack is
 placed at first contact, the walls are closed by ``--strain`` (default 5 %) of D0 with the
-protocol's affine guess,
-and FIRE runs to the default criterion (max bead force < 1e-6 ε/σ, wall balance < 1e-4,
-axial force per fiber < 1e-6 ε/σ; κ = 2000 ε σ).  Reported: iterations, wall time, time per
+protocol's affine guess, and FIRE (preconditioned, the default, and/or plain) runs to the
+default criterion (max bead force < 1e-6 ε/σ, wall balance < 1e-4, axial force per fiber
+< 1e-6 ε/σ; κ = 2000 ε σ).  Reported: iterations, wall time, time per
 iteration and per bead-iteration, and the force-evaluation time alone.  Numba compilation is
 done (or loaded from the cache) before timing.  Single-threaded: one core.
 """
@@ -37,7 +38,7 @@ def make(system, n_fibers, n_beads):
                      kmax=min(40, n_beads // 12), kappa=2000.0, seed=0)  # fmt: skip
 
 
-def bench_one(system, size, max_iter=400_000, boost=0.0, strain=0.05):
+def bench_one(system, size, max_iter=400_000, boost=0.0, strain=0.05, precondition=True):
     nf, nb = SHAPES[size]
     st = make(system, nf, nb)
     m = StackModel(st)
@@ -55,10 +56,12 @@ def bench_one(system, size, max_iter=400_000, boost=0.0, strain=0.05):
         m.evaluate(pos, gap)
     t_eval = (time.perf_counter() - t) / n_eval
     t = time.perf_counter()
-    res = m.minimize(pos, gap, FireParams(max_iter=max_iter, boost=boost))
+    res = m.minimize(pos, gap, FireParams(max_iter=max_iter, boost=boost,
+                                          precondition=precondition))  # fmt: skip
     wall = time.perf_counter() - t
     return dict(
-        system=system, strain=strain, boost=boost, beads=size, fibers=nf, beads_per_fiber=nb,
+        system=system, strain=strain, precondition=precondition, boost=boost, beads=size,
+        fibers=nf, beads_per_fiber=nb,
         status=res.status,
         iterations=res.iterations, seconds=wall, ms_per_iter=1e3 * wall / max(res.iterations, 1),
         ns_per_bead_iter=1e9 * wall / max(res.iterations, 1) / size,
@@ -85,20 +88,31 @@ def main(argv=None):
         default=0.05,
         help="compression of the step, 1 − D/D0 (from first contact)",
     )
+    ap.add_argument(
+        "--precondition",
+        nargs="+",
+        default=["on", "off"],
+        choices=["on", "off"],
+        help="time the preconditioned FIRE (default), plain FIRE, or both",
+    )
     ap.add_argument("--csv", default=None)
     args = ap.parse_args(argv)
     t = time.perf_counter()
     bench_one("ref", 1000, max_iter=10)  # compile or load the numba cache
+    bench_one("ref", 1000, max_iter=10, precondition=False)
     print(f"warm-up (numba compile/cache load): {time.perf_counter() - t:.1f} s")
     rows = []
     for size in args.sizes:
         if size not in SHAPES:
             raise SystemExit(f"size {size} not in {sorted(SHAPES)}")
-        for system, boost in itertools.product(args.systems, args.boost):
-            rows.append(bench_one(system, size, args.max_iter, boost, args.strain))
+        for system, pre, boost in itertools.product(args.systems, args.precondition, args.boost):
+            if pre == "on" and boost != args.boost[0]:
+                continue  # boost is ignored by the preconditioned loop
+            rows.append(bench_one(system, size, args.max_iter, boost, args.strain, pre == "on"))
             r = rows[-1]
             print(
-                f"{system:4s} boost={boost:g} N={size:6d}: {r['status']}, {r['iterations']} it, "
+                f"{system:4s} precondition={pre:3s} boost={boost:g} N={size:6d}: "
+                f"{r['status']}, {r['iterations']} it, "
                 f"{r['seconds']:.2f} s, {r['ns_per_bead_iter']:.1f} ns/bead/it",
                 flush=True,
             )

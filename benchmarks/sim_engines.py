@@ -100,22 +100,29 @@ def minimum_rows(system, size, strain, max_iter, fire2=False, f_tol=1e-6):
     nf, nb = SHAPES[size]
     st = make(system, nf, nb)
     m, pos, gap = step_start(st, strain)
-    fp = FireParams(relax_box=False, max_iter=max_iter, f_tol=f_tol)
-    p = pos.copy()
-    t = time.perf_counter()
-    res = m.minimize(p, gap, fp)
-    t_fl = time.perf_counter() - t
-    F_fl = 0.5 * (res.f_lo + res.f_hi)
-    rows = [
-        dict(
-            system=system, beads=size, f_tol=f_tol, engine="fiberlab FIRE (numba)",
-            status=res.status,
-            iterations=res.iterations, seconds=t_fl, callback_seconds=np.nan,
-            ns_per_bead_iter=1e9 * t_fl / max(res.iterations, 1) / size,
-            energy=res.energy, F_wall=F_fl, f_max=res.f_max, balance=res.balance,
-            rel_dE=0.0, rel_dF=0.0,
-        )
-    ]  # fmt: skip
+    # plain FIRE is the same algorithm as LAMMPS's; the preconditioned one is fiberlab's default
+    fp = FireParams(relax_box=False, max_iter=max_iter, f_tol=f_tol, precondition=False)
+    rows = []
+    fp_pc = FireParams(relax_box=False, max_iter=max_iter, f_tol=f_tol)
+    for name, params in (("fiberlab FIRE (numba)", fp),
+                         ("fiberlab preconditioned FIRE (default)", fp_pc)):  # fmt: skip
+        p = pos.copy()
+        t = time.perf_counter()
+        r = m.minimize(p, gap, params)
+        secs = time.perf_counter() - t
+        if not rows:
+            res, F_fl = r, 0.5 * (r.f_lo + r.f_hi)
+        F = 0.5 * (r.f_lo + r.f_hi)
+        rows.append(
+            dict(
+                system=system, beads=size, f_tol=f_tol, engine=name, status=r.status,
+                iterations=r.iterations, seconds=secs, callback_seconds=np.nan,
+                ns_per_bead_iter=1e9 * secs / max(r.iterations, 1) / size,
+                energy=r.energy, F_wall=F, f_max=r.f_max, balance=r.balance,
+                rel_dE=abs(r.energy - res.energy) / abs(res.energy),
+                rel_dF=abs(F - F_fl) / abs(F_fl),
+            )
+        )  # fmt: skip
     variants = [("LAMMPS FIRE (original params)", True)]
     if fire2:
         variants.append(("LAMMPS FIRE 2.0 (defaults)", False))
@@ -190,6 +197,7 @@ def main(argv=None):
     st = make("ref", 4, 64)
     m, pos, gap = step_start(st, args.strain)
     m.minimize(pos.copy(), gap, FireParams(relax_box=False, max_iter=10))
+    m.minimize(pos.copy(), gap, FireParams(relax_box=False, max_iter=10, precondition=False))
     lammps_minimize(st, pos, gap, FireParams(relax_box=False, max_iter=10), model=m)
     print(f"warm-up (numba compile/cache load, LAMMPS load): {time.perf_counter() - t:.1f} s\n")
 

@@ -7,6 +7,12 @@ same loop resolve mild initial overlaps).  These parameters relax the stacks in 
 thousand iterations per compression step, where FIRE 2.0 with LAMMPS's defaults needs tens
 of thousands (issue 6).
 
+Preconditioning (``FireParams.precondition``, on by default): the dynamics move along
+M⁻¹F with M each fiber's bonded Hessian at the start of the step plus a small shift
+(:mod:`fiberlab.sim.precondition`), which removes the 10⁸ stiffness ratio between the long
+free bending spans of loosely packed fibers and their zig-zag modes; measured 6–50× fewer
+iterations to the same criterion (docs/simulations.md).
+
 Constraint: the x position of each fiber's centre of mass is held fixed (the mean x force
 of every fiber is removed).  Fibers can deform freely but cannot slide past each other along
 x, as in the paper's simulations ("fiber rearrangements are forbidden"); it also removes the
@@ -35,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from .forces import K_BOND, R_WCA, build_neighbor_list, compute_forces
+from .precondition import apply_preconditioner, bonded_preconditioner, zigzag_order
 
 __all__ = ["FireParams", "MinResult", "fire_minimize", "STATUS"]
 
@@ -75,6 +82,17 @@ class FireParams:
         bead's y velocity update, which lowers the effective mass of rigid layer translations
         (the slowest mode near first contact) by 1 + boost; the minimum is unchanged.
         Measured 1.2–1.6× fewer iterations at boost = 10 (benchmarks/sim.py).
+        Ignored when ``precondition`` is on (the preconditioner already makes rigid
+        translations light).
+    precondition : bool
+        Move along M⁻¹F, M = each fiber's bonded Gauss–Newton Hessian at the start positions
+        + ``precondition_shift``·I (:mod:`fiberlab.sim.precondition`), instead of F.  The
+        time step then comes from the largest eigenvalue of M⁻¹H (power iteration at the
+        start, ``dt`` is ignored).  Same minimum, same criterion; far fewer iterations on
+        stacks whose fibers touch at few points (see docs/simulations.md).
+    precondition_shift : float
+        c (ε/σ²), the stiffness the preconditioner gives to rigid motions and to bending
+        modes softer than c.
     """
 
     dt: float | None = None
@@ -91,6 +109,8 @@ class FireParams:
     skin: float = 0.4
     relax_box: bool = True
     boost: float = 0.0
+    precondition: bool = True
+    precondition_shift: float = 1e-2
 
     def time_steps(self, k_theta: float, k_bond: float = K_BOND) -> tuple[float, float]:
         """(dt0, dt_max) for a given bending and bond stiffness."""
@@ -103,7 +123,8 @@ class FireParams:
     def __post_init__(self):
         if self.dt is not None and not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"FireParams.dt must be positive or None, got {self.dt!r}")
-        for name in ("dt_max_factor", "f_inc", "max_step", "f_tol", "balance_tol", "skin"):
+        for name in ("dt_max_factor", "f_inc", "max_step", "f_tol", "balance_tol", "skin",
+                     "precondition_shift"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"FireParams.{name} must be positive, got {v!r}")
@@ -143,24 +164,20 @@ class MinResult:
 
 
 @njit(cache=True)
-def _remove_fiber_mean_fx(forces, n_fibers, n_beads):
-    for f in range(n_fibers):
-        base = f * n_beads
-        s = 0.0
-        for j in range(n_beads):
-            s += forces[base + j, 0]
-        s /= n_beads
-        for j in range(n_beads):
-            forces[base + j, 0] -= s
-
-
-@njit(cache=True)
 def _fire_loop(
     pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta,
     dt0, dt_max, n_min, f_inc, f_dec, alpha0, f_alpha, max_step,
-    f_tol, balance_tol, max_iter, skin, relax_box, boost,
+    f_tol, balance_tol, max_iter, skin, relax_box, boost, precond, factors, place, m_box,
 ):  # fmt: skip
+    # Each iteration makes three passes over the beads besides the force evaluation (fiber
+    # means; constraint + FIRE sums; velocity and position update + neighbour-list
+    # displacement check): the loop is memory-bound, so fused passes are what make it fast.
+    # Preconditioned (precond): the dynamics move along G = M⁻¹F (fiberlab.sim.precondition)
+    # with the box coordinate's force divided by m_box; the power F·v still decides uphill.
     n = pos.shape[0]
+    dirn = np.zeros((n, 2)) if precond else np.zeros((0, 2))
+    work = np.zeros((2 * n_beads, n_fibers))
+    fxm = np.zeros(n_fibers)
     fym = np.zeros(n_fibers)
     # box coordinate X = √M s, s = ln L_x, M = n: unit mass like the beads
     sqrt_m = np.sqrt(float(n))
@@ -170,14 +187,9 @@ def _fire_loop(
     forces = np.zeros((n, 2))
     r_list = R_WCA + skin
     capacity = 8 * n + 64
-    pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi, r_list, capacity)
-    while npair < 0:
-        capacity *= 2
-        pi, pj, npair = build_neighbor_list(
-            pos, n_fibers, n_beads, lx, y_lo, y_hi, r_list, capacity
-        )
     ref = pos.copy()
-    n_rebuild = 1
+    n_rebuild = 0
+    rebuild = True
     half_skin2 = 0.25 * skin * skin
     dt = dt0
     alpha = alpha0
@@ -189,16 +201,13 @@ def _fire_loop(
     balance = np.inf
     e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     axial = 0.0
+    pi = np.empty(0, dtype=np.int64)
+    pj = np.empty(0, dtype=np.int64)
+    npair = 0
+    inv_nb = 1.0 / n_beads
     while True:
-        # neighbour list: rebuild once any bead has moved more than skin/2 since the last one
-        moved = 0.0
-        for i in range(n):
-            dx = pos[i, 0] - ref[i, 0]
-            dy = pos[i, 1] - ref[i, 1]
-            d2 = dx * dx + dy * dy
-            if d2 > moved:
-                moved = d2
-        if moved > half_skin2:
+        # neighbour list: rebuilt once any bead has moved more than skin/2 since the last one
+        if rebuild:
             pi, pj, npair = build_neighbor_list(
                 pos, n_fibers, n_beads, lx, y_lo, y_hi, r_list, capacity
             )
@@ -210,28 +219,19 @@ def _fire_loop(
             ref[:, :] = pos
             n_rebuild += 1
         e = compute_forces(
-            pos,
-            forces,
-            pi,
-            pj,
-            npair,
-            n_fibers,
-            n_beads,
-            lx,
-            y_lo,
-            y_hi,
-            r0,
-            phi0,
-            k_bond,
-            k_theta,
-        )
-        _remove_fiber_mean_fx(forces, n_fibers, n_beads)
-        if boost > 0.0:
-            for f in range(n_fibers):
-                sy = 0.0
-                for j in range(n_beads):
-                    sy += forces[f * n_beads + j, 1]
-                fym[f] = boost * sy / n_beads
+            pos, forces, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
+            k_bond, k_theta,
+        )  # fmt: skip
+        # no sliding: remove each fiber's mean x force; boost: add to each bead's y velocity
+        # update boost × the fiber's mean y force (see FireParams.boost)
+        for f in range(n_fibers):
+            sx = 0.0
+            sy = 0.0
+            for i in range(f * n_beads, (f + 1) * n_beads):
+                sx += forces[i, 0]
+                sy += forces[i, 1]
+            fxm[f] = sx * inv_nb
+            fym[f] = 0.0 if precond else boost * sy * inv_nb
         if relax_box:
             f_box = -e[6] / sqrt_m  # −∂E/∂X
             axial = abs(e[6]) / (lx * n_fibers)
@@ -239,14 +239,35 @@ def _fire_loop(
         p = f_box * v_box
         vv = v_box * v_box
         ff = f_box * f_box
-        for i in range(n):
-            f2 = forces[i, 0] * forces[i, 0] + forces[i, 1] * forces[i, 1]
-            ff += f2
-            if f2 > fmax2:
-                fmax2 = f2
-            p += forces[i, 0] * vel[i, 0] + forces[i, 1] * vel[i, 1]
-            vv += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+        for f in range(n_fibers):
+            mx = fxm[f]
+            for i in range(f * n_beads, (f + 1) * n_beads):
+                fx = forces[i, 0] - mx
+                fy = forces[i, 1]
+                forces[i, 0] = fx
+                f2 = fx * fx + fy * fy
+                ff += f2
+                if f2 > fmax2:
+                    fmax2 = f2
+                p += fx * vel[i, 0] + fy * vel[i, 1]
+                vv += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
         fmax = np.sqrt(fmax2)
+        g_box = f_box
+        if precond:
+            apply_preconditioner(factors, place, forces, dirn, n_fibers, n_beads, work)
+            g_box = f_box / m_box
+            ff = g_box * g_box
+            for f in range(n_fibers):
+                sx = 0.0
+                for i in range(f * n_beads, (f + 1) * n_beads):
+                    sx += dirn[i, 0]
+                mx = sx * inv_nb
+                for i in range(f * n_beads, (f + 1) * n_beads):
+                    gx = dirn[i, 0] - mx
+                    dirn[i, 0] = gx
+                    ff += gx * gx + dirn[i, 1] * dirn[i, 1]
+        else:
+            dirn = forces
         f_lo = e[4]
         f_hi = e[5]
         wall = f_lo + f_hi
@@ -261,62 +282,130 @@ def _fire_loop(
             status = 1
             break
         it += 1
+        # FIRE mixing v ← (1 − α) v + α |v| F/|F| (uphill: v ← 0), then the Euler step
         if p > 0.0:
+            keep = 1.0 - alpha
             scale = alpha * np.sqrt(vv / ff) if ff > 0 else 0.0
-            for i in range(n):
-                vel[i, 0] = (1.0 - alpha) * vel[i, 0] + scale * forces[i, 0]
-                vel[i, 1] = (1.0 - alpha) * vel[i, 1] + scale * forces[i, 1]
-            v_box = (1.0 - alpha) * v_box + scale * f_box
+            v_box = keep * v_box + scale * g_box
             if n_pos > n_min:
                 dt = min(dt * f_inc, dt_max)
                 alpha *= f_alpha
             n_pos += 1
         else:
-            vel[:, :] = 0.0
+            keep = 0.0
+            scale = 0.0
             v_box = 0.0
             n_reset += 1
+            if precond and n_pos <= n_min:
+                # uphill again before dt could grow: dt_max is above the stability bound of
+                # a contact that has stiffened since the start estimate, so lower it
+                dt_max *= 0.9
             dt *= f_dec
             alpha = alpha0
             n_pos = 0
+        a = scale + dt
+        g = 1.0
+        if relax_box:
+            v_box += dt * g_box
+            # affine stretch, capped at 1e-3 relative per step (bond strains are ~1e-3)
+            g = np.exp(min(max(dt * v_box / sqrt_m, -1e-3), 1e-3))
+        # velocity and position in one pass; the step cap (max_step) is checked on the way
+        # and, when it binds (rare, far from the minimum), the step is redone shortened
         step2 = 0.0
-        for i in range(n):
-            vel[i, 0] += dt * forces[i, 0]
-            vel[i, 1] += dt * (forces[i, 1] + fym[i // n_beads])
-            s2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-            if s2 > step2:
-                step2 = s2
-        shrink = 1.0
+        moved = 0.0
+        for f in range(n_fibers):
+            by = dt * fym[f]
+            for i in range(f * n_beads, (f + 1) * n_beads):
+                vx = keep * vel[i, 0] + a * dirn[i, 0]
+                vy = keep * vel[i, 1] + a * dirn[i, 1] + by
+                vel[i, 0] = vx
+                vel[i, 1] = vy
+                s2 = vx * vx + vy * vy
+                if s2 > step2:
+                    step2 = s2
+                x = (pos[i, 0] + dt * vx) * g
+                y = pos[i, 1] + dt * vy
+                pos[i, 0] = x
+                pos[i, 1] = y
+                dx = x - ref[i, 0]
+                dy = y - ref[i, 1]
+                d2 = dx * dx + dy * dy
+                if d2 > moved:
+                    moved = d2
         longest = dt * np.sqrt(step2)
         if longest > max_step:
-            shrink = max_step / longest
-        for i in range(n):
-            pos[i, 0] += shrink * dt * vel[i, 0]
-            pos[i, 1] += shrink * dt * vel[i, 1]
-        if relax_box:
-            v_box += dt * f_box
-            # affine stretch, capped at 1e-3 relative per step (bond strains are ~1e-3)
-            ds = min(max(shrink * dt * v_box / sqrt_m, -1e-3), 1e-3)
-            g = np.exp(ds)
-            lx *= g
+            h = dt * max_step / longest
+            g_new = 1.0
+            if relax_box:
+                g_new = np.exp(min(max(h * v_box / sqrt_m, -1e-3), 1e-3))
             for i in range(n):
-                pos[i, 0] *= g
+                pos[i, 0] = ((pos[i, 0] / g - dt * vel[i, 0]) + h * vel[i, 0]) * g_new
+                pos[i, 1] = (pos[i, 1] - dt * vel[i, 1]) + h * vel[i, 1]
+            moved = np.max((pos[:, 0] - ref[:, 0]) ** 2 + (pos[:, 1] - ref[:, 1]) ** 2)
+            g = g_new
+        lx *= g
+        rebuild = moved > half_skin2
     return (
-        status,
-        it,
-        fmax,
-        balance,
-        e[0],
-        e[1],
-        e[2],
-        e[3],
-        e[4],
-        e[5],
-        n_rebuild,
-        n_reset,
-        dt,
-        lx,
-        axial,
-    )
+        status, it, fmax, balance, e[0], e[1], e[2], e[3], e[4], e[5],
+        n_rebuild, n_reset, dt, lx, axial,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _precond_lambda_max(
+    pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta, skin, factors, place,
+    n_iter,
+):  # fmt: skip
+    """Largest eigenvalue of M⁻¹H at ``pos`` (power iteration, H·v by central differences)."""
+    n = pos.shape[0]
+    capacity = 8 * n + 64
+    pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi, R_WCA + skin,
+                                        capacity)  # fmt: skip
+    while npair < 0:
+        capacity *= 2
+        pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi,
+                                            R_WCA + skin, capacity)  # fmt: skip
+    v = np.empty((n, 2))
+    for i in range(n):  # a deterministic, rough start vector (zig-zag plus a slow wave)
+        v[i, 0] = np.sin(1.3 * i)
+        v[i, 1] = np.cos(0.7 * i) + (1.0 if i % 2 == 0 else -1.0)
+    fp = np.zeros((n, 2))
+    fm = np.zeros((n, 2))
+    hv = np.zeros((n, 2))
+    w = np.zeros((n, 2))
+    work = np.zeros((2 * n_beads, n_fibers))
+    xp = np.empty((n, 2))
+    lam = 0.0
+    eps = 1e-5
+    for _ in range(n_iter):
+        vmax = 0.0
+        for i in range(n):
+            vmax = max(vmax, abs(v[i, 0]), abs(v[i, 1]))
+        h = eps / vmax
+        for i in range(n):
+            xp[i, 0] = pos[i, 0] + h * v[i, 0]
+            xp[i, 1] = pos[i, 1] + h * v[i, 1]
+        compute_forces(xp, fp, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
+                       k_bond, k_theta)  # fmt: skip
+        for i in range(n):
+            xp[i, 0] = pos[i, 0] - h * v[i, 0]
+            xp[i, 1] = pos[i, 1] - h * v[i, 1]
+        compute_forces(xp, fm, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
+                       k_bond, k_theta)  # fmt: skip
+        for i in range(n):
+            hv[i, 0] = (fm[i, 0] - fp[i, 0]) / (2.0 * h)
+            hv[i, 1] = (fm[i, 1] - fp[i, 1]) / (2.0 * h)
+        apply_preconditioner(factors, place, hv, w, n_fibers, n_beads, work)
+        nv = 0.0
+        nw = 0.0
+        for i in range(n):
+            nv += v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+            nw += w[i, 0] * w[i, 0] + w[i, 1] * w[i, 1]
+        lam = np.sqrt(nw / nv)
+        for i in range(n):
+            v[i, 0] = w[i, 0]
+            v[i, 1] = w[i, 1]
+    return lam
 
 
 def fire_minimize(
@@ -348,18 +437,37 @@ def fire_minimize(
         are stretched to it.
     """
     p = FireParams() if params is None else params
-    dt0, dt_max = p.time_steps(k_theta, k_bond)
     if pos.dtype != np.float64 or not pos.flags.c_contiguous or pos.ndim != 2:
         raise ValueError("pos must be a C-contiguous float64 array of shape (N, 2)")
     if pos.shape[0] != n_fibers * n_beads:
         raise ValueError("pos has the wrong number of beads")
+    r0 = np.ascontiguousarray(r0, dtype=np.float64)
+    phi0 = np.ascontiguousarray(phi0, dtype=np.float64)
+    if p.precondition:
+        factors = bonded_preconditioner(pos, n_fibers, n_beads, lx, k_bond=k_bond,
+                                        k_theta=k_theta, shift=p.precondition_shift)  # fmt: skip
+        place = zigzag_order(n_beads).astype(np.int64)
+        lam = _precond_lambda_max(pos, int(n_fibers), int(n_beads), float(lx), float(y_lo),
+                                  float(y_hi), r0, phi0, float(k_bond), float(k_theta),
+                                  float(p.skin), factors, place, 20)  # fmt: skip
+        if p.dt is None:
+            # 0.75 of the explicit-Euler bound, with 20 % head-room for contacts that stiffen
+            dt_max = 0.75 * 2.0 / np.sqrt(1.2 * max(lam, 1e-12))
+            dt0 = dt_max / p.dt_max_factor
+        else:
+            dt0, dt_max = p.time_steps(k_theta, k_bond)
+        m_box = k_bond + p.precondition_shift
+    else:
+        dt0, dt_max = p.time_steps(k_theta, k_bond)
+        factors = np.zeros((0, 1, 1))
+        place = np.zeros(0, dtype=np.int64)
+        m_box = 1.0
     out = _fire_loop(
         pos, int(n_fibers), int(n_beads), float(lx), float(y_lo), float(y_hi),
-        np.ascontiguousarray(r0, dtype=np.float64), np.ascontiguousarray(phi0, dtype=np.float64),
-        float(k_bond), float(k_theta), float(dt0), float(dt_max),
+        r0, phi0, float(k_bond), float(k_theta), float(dt0), float(dt_max),
         int(p.n_min), float(p.f_inc), float(p.f_dec), float(p.alpha0), float(p.f_alpha),
         float(p.max_step), float(p.f_tol), float(p.balance_tol), int(p.max_iter), float(p.skin),
-        bool(p.relax_box), float(p.boost),
+        bool(p.relax_box), float(p.boost), bool(p.precondition), factors, place, float(m_box),
     )  # fmt: skip
     status, it, fmax, bal, eb, ea, ew, ewall, flo, fhi, nreb, nres, dt_end, lx_end, ax = out
     return MinResult(
