@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-R_GRID = (1.8, 1.6, 1.4, 1.3, 1.2, 1.1, 1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.25, 0.2,
-          0.15, 0.12)  # fmt: skip
+from fiberlab.sim.analysis import SMD_R_GRID as R_GRID
+
 MAPPINGS = ("M0", "Mσ", "Mpair", "Mcont", "M2")
 
 
@@ -59,9 +59,11 @@ def run_one(task):
 
     nf, seed, a = task["n_fibers"], task["seed"], task
     stack = smd_stack(nf, a["n_beads"], n_waves=a["n_waves"], amplitude=a["amplitude"],
-                      kappa=a["kappa"], seed=seed)  # fmt: skip
+                      kappa=a["kappa"], seed=seed,
+                      wavelength_spread=a["wavelength_spread"])  # fmt: skip
     proto = Protocol(D_end_ratio=a["D_end_ratio"], n_steps=a["n_steps"],
-                     fire=FireParams(max_iter=a["max_iter"], boost=a["boost"]),
+                     fire=FireParams(max_iter=a["max_iter"], boost=a["boost"],
+                                     precondition=not a["plain_fire"]),
                      save_snapshots=True)  # fmt: skip
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
@@ -90,7 +92,6 @@ def run_one(task):
         d_pair[k] = np.mean(dy - SC)
         d_cont[k] = np.mean(dy - np.minimum(t, SC))
         h_walls[k] = (ybar[0] - 0.5 * SC) + (gap - 0.5 * SC - ybar[-1])
-    phases = np.mod(np.angle(np.exp(1j * np.diff(_phases(stack)))), 2 * np.pi)
     return dict(
         n_fibers=nf, seed=seed, D0=D0, A=a["amplitude"], seconds=secs,
         d=df["d"].to_numpy(float), D=df["D"].to_numpy(float),
@@ -98,16 +99,11 @@ def run_one(task):
         P=df["P2d"].to_numpy(float), status=df["status"].to_numpy(str),
         iterations=df["iterations"].to_numpy(int),
         d_pair=d_pair, d_cont=d_cont, h_walls=h_walls,
-        pair_contact=2 * a["amplitude"] * np.abs(np.sin(0.5 * phases)),
+        # thin-fiber contact distance of each pair: max_x (ζ0_{n−1} − ζ0_n); for equal
+        # wavelengths this is 2A|sin(Δφ/2)|, for unequal ones (a beat) it is ≈ 2A
+        pair_contact=np.max(stack.zeta0[:-1] - stack.zeta0[1:], axis=1),
     )  # fmt: skip
 
-
-def _phases(stack):
-    # recover φ_n from ζ0_n = A cos(2π m x/L + φ_n)
-    m = int(stack.params["n_waves"])
-    u = np.arange(stack.n_beads) / stack.n_beads
-    c = stack.zeta0 @ np.exp(-2j * np.pi * m * u)
-    return np.angle(c)
 
 
 def r_of(res, mapping):
@@ -126,21 +122,10 @@ def r_of(res, mapping):
 
 
 def p_on_grid(res, mapping, grid):
-    """P of one run interpolated (linearly) at the r values of ``grid``.
+    """P of one run at the r values of ``grid`` (``fiberlab.sim.analysis.on_common_grid``)."""
+    from fiberlab.sim.analysis import on_common_grid
 
-    Above the run's first-contact r the stress is 0 (no contact yet); below its last step
-    it is NaN.  Steps that did not converge are dropped.
-    """
-    r = r_of(res, mapping)
-    P = res["P"]
-    ok = res["status"] == "converged"
-    r, P = r[ok], P[ok]
-    o = np.argsort(r)
-    r, P = r[o], P[o]
-    g = np.asarray(grid, float)
-    out = np.interp(g, r, P, left=np.nan, right=0.0)
-    out[g > r.max()] = 0.0
-    return out
+    return on_common_grid(r_of(res, mapping), res["P"], res["status"] == "converged", grid)
 
 
 def theory(grid, kappa, wavelength, A):
@@ -169,7 +154,7 @@ def tables(results, args):
         nbad = sum(int(np.sum(r["status"] != "converged")) for r in runs)
         lines.append(f"\n### 𝒩 = {nf}: {len(runs)} seeds, first contact d0/A = "
                      f"{d0.mean():.3f} (seeds {d0.min():.3f}–{d0.max():.3f}); mean pair "
-                     f"contact distance 2|sin(Δφ/2)| = {c.mean():.3f}; "
+                     f"contact distance max(ζ0_(n−1) − ζ0_n)/A = {c.mean():.3f}; "
                      f"unconverged steps {nbad}; {sum(r['seconds'] for r in runs):.0f} s\n")
         lines.append("⟨P_sim⟩/P_theory (min–max of the per-seed ratios)\n")
         lines.append("| r | P_theory λ⁴/(192κA) | " + " | ".join(MAPPINGS) + " |")
@@ -197,16 +182,22 @@ def main(argv=None):
     ap.add_argument("--n-waves", type=int, default=2)
     ap.add_argument("--amplitude", type=float, default=1.0)
     ap.add_argument("--kappa", type=float, default=2000.0)
+    ap.add_argument("--wavelength-spread", type=float, default=0.0,
+                    help="relative sd of λ_i (the paper's SMD runs: δλ² = 0.01, i.e. 0.1)")
     ap.add_argument("--n-steps", type=int, default=40)
     ap.add_argument("--D-end-ratio", type=float, default=0.08)
     ap.add_argument("--max-iter", type=int, default=200_000)
-    ap.add_argument("--boost", type=float, default=10.0)
+    ap.add_argument("--boost", type=float, default=10.0, help="plain FIRE only")
+    ap.add_argument("--plain-fire", action="store_true",
+                    help="plain FIRE instead of the preconditioned default (the earlier runs)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (at most 2 used)")
     ap.add_argument("--csv", type=Path, default=None, help="write every step of every run")
     args = ap.parse_args(argv)
     base = dict(n_beads=args.n_beads, n_waves=args.n_waves, amplitude=args.amplitude,
-                kappa=args.kappa, n_steps=args.n_steps, D_end_ratio=args.D_end_ratio,
-                max_iter=args.max_iter, boost=args.boost)  # fmt: skip
+                kappa=args.kappa, wavelength_spread=args.wavelength_spread,
+                n_steps=args.n_steps, D_end_ratio=args.D_end_ratio,
+                max_iter=args.max_iter, boost=args.boost,
+                plain_fire=args.plain_fire)  # fmt: skip
     tasks = [dict(base, n_fibers=nf, seed=s) for nf in sorted(args.sizes, reverse=True)
              for s in range(args.seeds)]  # fmt: skip
     jobs = max(1, min(2, args.jobs))
@@ -223,9 +214,12 @@ def main(argv=None):
                 print(f"  done 𝒩 = {r['n_fibers']} seed {r['seed']}: {r['seconds']:.0f} s",
                       file=sys.stderr, flush=True)
     wall = time.perf_counter() - t0
+    fire = f"plain FIRE, boost = {args.boost:g}" if args.plain_fire else "preconditioned FIRE"
     print(f"# SMD stacks vs the SMD integral\n\nN_b = {args.n_beads}, λ = "
-          f"{args.n_beads / args.n_waves:g} σ, A = {args.amplitude:g} σ, κ = {args.kappa:g} εσ, "
-          f"{args.n_steps} steps to D/D0 = {args.D_end_ratio:g}, boost = {args.boost:g}; "
+          f"{args.n_beads / args.n_waves:g} σ, λ spread {args.wavelength_spread:g}, "
+          f"A = {args.amplitude:g} σ, κ = {args.kappa:g} εσ, "
+          f"{args.n_steps} steps to D/D0 = {args.D_end_ratio:g}, "
+          f"{fire}; "
           f"{len(tasks)} runs, {wall:.0f} s wall on {jobs} processes")
     print(tables(results, args))
     if args.csv is not None:

@@ -1,6 +1,7 @@
 """Regenerate the paper's numerical-simulation figures (Figs. 12–15) with fiberlab.sim.
 
     python pipelines/simulate_paper.py [--out DIR] [--jobs N] [--paper]
+                                       [--parts ref-smd pld] [--seeds N]
 
 The default settings are small (minutes on 2 cores); ``--paper`` uses paper-size stacks
 (κ = 2000 ε σ, 20 fibers × 500 beads, 5 realisations per α; hours on 2 cores, use a Dask
@@ -14,12 +15,14 @@ Outputs in DIR (default ``sim-paper/``):
   fig14_pld.png       P L⁴/(κ⟨ζ0²⟩^½) vs ⟨ζ0²⟩^½/d for each α, with P_ref, P_self, P_tot;
   fig15_phi.png       Φ_num vs α (mean ± standard error over realisations);
   ref_smd.csv, pld.csv, phi.csv   the numbers behind the figures;
+  smd_average.csv     seed-averaged SMD stress vs d/A and its ratio to the integral;
   runs/…              per-run CSV and npz (see docs/simulations.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
 
@@ -30,6 +33,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from fiberlab.errors import FiberlabError  # noqa: E402
+from fiberlab.sim.analysis import smd_seed_average  # noqa: E402
 from fiberlab.sim.sweep import run_sweep  # noqa: E402
 from fiberlab.sim.systems import make_stack, realised_spectrum  # noqa: E402
 
@@ -39,7 +44,10 @@ SMALL = dict(
         dict(n_fibers=4, n_beads=200, n_waves=4, d0=2.0),
         dict(n_fibers=4, n_beads=200, n_waves=2, d0=3.0),
     ],
-    smd=dict(n_fibers=16, n_beads=200, n_waves=4, amplitude=1.0, seeds=[0, 1]),
+    # the paper's SMD runs have a wavelength spread δλ² = 0.01 (relative sd 0.1): with whole
+    # waves per box that needs ~10 waves, so that neighbours mostly differ by one wave
+    smd=dict(n_fibers=16, n_beads=500, n_waves=10, amplitude=1.0, wavelength_spread=0.1,
+             seeds=[0, 1, 2, 3]),
     pld=dict(n_fibers=8, n_beads=256, zeta_rms=1.5, kmin=1, kmax=16, seeds=[0, 1, 2]),
     protocol=dict(D_end_ratio=0.1, n_steps=12),
     ref_protocol=dict(D_end_ratio=-0.03, n_steps=12),
@@ -50,8 +58,11 @@ PAPER = dict(
         dict(n_fibers=20, n_beads=500, n_waves=5, d0=2.0),
         dict(n_fibers=20, n_beads=500, n_waves=4, d0=4.0),
     ],
-    smd=dict(n_fibers=40, n_beads=500, n_waves=5, amplitude=2.0, seeds=[0, 1, 2]),
-    pld=dict(n_fibers=20, n_beads=500, zeta_rms=3.0, kmin=1, kmax=40, seeds=[0, 1, 2, 3, 4]),
+    smd=dict(n_fibers=32, n_beads=1000, n_waves=20, amplitude=1.0, wavelength_spread=0.1,
+             seeds=list(range(8))),
+    # ⟨ζ0²⟩^½ = 1.5 σ: at 3 σ the α = 2 shapes reach slopes 0.55–0.62, beyond the 0.35 the
+    # small-slope model (and the stack builder) accepts
+    pld=dict(n_fibers=20, n_beads=500, zeta_rms=1.5, kmin=1, kmax=40, seeds=[0, 1, 2, 3, 4]),
     protocol=dict(D_end_ratio=0.05, n_steps=30),
     ref_protocol=dict(D_end_ratio=-0.02, n_steps=30),
 )
@@ -84,11 +95,41 @@ def _task_table(summary, i):
     return pd.read_csv(Path(summary.loc[i, "folder"]) / "compare.csv")
 
 
-def run(out: Path, settings: dict, jobs=None, progress=True):
+def run(out: Path, settings: dict, jobs=None, progress=True, parts=("ref-smd", "pld")):
+    """Run the parts of the study in ``parts``; returns (ref_smd, pld table, phi) or None's."""
+    _check_settings(settings, parts)
     out.mkdir(parents=True, exist_ok=True)
+    (out / "sweeps").mkdir(exist_ok=True)
+    ref_smd = _run_ref_smd(out, settings, jobs, progress) if "ref-smd" in parts else None
+    pld_t, phi = _run_pld(out, settings, jobs, progress) if "pld" in parts else (None, None)
+    return ref_smd, pld_t, phi
+
+
+def _check_settings(settings, parts):
+    """Build every stack first, so that bad settings stop the run before any work is done."""
+    kappa = settings["kappa"]
+    systems = []
+    if "ref-smd" in parts:
+        systems += [("ref", dict(r)) for r in settings["ref"]]
+        smd = {k: v for k, v in settings["smd"].items() if k != "seeds"}
+        systems += [("smd", dict(smd, seed=s)) for s in settings["smd"]["seeds"]]
+    if "pld" in parts:
+        pld = {k: v for k, v in settings["pld"].items() if k != "seeds"}
+        systems += [("pld", dict(pld, alpha=a, seed=s)) for a in ALPHAS
+                    for s in settings["pld"]["seeds"]]  # fmt: skip
+    bad = []
+    for kind, params in systems:
+        try:
+            make_stack(kind, kappa=kappa, **params)
+        except FiberlabError as exc:
+            bad.append(f"{kind} {params}: {exc}")
+    if bad:
+        raise SystemExit("settings rejected before running:\n  " + "\n  ".join(bad))
+
+
+def _run_ref_smd(out, settings, jobs, progress):
     kappa = settings["kappa"]
     sweeps = out / "sweeps"
-    sweeps.mkdir(exist_ok=True)
     # --- ref and SMD (Fig. 12)
     ref_tables = []
     for i, r in enumerate(settings["ref"]):
@@ -105,14 +146,24 @@ def run(out: Path, settings: dict, jobs=None, progress=True):
                      settings["protocol"], seeds)  # fmt: skip
     s = run_sweep(p, out_dir=out / "runs" / "smd", jobs=jobs, progress=progress)
     lam = smd["n_beads"] / smd["n_waves"]
+    smd_tables = []
     for i in range(len(s)):
         t = _task_table(s, i)
         t["set"] = f"smd seed {s.loc[i, 'seed']}"
         t["norm"] = t["P2d"] * lam**4 / (192 * kappa * smd["amplitude"])
         ref_tables.append(t)
+        smd_tables.append(t)
     ref_smd = pd.concat(ref_tables, ignore_index=True)
     ref_smd.to_csv(out / "ref_smd.csv", index=False)
-    _fig12(ref_smd, out / "fig12_ref_smd.png", kappa, smd, lam)
+    avg = smd_seed_average(smd_tables, amplitude=smd["amplitude"], kappa=kappa, wavelength=lam)
+    avg.to_csv(out / "smd_average.csv", index=False)
+    _fig12(ref_smd, avg, out / "fig12_ref_smd.png", kappa, smd, lam)
+    return ref_smd
+
+
+def _run_pld(out, settings, jobs, progress):
+    kappa = settings["kappa"]
+    sweeps = out / "sweeps"
     # --- PLD (Figs. 13–15)
     pld = dict(settings["pld"])
     seeds = pld.pop("seeds")
@@ -139,10 +190,10 @@ def run(out: Path, settings: dict, jobs=None, progress=True):
     _fig13(pld, kappa, seeds[0], out / "fig13_spectra.png")
     _fig14(pld_t, pld, kappa, out / "fig14_pld.png")
     _fig15(phi, out / "fig15_phi.png")
-    return ref_smd, pld_t, phi
+    return pld_t, phi
 
 
-def _fig12(t, path, kappa, smd, lam):
+def _fig12(t, avg, path, kappa, smd, lam):
     from fiberlab.theory import p_smd_normalised
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
@@ -159,7 +210,10 @@ def _fig12(t, path, kappa, smd, lam):
     g_all = t[t["set"].str.startswith("smd")]
     for name, g in g_all.groupby("set", sort=False):
         g = g[g["P2d"] > 1e-9 * g["P2d"].max()]
-        a2.loglog(g["d"] / smd["amplitude"], g["norm"], "o", ms=4, label=name)
+        a2.loglog(g["d"] / smd["amplitude"], g["norm"], "o", ms=3, alpha=0.5, label=name)
+    ok = avg["P_mean"] > 0
+    a2.loglog(avg["r"][ok], avg["P_mean"][ok] * lam**4 / (192 * kappa * smd["amplitude"]), "ks",
+              ms=5, label=f"mean of {len(g_all['set'].unique())} seeds")  # fmt: skip
     r = np.geomspace(0.05, 1.999, 200)
     a2.loglog(r, p_smd_normalised(r), "b-", lw=1, label="SMD integral (no fit)")
     a2.set_xlabel("d / A")
@@ -233,9 +287,22 @@ def main(argv=None):
     ap.add_argument("--out", default="sim-paper", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--paper", action="store_true", help="paper-size settings (hours)")
+    ap.add_argument("--parts", nargs="+", default=["ref-smd", "pld"], choices=["ref-smd", "pld"],
+                    help="which figures to compute (default both)")
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="use only the first N seeds of each system (default: all)")
     args = ap.parse_args(argv)
-    _, _, phi = run(args.out, PAPER if args.paper else SMALL, jobs=args.jobs)
-    print(phi.to_string())
+    settings = copy.deepcopy(PAPER if args.paper else SMALL)
+    if args.seeds is not None:
+        if args.seeds < 1:
+            raise SystemExit("--seeds must be >= 1")
+        for key in ("smd", "pld"):
+            settings[key]["seeds"] = settings[key]["seeds"][: args.seeds]
+    ref_smd, _, phi = run(args.out, settings, jobs=args.jobs, parts=args.parts)
+    if ref_smd is not None:
+        print(pd.read_csv(args.out / "smd_average.csv").to_string(index=False))
+    if phi is not None:
+        print(phi.to_string())
     print(f"figures and CSV in {args.out}")
 
 

@@ -21,6 +21,9 @@ __all__ = [
     "first_contact_gap",
     "compare_ref",
     "compare_smd",
+    "SMD_R_GRID",
+    "on_common_grid",
+    "smd_seed_average",
     "compare_pld",
     "fit_phi",
     "PhiFit",
@@ -68,6 +71,67 @@ def compare_smd(run: pd.DataFrame, stack: Stack) -> pd.DataFrame:
     with np.errstate(divide="ignore", invalid="ignore"):
         out["ratio"] = out["P2d"] / out["P_theory"]
     return out
+
+
+#: d/A values at which SMD runs are averaged over seeds (from near contact to deep).
+SMD_R_GRID = (1.8, 1.6, 1.4, 1.3, 1.2, 1.1, 1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.25,
+              0.2, 0.15, 0.12)  # fmt: skip
+
+
+def on_common_grid(x, P, ok, grid) -> np.ndarray:
+    """One run's stress at the abscissae ``grid`` (linear interpolation between steps).
+
+    ``x`` decreases as the stack is compressed (d/A, D/D0, …).  Above the run's first
+    abscissa the stack has not touched yet, so P = 0 there; below its last step P is NaN
+    (not reached).  Rows with ``ok`` False (unconverged steps) are left out.
+    """
+    x = np.asarray(x, float)[ok]
+    P = np.asarray(P, float)[ok]
+    o = np.argsort(x)
+    g = np.asarray(grid, float)
+    out = np.interp(g, x[o], P[o], left=np.nan, right=0.0)
+    out[g > x.max()] = 0.0
+    return out
+
+
+def smd_seed_average(tables, *, amplitude, kappa, wavelength, grid=SMD_R_GRID) -> pd.DataFrame:
+    """Average SMD runs of several seeds at common d/A and compare with the integral.
+
+    A single random-phase stack is dominated by its few pairs that touch first, so the
+    integral (a phase average) is compared with the seed average: ⟨P_sim⟩(r) over the
+    seeds that reach r = d/A, r on ``grid``.
+
+    Parameters
+    ----------
+    tables : list of DataFrame
+        Run tables (columns d, P2d, status), one per seed, same system parameters.
+    amplitude, kappa, wavelength : float
+        A (σ), κ (ε σ) and λ (σ) of the stacks.
+    grid : sequence of float
+        r = d/A values.
+
+    Returns
+    -------
+    DataFrame with columns r, P_mean (ε/σ²), P_theory, ratio = P_mean/P_theory, ratio_min and
+    ratio_max (over the seeds), n_seeds (seeds that reach r; the row is NaN when fewer than
+    half of them do).
+    """
+    g = np.asarray(grid, float)
+    P = np.array([on_common_grid(t["d"].to_numpy(float) / amplitude, t["P2d"],
+                                 (t["status"] == "converged").to_numpy(), g)
+                  for t in tables])  # fmt: skip
+    Pth = p_smd_2d(g * amplitude, kappa=kappa, wavelength=wavelength, D0=amplitude)
+    n = np.isfinite(P).sum(axis=0)
+    enough = (n >= max(1, (len(tables) + 1) // 2)) & (Pth > 0)
+    fin = np.isfinite(P)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(enough, np.where(fin, P, 0.0).sum(axis=0) / n, np.nan)
+        per = P / Pth
+        rmin = np.where(enough, np.where(fin, per, np.inf).min(axis=0), np.nan)
+        rmax = np.where(enough, np.where(fin, per, -np.inf).max(axis=0), np.nan)
+        ratio = mean / Pth
+    return pd.DataFrame(dict(r=g, P_mean=mean, P_theory=Pth, ratio=ratio, ratio_min=rmin,
+                             ratio_max=rmax, n_seeds=n))  # fmt: skip
 
 
 def compare_pld(run: pd.DataFrame, stack: Stack, *, quality="standard") -> pd.DataFrame:
