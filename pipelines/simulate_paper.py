@@ -90,9 +90,16 @@ def _write_sweep(path: Path, name, system: dict, protocol: dict, seeds=(0,), max
 
 
 def _task_table(summary, i):
-    if summary.loc[i, "status"] == "error":
-        raise SystemExit(f"task {summary.loc[i, 'task']} failed: {summary.loc[i, 'error']}")
-    return pd.read_csv(Path(summary.loc[i, "folder"]) / "compare.csv")
+    """The task's comparison table, or None (and a message) when the task or its analysis
+    failed; the other tasks still make their figures."""
+    err = summary.loc[i, "error"] if "error" in summary.columns else None
+    path = None
+    if summary.loc[i, "status"] != "error" and isinstance(summary.loc[i, "folder"], str):
+        path = Path(summary.loc[i, "folder"]) / "compare.csv"
+    if path is None or not path.exists():
+        print(f"task {summary.loc[i, 'task']} failed: {err}", file=sys.stderr)
+        return None
+    return pd.read_csv(path)
 
 
 def run(out: Path, settings: dict, jobs=None, progress=True, parts=("ref-smd", "pld")):
@@ -137,6 +144,8 @@ def _run_ref_smd(out, settings, jobs, progress):
                          settings["ref_protocol"])  # fmt: skip
         s = run_sweep(p, out_dir=out / "runs" / f"ref{i}", jobs=jobs, progress=progress)
         t = _task_table(s, 0)
+        if t is None:
+            raise SystemExit(f"the ref{i} run failed (message above)")
         t["set"] = f"ref κ={kappa:g} λ={r['n_beads'] / r['n_waves']:g} d0={r['d0']:g}"
         t["norm"] = t["P2d"] * (r["n_beads"] / r["n_waves"]) ** 4 / (192 * kappa * r["d0"])
         ref_tables.append(t)
@@ -149,10 +158,14 @@ def _run_ref_smd(out, settings, jobs, progress):
     smd_tables = []
     for i in range(len(s)):
         t = _task_table(s, i)
+        if t is None:
+            continue
         t["set"] = f"smd seed {s.loc[i, 'seed']}"
         t["norm"] = t["P2d"] * lam**4 / (192 * kappa * smd["amplitude"])
         ref_tables.append(t)
         smd_tables.append(t)
+    if not smd_tables:
+        raise SystemExit("every SMD task failed (messages above)")
     ref_smd = pd.concat(ref_tables, ignore_index=True)
     ref_smd.to_csv(out / "ref_smd.csv", index=False)
     avg = smd_seed_average(smd_tables, amplitude=smd["amplitude"], kappa=kappa, wavelength=lam)
@@ -173,14 +186,15 @@ def _run_pld(out, settings, jobs, progress):
     s = run_sweep(p, out_dir=out / "runs" / "pld", jobs=jobs, progress=progress)
     tables = []
     for i in range(len(s)):
-        if s.loc[i, "status"] == "error":
-            print(f"task {s.loc[i, 'task']} failed: {s.loc[i, 'error']}", file=sys.stderr)
-            continue
         t = _task_table(s, i)
+        if t is None:
+            continue
         t["alpha"] = s.loc[i, "alpha"]
         t["seed"] = s.loc[i, "seed"]
         t["phi"] = s.loc[i, "phi"]
         tables.append(t)
+    if not tables:
+        raise SystemExit("every PLD task failed (messages above)")
     pld_t = pd.concat(tables, ignore_index=True)
     pld_t.to_csv(out / "pld.csv", index=False)
     g = s.groupby("alpha")["phi"]

@@ -67,3 +67,12 @@ def test_smd_stacks_with_the_papers_wavelength_spread_follow_the_integral_withou
     assert np.all(np.abs(bulk["ratio"] - 1) < 0.10), bulk
     # first contact below the integral's d = 2A: (almost) no stress at d/A = 1.8
     assert avg.loc[avg["r"] == 1.8, "ratio"].item() < 0.05
+
+
+def test_on_common_grid_unconverged_steps_are_unknown_not_zero():
+    x = np.array([2.0, 1.6, 1.0, 0.5])
+    P = np.array([0.0, 5.0, 15.0, 35.0])
+    out = on_common_grid(x, P, np.array([False, False, True, True]), [2.5, 1.5, 1.0, 0.5])
+    assert out[0] == 0.0 and np.isnan(out[1])
+    np.testing.assert_allclose(out[2:], [15.0, 35.0])
+    assert np.isnan(on_common_grid(x, P, np.zeros(4, bool), [1.0, 0.5])).all()

@@ -93,3 +93,29 @@ def test_preconditioner_needs_five_beads():
 def test_precondition_shift_must_be_positive():
     with pytest.raises(ValueError, match="precondition_shift"):
         FireParams(precondition_shift=0.0)
+
+
+@pytest.mark.parametrize("pre", [False, True])
+def test_non_finite_positions_are_reported_not_converged(pre):
+    st = smd_stack(3, 64, n_waves=4, amplitude=0.5, seed=0)
+    m = StackModel(st)
+    pos, gap = contact_positions(st)
+    pos[5, 1] = np.nan
+    res = m.minimize(pos, gap, FireParams(precondition=pre, max_iter=50))
+    assert res.status == "non_finite"
+
+
+def test_preconditioned_fire_recovers_from_overlapping_start():
+    # overlaps make the first step-size estimate tiny; it is re-estimated as they resolve
+    st = smd_stack(3, 64, n_waves=4, amplitude=0.5, seed=0, kappa=200.0)
+    m = StackModel(st)
+    pos, gap = contact_positions(st)
+    offs = m.thickness_offsets()
+    pos[:, 1] = offs + (pos[:, 1] - offs) * 0.5  # squeeze the layers into each other
+    out = {}
+    for pre in (False, True):
+        p = pos.copy()
+        out[pre] = m.minimize(p, m.gap_from_D(0.5 * m.D_from_gap(gap)),
+                              FireParams(precondition=pre))  # fmt: skip
+        assert out[pre].converged
+    assert out[True].energy == pytest.approx(out[False].energy, rel=1e-5)

@@ -85,12 +85,19 @@ def on_common_grid(x, P, ok, grid) -> np.ndarray:
     abscissa the stack has not touched yet, so P = 0 there; below its last step P is NaN
     (not reached).  Rows with ``ok`` False (unconverged steps) are left out.
     """
-    x = np.asarray(x, float)[ok]
+    x_all = np.asarray(x, float)
+    ok = np.asarray(ok, bool)
+    g = np.asarray(grid, float)
+    out = np.full(g.shape, np.nan)
+    if not ok.any():
+        return out
+    x = x_all[ok]
     P = np.asarray(P, float)[ok]
     o = np.argsort(x)
-    g = np.asarray(grid, float)
-    out = np.interp(g, x[o], P[o], left=np.nan, right=0.0)
-    out[g > x.max()] = 0.0
+    out = np.interp(g, x[o], P[o], left=np.nan, right=np.nan)
+    # before the first step (contact) nothing touches; between it and the first converged
+    # step the stress is unknown, not zero
+    out[g > x_all.max()] = 0.0
     return out
 
 

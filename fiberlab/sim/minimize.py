@@ -88,8 +88,9 @@ class FireParams:
         Move along M⁻¹F, M = each fiber's bonded Gauss–Newton Hessian at the start positions
         + ``precondition_shift``·I (:mod:`fiberlab.sim.precondition`), instead of F.  The
         time step then comes from the largest eigenvalue of M⁻¹H (power iteration at the
-        start, ``dt`` is ignored).  Same minimum, same criterion; far fewer iterations on
-        stacks whose fibers touch at few points (see docs/simulations.md).
+        start, after 500 iterations and every 5 000) unless ``dt`` is given.  Same minimum, same
+        criterion; far fewer iterations on stacks whose fibers touch at few points (see
+        docs/simulations.md).
     precondition_shift : float
         c (ε/σ²), the stiffness the preconditioner gives to rigid motions and to bending
         modes softer than c.
@@ -164,10 +165,79 @@ class MinResult:
 
 
 @njit(cache=True)
+def _precond_lambda_max(
+    pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta, skin, factors, place,
+    n_iter,
+):  # fmt: skip
+    """Largest eigenvalue of M⁻¹H at ``pos`` (power iteration, H·v by central differences)."""
+    n = pos.shape[0]
+    capacity = 8 * n + 64
+    pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi, R_WCA + skin,
+                                        capacity)  # fmt: skip
+    while npair < 0:
+        capacity *= 2
+        pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi,
+                                            R_WCA + skin, capacity)  # fmt: skip
+    v = np.empty((n, 2))
+    for i in range(n):  # a deterministic, rough start vector (zig-zag plus a slow wave)
+        v[i, 0] = np.sin(1.3 * i)
+        v[i, 1] = np.cos(0.7 * i) + (1.0 if i % 2 == 0 else -1.0)
+    fp = np.zeros((n, 2))
+    fm = np.zeros((n, 2))
+    hv = np.zeros((n, 2))
+    w = np.zeros((n, 2))
+    work = np.zeros((2 * n_beads, n_fibers))
+    xp = np.empty((n, 2))
+    lam = 0.0
+    eps = 1e-5
+    for _ in range(n_iter):
+        vmax = 0.0
+        for i in range(n):
+            vmax = max(vmax, abs(v[i, 0]), abs(v[i, 1]))
+        if not (vmax > 0.0 and np.isfinite(vmax)):
+            return 1.0  # H v = 0 (no forces vary): the bonded scale M⁻¹H ~ 1
+        h = eps / vmax
+        for i in range(n):
+            xp[i, 0] = pos[i, 0] + h * v[i, 0]
+            xp[i, 1] = pos[i, 1] + h * v[i, 1]
+        compute_forces(xp, fp, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
+                       k_bond, k_theta)  # fmt: skip
+        for i in range(n):
+            xp[i, 0] = pos[i, 0] - h * v[i, 0]
+            xp[i, 1] = pos[i, 1] - h * v[i, 1]
+        compute_forces(xp, fm, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
+                       k_bond, k_theta)  # fmt: skip
+        for i in range(n):
+            hv[i, 0] = (fm[i, 0] - fp[i, 0]) / (2.0 * h)
+            hv[i, 1] = (fm[i, 1] - fp[i, 1]) / (2.0 * h)
+        apply_preconditioner(factors, place, hv, w, n_fibers, n_beads, work)
+        nv = 0.0
+        nw = 0.0
+        for i in range(n):
+            nv += v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+            nw += w[i, 0] * w[i, 0] + w[i, 1] * w[i, 1]
+        lam = np.sqrt(nw / nv)
+        if not (lam > 0.0 and np.isfinite(lam)):
+            return 1.0
+        inv = 1.0 / np.sqrt(nw)  # keep |v| = 1: the iterates would overflow as λ^k
+        for i in range(n):
+            v[i, 0] = w[i, 0] * inv
+            v[i, 1] = w[i, 1] * inv
+    return lam
+
+
+@njit(cache=True)
+def _dt_max_from_lambda(lam):
+    # 0.75 of the explicit-Euler bound 2/√λ, with 20 % head-room for contacts that stiffen
+    return 0.75 * 2.0 / np.sqrt(1.2 * lam)
+
+
+@njit(cache=True)
 def _fire_loop(
     pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta,
     dt0, dt_max, n_min, f_inc, f_dec, alpha0, f_alpha, max_step,
     f_tol, balance_tol, max_iter, skin, relax_box, boost, precond, factors, place, m_box,
+    auto_dt,
 ):  # fmt: skip
     # Each iteration makes three passes over the beads besides the force evaluation (fiber
     # means; constraint + FIRE sums; velocity and position update + neighbour-list
@@ -247,7 +317,7 @@ def _fire_loop(
                 forces[i, 0] = fx
                 f2 = fx * fx + fy * fy
                 ff += f2
-                if f2 > fmax2:
+                if not f2 <= fmax2:  # NaN-safe: a NaN force makes fmax NaN (non_finite)
                     fmax2 = f2
                 p += fx * vel[i, 0] + fy * vel[i, 1]
                 vv += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
@@ -282,6 +352,12 @@ def _fire_loop(
             status = 1
             break
         it += 1
+        if precond and auto_dt and (it == 500 or it % 5000 == 0):
+            # overlaps resolved or contacts changed since the start: take dt_max afresh
+            dt_max = _dt_max_from_lambda(_precond_lambda_max(
+                pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta, skin,
+                factors, place, 20))  # fmt: skip
+            dt = min(dt, dt_max)
         # FIRE mixing v ← (1 − α) v + α |v| F/|F| (uphill: v ← 0), then the Euler step
         if p > 0.0:
             keep = 1.0 - alpha
@@ -296,7 +372,7 @@ def _fire_loop(
             scale = 0.0
             v_box = 0.0
             n_reset += 1
-            if precond and n_pos <= n_min:
+            if precond and n_pos <= n_min and vv > 0.0:
                 # uphill again before dt could grow: dt_max is above the stability bound of
                 # a contact that has stiffened since the start estimate, so lower it
                 dt_max *= 0.9
@@ -351,63 +427,6 @@ def _fire_loop(
     )  # fmt: skip
 
 
-@njit(cache=True)
-def _precond_lambda_max(
-    pos, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_bond, k_theta, skin, factors, place,
-    n_iter,
-):  # fmt: skip
-    """Largest eigenvalue of M⁻¹H at ``pos`` (power iteration, H·v by central differences)."""
-    n = pos.shape[0]
-    capacity = 8 * n + 64
-    pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi, R_WCA + skin,
-                                        capacity)  # fmt: skip
-    while npair < 0:
-        capacity *= 2
-        pi, pj, npair = build_neighbor_list(pos, n_fibers, n_beads, lx, y_lo, y_hi,
-                                            R_WCA + skin, capacity)  # fmt: skip
-    v = np.empty((n, 2))
-    for i in range(n):  # a deterministic, rough start vector (zig-zag plus a slow wave)
-        v[i, 0] = np.sin(1.3 * i)
-        v[i, 1] = np.cos(0.7 * i) + (1.0 if i % 2 == 0 else -1.0)
-    fp = np.zeros((n, 2))
-    fm = np.zeros((n, 2))
-    hv = np.zeros((n, 2))
-    w = np.zeros((n, 2))
-    work = np.zeros((2 * n_beads, n_fibers))
-    xp = np.empty((n, 2))
-    lam = 0.0
-    eps = 1e-5
-    for _ in range(n_iter):
-        vmax = 0.0
-        for i in range(n):
-            vmax = max(vmax, abs(v[i, 0]), abs(v[i, 1]))
-        h = eps / vmax
-        for i in range(n):
-            xp[i, 0] = pos[i, 0] + h * v[i, 0]
-            xp[i, 1] = pos[i, 1] + h * v[i, 1]
-        compute_forces(xp, fp, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
-                       k_bond, k_theta)  # fmt: skip
-        for i in range(n):
-            xp[i, 0] = pos[i, 0] - h * v[i, 0]
-            xp[i, 1] = pos[i, 1] - h * v[i, 1]
-        compute_forces(xp, fm, pi, pj, npair, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0,
-                       k_bond, k_theta)  # fmt: skip
-        for i in range(n):
-            hv[i, 0] = (fm[i, 0] - fp[i, 0]) / (2.0 * h)
-            hv[i, 1] = (fm[i, 1] - fp[i, 1]) / (2.0 * h)
-        apply_preconditioner(factors, place, hv, w, n_fibers, n_beads, work)
-        nv = 0.0
-        nw = 0.0
-        for i in range(n):
-            nv += v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
-            nw += w[i, 0] * w[i, 0] + w[i, 1] * w[i, 1]
-        lam = np.sqrt(nw / nv)
-        for i in range(n):
-            v[i, 0] = w[i, 0]
-            v[i, 1] = w[i, 1]
-    return lam
-
-
 def fire_minimize(
     pos, *, n_fibers, n_beads, lx, y_lo, y_hi, r0, phi0, k_theta, params=None, k_bond=K_BOND
 ) -> MinResult:
@@ -443,16 +462,19 @@ def fire_minimize(
         raise ValueError("pos has the wrong number of beads")
     r0 = np.ascontiguousarray(r0, dtype=np.float64)
     phi0 = np.ascontiguousarray(phi0, dtype=np.float64)
-    if p.precondition:
+    # non-finite positions go straight to the loop, which reports them as non_finite
+    precond = bool(p.precondition) and bool(np.isfinite(pos).all())
+    if precond:
         factors = bonded_preconditioner(pos, n_fibers, n_beads, lx, k_bond=k_bond,
                                         k_theta=k_theta, shift=p.precondition_shift)  # fmt: skip
         place = zigzag_order(n_beads).astype(np.int64)
-        lam = _precond_lambda_max(pos, int(n_fibers), int(n_beads), float(lx), float(y_lo),
-                                  float(y_hi), r0, phi0, float(k_bond), float(k_theta),
-                                  float(p.skin), factors, place, 20)  # fmt: skip
+        lam = 1.0
         if p.dt is None:
-            # 0.75 of the explicit-Euler bound, with 20 % head-room for contacts that stiffen
-            dt_max = 0.75 * 2.0 / np.sqrt(1.2 * max(lam, 1e-12))
+            lam = _precond_lambda_max(pos, int(n_fibers), int(n_beads), float(lx), float(y_lo),
+                                      float(y_hi), r0, phi0, float(k_bond), float(k_theta),
+                                      float(p.skin), factors, place, 20)  # fmt: skip
+        if p.dt is None:
+            dt_max = _dt_max_from_lambda(lam)
             dt0 = dt_max / p.dt_max_factor
         else:
             dt0, dt_max = p.time_steps(k_theta, k_bond)
@@ -467,7 +489,8 @@ def fire_minimize(
         r0, phi0, float(k_bond), float(k_theta), float(dt0), float(dt_max),
         int(p.n_min), float(p.f_inc), float(p.f_dec), float(p.alpha0), float(p.f_alpha),
         float(p.max_step), float(p.f_tol), float(p.balance_tol), int(p.max_iter), float(p.skin),
-        bool(p.relax_box), float(p.boost), bool(p.precondition), factors, place, float(m_box),
+        bool(p.relax_box), float(p.boost), precond, factors, place, float(m_box),
+        p.dt is None,
     )  # fmt: skip
     status, it, fmax, bal, eb, ea, ew, ewall, flo, fhi, nreb, nres, dt_end, lx_end, ax = out
     return MinResult(
