@@ -3,10 +3,11 @@
     python pipelines/simulate_paper.py [--out DIR] [--jobs N] [--paper]
                                        [--parts ref-smd pld] [--seeds N]
 
-The default settings are small (minutes on 2 cores); ``--paper`` uses paper-size stacks
-(κ = 2000 ε σ, 20 fibers × 500 beads, 5 realisations per α; hours on 2 cores, use a Dask
-cluster through ``fiberlab simulate`` for those).  Everything is resumable: a rerun skips the
-runs already finished in DIR.
+The default settings are small (78 s on 2 cores, measured); ``--paper`` uses paper-size
+stacks (κ = 2000 ε σ, PLD 20 fibers × 500 beads, 5 realisations per α: 14 min on 2 cores for
+``--parts pld``; SMD 32 × 1000 beads, 8 seeds, not timed — use a Dask cluster through
+``fiberlab simulate`` for larger sweeps).  Everything is resumable: a rerun skips the runs
+already finished in DIR.
 
 Outputs in DIR (default ``sim-paper/``):
   fig12_ref_smd.png   normalised stress vs D0/D, ref (two parameter sets) and SMD, with
@@ -300,7 +301,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-paper", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--paper", action="store_true", help="paper-size settings (hours)")
+    ap.add_argument("--paper", action="store_true", help="paper-size settings (module notes)")
     ap.add_argument("--parts", nargs="+", default=["ref-smd", "pld"], choices=["ref-smd", "pld"],
                     help="which figures to compute (default both)")
     ap.add_argument("--seeds", type=int, default=None,

@@ -10,7 +10,7 @@ of thousands (issue 6).
 Preconditioning (``FireParams.precondition``, on by default): the dynamics move along
 M⁻¹F with M each fiber's bonded Hessian at the start of the step plus a small shift
 (:mod:`fiberlab.sim.precondition`), which removes the 10⁸ stiffness ratio between the long
-free bending spans of loosely packed fibers and their zig-zag modes; measured 6–50× fewer
+free bending spans of loosely packed fibers and their zig-zag modes; measured 5–55× fewer
 iterations to the same criterion (docs/simulations.md).
 
 Constraint: the x position of each fiber's centre of mass is held fixed (the mean x force
