@@ -468,12 +468,10 @@ def fire_minimize(
         factors = bonded_preconditioner(pos, n_fibers, n_beads, lx, k_bond=k_bond,
                                         k_theta=k_theta, shift=p.precondition_shift)  # fmt: skip
         place = zigzag_order(n_beads).astype(np.int64)
-        lam = 1.0
         if p.dt is None:
             lam = _precond_lambda_max(pos, int(n_fibers), int(n_beads), float(lx), float(y_lo),
                                       float(y_hi), r0, phi0, float(k_bond), float(k_theta),
                                       float(p.skin), factors, place, 20)  # fmt: skip
-        if p.dt is None:
             dt_max = _dt_max_from_lambda(lam)
             dt0 = dt_max / p.dt_max_factor
         else:
