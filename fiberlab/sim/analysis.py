@@ -128,9 +128,9 @@ def smd_seed_average(tables, *, amplitude, kappa, wavelength, grid=SMD_R_GRID) -
                                  (t["status"] == "converged").to_numpy(), g)
                   for t in tables])  # fmt: skip
     Pth = p_smd_2d(g * amplitude, kappa=kappa, wavelength=wavelength, D0=amplitude)
-    n = np.isfinite(P).sum(axis=0)
-    enough = (n >= max(1, (len(tables) + 1) // 2)) & (Pth > 0)
     fin = np.isfinite(P)
+    n = fin.sum(axis=0)
+    enough = (n >= max(1, (len(tables) + 1) // 2)) & (Pth > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.where(enough, np.where(fin, P, 0.0).sum(axis=0) / n, np.nan)
         per = P / Pth
