@@ -1,14 +1,18 @@
 """``fiberlab`` command line: run (the main job), simulate, synth-demo.
 
-Thin on purpose: parse, call the library, print one line per problem.  Exit codes: 0 all
-samples succeeded, 1 some sample failed (the others are still reported), 2 usage error.
+Thin on purpose: parse, call the library, print one line per problem.  Exit codes: 0 every
+sample ``ok``, 1 some sample ``partial`` or ``failed`` (the others are still reported), 2 a
+usage error found before any analysis (bad folder, ``--out``, ``--scheduler``, sample or
+sweep file), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from . import __version__
@@ -46,48 +50,64 @@ def _progress_printer(enabled):
     return update
 
 
+def _print_sample(r):
+    v = r.values
+    extra = f"  Φ_exp = {v['phi_exp']:.3g}" if v.get("phi_exp") is not None else ""
+    extra += f"  α = {v['alpha']:.2f}" if v.get("alpha") is not None else ""
+    print(f"{r.name}: {r.status}{extra}")
+    for path, msg in r.errors.items():
+        print(f"  error: {path}: {msg}", file=sys.stderr)
+    for w in r.warnings:
+        print(f"  warning: {w}", file=sys.stderr)
+    for stage, why in r.skipped.items():
+        print(f"  skipped {stage}: {why}")
+    for n in r.notes:
+        print(f"  note: {n}")
+
+
 def _cmd_run(args) -> int:
-    from .outputs import write_experiment
-    from .pipeline import run_experiment
+    from .outputs import OutputFolder, write_experiment
+    from .parallel import check_scheduler
+    from .pipeline import find_samples, run_experiment
 
     experiment = Path(args.experiment)
-    out = Path(args.out) if args.out else Path("reports") / experiment.resolve().name
-    show = sys.stderr.isatty() and not args.quiet
-    results, notes = run_experiment(
-        experiment,
-        quality=args.quality,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        progress=_progress_printer(show),
-        debug=args.debug,
-    )
-    settings = {"quality": args.quality, "jobs": args.jobs, "scheduler": args.scheduler}
-    write_experiment(
-        results,
-        out_dir=out,
-        title=f"fiberlab report: {experiment.resolve().name}",
-        command=" ".join(shlex.quote(a) for a in sys.argv),
-        settings=settings,
-        notes=notes,
-        version=__version__,
-        pdf=not args.no_pdf,
-    )
-    failed = [r for r in results if r.failed]
+    # every argument is checked before any analysis: a bad --out or --scheduler costs nothing
+    find_samples(experiment)
+    out_path = Path(args.out) if args.out else Path("reports") / experiment.resolve().name
+    out = OutputFolder(out_path, protect=[experiment], version=__version__)
+    scheduler = check_scheduler(args.scheduler)
+    out.reserve()
+    try:
+        for stale in out.removed_stale:
+            print(f"removed {stale}, left by an interrupted run", file=sys.stderr)
+        show = sys.stderr.isatty() and not args.quiet
+        results, notes = run_experiment(
+            experiment,
+            quality=args.quality,
+            jobs=args.jobs,
+            scheduler=scheduler,
+            progress=_progress_printer(show),
+            debug=args.debug,
+        )
+        settings = {"quality": args.quality, "jobs": args.jobs, "scheduler": scheduler}
+        write_experiment(
+            results,
+            out_dir=out,
+            title=f"fiberlab report: {experiment.resolve().name}",
+            command=" ".join(shlex.quote(a) for a in sys.argv),
+            settings=settings,
+            notes=notes,
+            version=__version__,
+            pdf=not args.no_pdf,
+        )
+    finally:
+        out.abort()  # nothing left to remove once committed
     for r in results:
-        status = "FAILED" if r.failed else "ok"
-        phi = r.values.get("phi_exp")
-        extra = f"  Φ_exp = {phi:.3g}" if phi is not None else ""
-        alpha = r.values.get("alpha")
-        extra += f"  α = {alpha:.2f}" if alpha is not None else ""
-        print(f"{r.name}: {status}{extra}")
-        for path, msg in r.errors.items():
-            print(f"  error: {path}: {msg}", file=sys.stderr)
-        for stage, why in r.skipped.items():
-            print(f"  skipped {stage}: {why}")
+        _print_sample(r)
     for n in notes:
         print(n)
-    print(f"report: {out / 'report.html'}")
-    return 1 if failed else 0
+    print(f"report: {out.target / 'report.html'}")
+    return 0 if all(r.status == "ok" for r in results) else 1
 
 
 def _cmd_simulate(args) -> int:
@@ -159,21 +179,38 @@ def build_parser():
     return ap
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: temporary outputs are removed on the way out."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     if getattr(args, "jobs", 1) is not None and getattr(args, "jobs", 1) < 1:
         ap.error("--jobs must be >= 1")
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except FiberlabError as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -77,6 +77,14 @@ def read_compression_log(path, *, D0_m=None, gap_start_m=None) -> CompressionLog
         force = -force
         notes.append("compressive forces were negative: sign flipped")
     t = cols["time"].values_si if "time" in cols else None
+    if t is not None:
+        back = np.flatnonzero(np.diff(t) < 0)
+        if back.size:
+            raise InputError(
+                f"line {cols['time'].lines[back[0] + 1]}: time decreases; a log's time column "
+                "must not go backwards",
+                path,
+            )
     i_min = int(np.argmin(gap))
     if i_min < gap.size - 1:
         notes.append(f"unloading branch after row {i_min + 1} ignored")

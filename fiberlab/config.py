@@ -10,7 +10,10 @@ of the wrong dimension, a negative length, an unknown key or section: each is a
 from __future__ import annotations
 
 import math
+import re
+import reprlib
 import tomllib
+import unicodedata
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -18,56 +21,88 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["SCHEMA", "SampleConfig", "load_sample_config", "parse_quantity", "describe_schema"]
+__all__ = [
+    "SCHEMA",
+    "SampleConfig",
+    "load_sample_config",
+    "parse_quantity",
+    "unit_factor",
+    "show_value",
+    "describe_schema",
+]
 
 
 @dataclass(frozen=True)
 class Key:
     """One sample.toml key: its kind, SI unit, constraint and help text."""
 
-    kind: str  # "quantity", "int", "float", "str", "bool", "choice", "range"
+    kind: str  # "quantity", "int", "float", "str", "bool", "choice"
     unit: str | None = None
     positive: bool = True
     choices: tuple[str, ...] = ()
     doc: str = ""
     default: Any = None
+    #: physical range (SI, inclusive) of a number; outside it the key is refused
+    lo: float | None = None
+    hi: float | None = None
 
 
-_LENGTH = dict(kind="quantity", unit="m")
+def _length(lo, hi, doc, **kw):
+    return Key("quantity", "m", lo=lo, hi=hi, doc=doc, **kw)
+
+
+# Ranges are physical, not typical: wide enough for any fiber a lab measures (nanometre pixels,
+# 100 m fibers), narrow enough that a typo or a unit mix-up (D0 = "1 km") is refused by name
+# instead of overflowing inside a fit.
 SCHEMA: dict[str, dict[str, Key]] = {
     "": {
         "name": Key("str", doc="sample name (default: the folder name)"),
         "material": Key("str", doc="free text, shown in the report", default=""),
     },
     "fiber": {
-        "linear_density": Key("quantity", "kg/m", doc="mass per unit length μ"),
-        "linear_density_stderr": Key("quantity", "kg/m", doc="its standard error"),
-        "kappa": Key("quantity", "J*m", doc="fallback bending modulus κ"),
-        "kappa_stderr": Key("quantity", "J*m", doc="its standard error"),
-        "length": Key(**_LENGTH, doc="fiber length (with stack_mass → fiber count)"),
-        "length_stderr": Key(**_LENGTH, doc="its standard error"),
+        "linear_density": Key("quantity", "kg/m", lo=1e-10, hi=1.0, doc="mass per unit length μ"),
+        "linear_density_stderr": Key(
+            "quantity", "kg/m", lo=1e-16, hi=1.0, doc="its standard error"
+        ),
+        "kappa": Key("quantity", "J*m", lo=1e-20, hi=1.0, doc="fallback bending modulus κ"),
+        "kappa_stderr": Key("quantity", "J*m", lo=1e-26, hi=1.0, doc="its standard error"),
+        "length": _length(1e-5, 100.0, "fiber length (with stack_mass → fiber count)"),
+        "length_stderr": _length(1e-12, 100.0, "its standard error"),
     },
     "shapes": {
-        "pixel_size": Key(**_LENGTH, doc="size of one image pixel"),
-        "dpi": Key("float", doc="scan resolution (dots per inch), instead of pixel_size"),
+        "pixel_size": _length(1e-9, 1e-2, "size of one image pixel"),
+        "dpi": Key(
+            "float", lo=1.0, hi=2.54e7, doc="scan resolution (dots per inch), instead of pixel_size"
+        ),
         "polarity": Key(
             "choice",
             choices=("dark", "light"),
             default="dark",
             doc="dark fiber on light background, or the reverse",
         ),
-        "max_modes": Key("int", doc="upper bound on the modes kept per fiber (default: data)"),
+        "max_modes": Key(
+            "int", lo=1, hi=100_000, doc="upper bound on the modes kept per fiber (default: data)"
+        ),
         "subtract_floor": Key(
             "bool", default=False, doc="subtract the noise floor from ⟨a_k²⟩ before the α fit"
         ),
+        "max_megapixels": Key(
+            "float",
+            lo=0.01,
+            hi=10_000.0,
+            doc="largest photo analysed (shapes and stretching reference photos); a larger "
+            "one is refused before decoding (default: fiberlab.io.images.DEFAULT_MAX_MEGAPIXELS)",
+        ),
     },
     "oscillation": {
-        "fps": Key("quantity", "Hz", doc="video frame rate (default: from the container)"),
-        "length": Key(**_LENGTH, doc="free length of every cantilever, or a table file → length"),
+        "fps": Key(
+            "quantity", "Hz", lo=1e-3, hi=1e8, doc="video frame rate (default: from the container)"
+        ),
+        "length": _length(1e-5, 100.0, "free length of every cantilever, or a table file → length"),
     },
     "stretching": {
-        "pixel_size": Key(**_LENGTH, doc="pixel size of the reference photos"),
-        "dpi": Key("float", doc="scan resolution instead of pixel_size"),
+        "pixel_size": _length(1e-9, 1e-2, "pixel size of the reference photos"),
+        "dpi": Key("float", lo=1.0, hi=2.54e7, doc="scan resolution instead of pixel_size"),
         "polarity": Key("choice", choices=("dark", "light"), default="dark", doc="as [shapes]"),
         "method": Key(
             "choice",
@@ -78,22 +113,46 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
     },
     "compression": {
-        "Lx": Key(**_LENGTH, doc="stack length along the fibers"),
-        "Ly": Key(**_LENGTH, doc="stack width across the fibers"),
-        "fiber_count": Key("float", doc="number of fibers N in the stack"),
-        "stack_mass": Key("quantity", "kg", doc="stack mass (N = mass/(μ L))"),
-        "stack_mass_stderr": Key("quantity", "kg", doc="its standard error"),
-        "D0": Key(**_LENGTH, doc="gap at first contact (default: detected from the log)"),
-        "gap_start": Key(**_LENGTH, doc="gap at the first row of a displacement-only log"),
-        "wavelength": Key(**_LENGTH, doc="λ of P_ref (default: 2π/q of the first spectrum row)"),
-        "planes": Key("float", doc="fibers per plane 𝒩 (default √N)"),
-        "rho": Key("quantity", "1/m", doc="density of stress planes ρ (default √N/Ly)"),
-        "fit_min_stress": Key("quantity", "Pa", doc="lower stress bound of the Φ_exp fit"),
+        "Lx": _length(1e-5, 100.0, "stack length along the fibers"),
+        "Ly": _length(1e-5, 100.0, "stack width across the fibers"),
+        "fiber_count": Key("float", lo=1.0, hi=1e12, doc="number of fibers N in the stack"),
+        "stack_mass": Key("quantity", "kg", lo=1e-12, hi=1e4, doc="stack mass (N = mass/(μ L))"),
+        "stack_mass_stderr": Key("quantity", "kg", lo=1e-15, hi=1e4, doc="its standard error"),
+        "D0": _length(1e-7, 10.0, "gap at first contact (default: detected from the log)"),
+        "gap_start": _length(1e-7, 10.0, "gap at the first row of a displacement-only log"),
+        "wavelength": _length(1e-7, 100.0, "λ of P_ref (default: 2π/q of the first spectrum row)"),
+        "planes": Key("float", lo=1.0, hi=1e9, doc="fibers per plane 𝒩 (default √N)"),
+        "rho": Key(
+            "quantity", "1/m", lo=1e-3, hi=1e12, doc="density of stress planes ρ (default √N/Ly)"
+        ),
+        "fit_min_stress": Key(
+            "quantity", "Pa", lo=1e-9, hi=1e12, doc="lower stress bound of the Φ_exp fit"
+        ),
         "fit_max_D0_over_D": Key(
-            "float", doc="upper D0/D bound of the Φ_exp fit (D0 as given, else from a first fit)"
+            "float",
+            lo=1.0,
+            hi=1e6,
+            doc="upper D0/D bound of the Φ_exp fit (D0 as given, else from a first fit)",
         ),
     },
 }
+
+#: Largest sample.toml read (a configuration is a few hundred bytes).
+MAX_CONFIG_BYTES = 1 << 20
+#: Longest name or material text accepted.
+MAX_TEXT_CHARS = 200
+
+_SHOW = reprlib.Repr()
+_SHOW.maxlevel, _SHOW.maxlist, _SHOW.maxdict = 2, 4, 4
+_SHOW.maxstring = _SHOW.maxother = 60
+
+
+def show_value(value) -> str:
+    """A short, bounded repr of a user's value for error messages (deep or huge values too)."""
+    try:
+        return _SHOW.repr(value)
+    except (RecursionError, ValueError):
+        return f"<{type(value).__name__}>"
 
 
 @lru_cache(maxsize=1)
@@ -103,13 +162,56 @@ def _ureg():
     return pint.UnitRegistry()
 
 
-def parse_quantity(value, unit: str, *, where: str, path=None, positive=True) -> float:
+# A quantity is a plain decimal number and a unit expression made of unit names with small
+# integer powers: no arithmetic, so "10**400 mm" or "9**9**9 mm" is refused at once instead of
+# being evaluated by pint (an OverflowError, or a 370-million-digit integer).
+_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d{1,4})?"
+_FACTOR = r"[^\W\d]\w*(?:\s*(?:\*\*|\^)\s*[+-]?\d)?"
+_UNIT = rf"(?:1\s*)?/\s*{_FACTOR}|{_FACTOR}(?:\s*[*/·]\s*{_FACTOR}|\s+{_FACTOR})*"
+_QUANTITY = re.compile(rf"\s*(?P<number>{_NUMBER})\s*(?P<unit>{_UNIT})\s*")
+
+
+@lru_cache(maxsize=256)
+def unit_factor(unit_text: str, target: str) -> float:
+    """Factor that converts ``unit_text`` to ``target`` (pint parses only the unit expression).
+
+    Raises
+    ------
+    ValueError
+        Unknown unit, or a dimension other than ``target``'s (message says which).
+    """
+    import pint
+
+    text = unit_text.replace("·", "*").replace("^", "**")
+    try:
+        q = _ureg().Quantity(1.0, text)
+    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError) as exc:
+        raise ValueError(f"unknown unit {unit_text!r}") from exc
+    try:
+        factor = float(q.to(target).magnitude)
+    except pint.errors.DimensionalityError:
+        raise ValueError(f"{unit_text!r} is not convertible to {target}") from None
+    if not math.isfinite(factor) or factor <= 0:
+        raise ValueError(f"unit {unit_text!r} has no finite factor to {target}")
+    return factor
+
+
+def _check_range(number, lo, hi, shown, unit, where, path):
+    if lo is not None and hi is not None and not lo <= number <= hi:
+        u = f" {unit}" if unit and unit not in ("", "1") else ""
+        raise ConfigError(f"{where} = {shown}: outside the physical range {lo:g} – {hi:g}{u}", path)
+
+
+def parse_quantity(
+    value, unit: str, *, where: str, path=None, positive=True, lo=None, hi=None
+) -> float:
     """Convert a sample.toml value to a float in ``unit``.
 
     Parameters
     ----------
     value : str or number
-        ``"24 ug/cm"`` (pint syntax) or a bare number already in ``unit``.
+        ``"24 ug/cm"`` (a decimal number and a unit expression: names, ``*``, ``/``, small
+        integer powers) or a bare number already in ``unit``.
     unit : str
         Target SI unit.
     where : str
@@ -118,59 +220,85 @@ def parse_quantity(value, unit: str, *, where: str, path=None, positive=True) ->
         File named in errors.
     positive : bool
         Reject zero and negative values.
+    lo, hi : float, optional
+        Physical range (in ``unit``, inclusive); outside it the value is refused.
+
+    Raises
+    ------
+    ConfigError
+        Not a number followed by a unit, unknown or wrong unit, not finite, not positive,
+        outside the range; the message names the key and shows the value.
     """
+    shown = show_value(value)
     if isinstance(value, bool):
-        raise ConfigError(f"{where}: expected a quantity in {unit}, got {value!r}", path)
+        raise ConfigError(f"{where}: expected a quantity in {unit}, got {shown}", path)
     if isinstance(value, (int, float)):
+        if isinstance(value, int):  # exact, before float() can overflow
+            _check_range(value, lo, hi, shown, unit, where, path)
         number = float(value)
     elif isinstance(value, str):
-        import pint
-
-        ureg = _ureg()
-        try:
-            q = ureg.Quantity(value.strip())
-        except (pint.errors.PintError, ValueError, TypeError, AttributeError) as exc:
+        m = _QUANTITY.fullmatch(value) if len(value) <= 200 else None
+        if m is None:
+            if re.fullmatch(rf"\s*{_NUMBER}\s*", value[:200]):
+                raise ConfigError(f"{where} = {shown} has no unit (expected {unit})", path)
             raise ConfigError(
-                f"{where}: cannot parse {value!r} as a quantity ({exc})", path
-            ) from exc
-        if isinstance(q, (int, float)) or q.dimensionless and unit not in ("", "1"):
-            raise ConfigError(f"{where}: {value!r} has no unit (expected {unit})", path)
+                f"{where} = {shown}: cannot parse it as a number followed by a unit in {unit} "
+                '(e.g. "60 mm" or "24 ug/cm"; no arithmetic)',
+                path,
+            )
+        unit_text = m["unit"]
+        if unit_text.startswith("/"):
+            unit_text = "1" + unit_text
         try:
-            number = float(q.to(unit).magnitude)
-        except pint.errors.DimensionalityError as exc:
-            raise ConfigError(f"{where}: {value!r} is not convertible to {unit}", path) from exc
+            factor = unit_factor(unit_text, unit)
+        except ValueError as exc:
+            raise ConfigError(f"{where} = {shown}: {exc}", path) from None
+        number = float(m["number"]) * factor
     else:
-        raise ConfigError(f"{where}: expected a quantity in {unit}, got {value!r}", path)
+        raise ConfigError(f"{where}: expected a quantity in {unit}, got {shown}", path)
     if not math.isfinite(number):
-        raise ConfigError(f"{where}: value must be finite, got {value!r}", path)
+        raise ConfigError(f"{where} = {shown}: value must be finite", path)
     if positive and number <= 0:
-        raise ConfigError(f"{where}: must be positive, got {value!r}", path)
+        raise ConfigError(f"{where} = {shown}: must be positive", path)
+    _check_range(number, lo, hi, shown, unit, where, path)
     return number
 
 
 def _convert(key: Key, value, where, path):
+    shown = show_value(value)
     if key.kind == "quantity":
-        return parse_quantity(value, key.unit, where=where, path=path, positive=key.positive)
+        return parse_quantity(
+            value, key.unit, where=where, path=path, positive=key.positive, lo=key.lo, hi=key.hi
+        )
     if key.kind in ("int", "float"):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}", path)
-        if key.kind == "int" and int(value) != value:
-            raise ConfigError(f"{where}: expected an integer, got {value!r}", path)
-        if not math.isfinite(value) or (key.positive and value <= 0):
-            raise ConfigError(f"{where}: must be a positive finite number, got {value!r}", path)
+            raise ConfigError(f"{where}: expected a number, got {shown}", path)
+        if key.kind == "int" and (isinstance(value, float) and not value.is_integer()):
+            raise ConfigError(f"{where}: expected an integer, got {shown}", path)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{where} = {shown}: must be a finite number", path)
+        if key.positive and value <= 0:
+            raise ConfigError(f"{where} = {shown}: must be positive", path)
+        _check_range(value, key.lo, key.hi, shown, "", where, path)  # exact for huge ints
         return int(value) if key.kind == "int" else float(value)
     if key.kind == "str":
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected text, got {value!r}", path)
+            raise ConfigError(f"{where}: expected text, got {shown}", path)
+        if len(value) > MAX_TEXT_CHARS:
+            raise ConfigError(
+                f"{where}: text of {len(value)} characters (at most {MAX_TEXT_CHARS})", path
+            )
+        if any(unicodedata.category(c) in ("Cc", "Cs") for c in value):
+            raise ConfigError(f"{where} = {shown}: control characters are not allowed", path)
         return value
     if key.kind == "bool":
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}", path)
+            raise ConfigError(f"{where}: expected true or false, got {shown}", path)
         return value
     if key.kind == "choice":
-        if value not in key.choices:
+        if not isinstance(value, str) or value not in key.choices:
             raise ConfigError(
-                f"{where}: must be one of {', '.join(key.choices)}, got {value!r}", path
+                f"{where}: must be one of {', '.join(key.choices)}, got {shown}", path
             )
         return value
     raise AssertionError(key.kind)
@@ -231,21 +359,28 @@ def parse_sample_config(data: dict, *, path=None, default_name="sample") -> Samp
             for key, v in val.items():
                 where = f"[{top}] {key}"
                 if top == "oscillation" and key == "length" and isinstance(v, dict):
+                    spec = SCHEMA["oscillation"]["length"]
                     for fname, length in v.items():
                         osc_lengths[str(fname)] = parse_quantity(
-                            length, "m", where=f"[oscillation.length] {fname}", path=path
+                            length,
+                            "m",
+                            where=f"[oscillation.length] {show_value(fname)}",
+                            path=path,
+                            lo=spec.lo,
+                            hi=spec.hi,
                         )
                     continue
                 if key not in SCHEMA[top]:
                     raise ConfigError(
-                        f"unknown key {where!r} (known: {', '.join(SCHEMA[top])})", path
+                        f"unknown key {show_value(where)} (known: {', '.join(SCHEMA[top])})",
+                        path,
                     )
                 values[top][key] = _convert(SCHEMA[top][key], v, where, path)
         elif top in SCHEMA[""]:
             values[""][top] = _convert(SCHEMA[""][top], val, top, path)
         else:
             known = ", ".join(list(SCHEMA[""]) + [f"[{s}]" for s in SCHEMA if s])
-            raise ConfigError(f"unknown key or section {top!r} (known: {known})", path)
+            raise ConfigError(f"unknown key or section {show_value(top)} (known: {known})", path)
     for sec in ("shapes", "stretching"):
         if "pixel_size" in values[sec] and "dpi" in values[sec]:
             raise ConfigError(f"[{sec}]: give pixel_size or dpi, not both", path)
@@ -264,28 +399,39 @@ def load_sample_config(path) -> SampleConfig:
     """Read and validate ``sample.toml``; the sample name defaults to the folder name."""
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"{size} bytes is too large for a configuration (at most {MAX_CONFIG_BYTES})",
+                path,
+            )
         raw = path.read_bytes()
     except OSError as exc:
-        raise ConfigError(f"cannot read ({exc.strerror or exc})", path) from exc
+        raise ConfigError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ConfigError("not UTF-8 text", path) from exc
+    except UnicodeDecodeError:
+        raise ConfigError("not UTF-8 text", path) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"invalid TOML: {exc}", path) from exc
+        raise ConfigError(f"invalid TOML: {exc}", path) from None
+    except RecursionError:
+        raise ConfigError("invalid TOML: arrays or tables nested too deeply", path) from None
     return parse_sample_config(data, path=path, default_name=path.parent.name)
 
 
 def describe_schema() -> str:
     """The schema as Markdown (used for docs/sample_toml.md)."""
     lines = [
-        "| section | key | type | SI unit of bare numbers | meaning |",
-        "|---|---|---|---|---|",
+        "| section | key | type | SI unit of bare numbers | allowed range (SI) | meaning |",
+        "|---|---|---|---|---|---|",
     ]
     for sec, keys in SCHEMA.items():
         for name, k in keys.items():
             kind = k.kind if k.kind != "choice" else " / ".join(f'"{c}"' for c in k.choices)
+            rng = "–" if k.lo is None else f"{k.lo:g} – {k.hi:g}"
+            if k.kind == "str":
+                rng = f"≤ {MAX_TEXT_CHARS} characters, no control characters"
             lines.append(
-                f"| {sec and f'[{sec}]'} | `{name}` | {kind} | {k.unit or '–'} | {k.doc} |"
+                f"| {sec and f'[{sec}]'} | `{name}` | {kind} | {k.unit or '–'} | {rng} | {k.doc} |"
             )
     return "\n".join(lines)

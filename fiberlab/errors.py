@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["FiberlabError", "InputError", "ConfigError", "StageError"]
+__all__ = ["FiberlabError", "InputError", "ConfigError", "StageError", "UsageError"]
 
 
 class FiberlabError(Exception):
@@ -29,3 +29,8 @@ class ConfigError(FiberlabError):
 
 class StageError(FiberlabError):
     """A pipeline stage could not produce a result from otherwise valid input."""
+
+
+class UsageError(FiberlabError):
+    """A command-line argument cannot be used (``--out``, ``--scheduler``): refused before any
+    work starts; the CLI exits with status 2."""

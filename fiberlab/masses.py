@@ -48,12 +48,7 @@ def read_masses(path) -> Weighing:
     for col, what in ((m, "mass"), (L, "length")):
         bad = np.flatnonzero(col.values_si <= 0)
         if bad.size:
-            raise InputError(
-                f"line {col.lines[bad[0]]}: {what} must be positive, got "
-                f"{col.values_si[bad[0]] / _factor_display(what):g} "
-                f"{'mg' if what == 'mass' else 'mm'}",
-                path,
-            )
+            raise InputError(f"line {col.lines[bad[0]]}: {what} must be positive", path)
     table = pd.DataFrame(
         {
             "mass_kg": m.values_si,
@@ -63,10 +58,6 @@ def read_masses(path) -> Weighing:
         }
     )
     return Weighing(path, table)
-
-
-def _factor_display(what):
-    return 1e-6 if what == "mass" else 1e-3
 
 
 def _u(value, err):

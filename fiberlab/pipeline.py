@@ -31,7 +31,7 @@ QUALITY = {
 }
 
 STAGES = ("weighing", "shapes", "oscillation", "stretching", "kappa", "compression", "relaxation")
-IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv")
 
 
@@ -52,16 +52,26 @@ class SampleResult:
     tables: dict = field(default_factory=dict)  # name → DataFrame (written as CSV)
     centerlines: dict = field(default_factory=dict)  # "<stem>_<i>" → (N, 2) px
     figures: dict = field(default_factory=dict)  # data the report's figures are drawn from
-    failed: bool = False
+    #: "ok" (no errors), "partial" (some files or stages failed; results from the rest) or
+    #: "failed" (nothing could be measured)
+    status: str = "ok"
+    internal: list = field(default_factory=list)  # tracebacks of internal errors (results.json)
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "failed"
 
     def error(self, path, message):
         self.errors[str(path)] = str(message)
 
     def results_json(self) -> dict:
         out = dict(self.values)
+        out["status"] = self.status
         out["skipped"] = dict(self.skipped)
         out["errors"] = dict(self.errors)
         out["warnings"] = list(self.warnings)
+        if self.internal:
+            out["internal_errors"] = list(self.internal)
         return out
 
 
@@ -75,8 +85,20 @@ def find_samples(experiment):
     if (experiment / "sample.toml").is_file():
         return [experiment], []
     samples, notes = [], []
-    for sub in sorted(p for p in experiment.iterdir() if p.is_dir()):
-        if sub.name.startswith("."):
+    root = experiment.resolve()
+    try:
+        entries = sorted(experiment.iterdir())
+    except OSError as exc:
+        reason = exc.strerror or exc.__class__.__name__
+        raise InputError(f"cannot list ({reason})", experiment) from None
+    for sub in entries:
+        if sub.name.startswith(".") or not sub.is_dir():
+            continue
+        if sub.is_symlink() and not _inside(sub, root):
+            notes.append(
+                f"{sub.name}: skipped (a symbolic link to a folder outside the experiment; "
+                "not followed)"
+            )
             continue
         if (sub / "sample.toml").is_file():
             samples.append(sub)
@@ -87,10 +109,12 @@ def find_samples(experiment):
     return samples, notes
 
 
-def _files(folder: Path, exts):
-    if not folder.is_dir():
-        return []
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in exts)
+def _inside(path: Path, root: Path) -> bool:
+    try:
+        real = path.resolve()
+    except (OSError, RuntimeError):  # a loop of links
+        return False
+    return real == root or root in real.parents
 
 
 def _sha256(path: Path) -> str:
@@ -101,12 +125,83 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
+#: What each sample sub-folder may hold (anything else there is listed as ignored).
+INPUT_FOLDERS = {
+    "shapes": IMAGE_EXT,
+    "oscillation": (".csv",) + VIDEO_EXT,
+    "stretching": (".csv",) + IMAGE_EXT,
+    "compression": (".csv",),
+    "relaxation": (".csv",),
+}
+
+
+class Inventory:
+    """The files of one sample folder that fiberlab may read, found once.
+
+    Every file is hashed for provenance; one that cannot be read is an error of that file
+    only.  Links that lead outside the experiment folder are not followed, and files of a
+    kind no stage reads are listed as ignored, so nothing is skipped without a word.
+    """
+
+    def __init__(self, folder: Path, root: Path, res: SampleResult):
+        self.folder = folder
+        self.usable: set[Path] = set()
+        for p in self._walk(folder, root, res):
+            rel = p.relative_to(folder)
+            try:
+                res.inputs[rel.as_posix()] = _sha256(p)
+            except OSError as exc:
+                res.error(p, f"cannot read ({exc.strerror or exc.__class__.__name__})")
+                continue
+            self.usable.add(p)
+            sub = rel.parts[0] if len(rel.parts) > 1 else None
+            if sub in INPUT_FOLDERS and p.suffix.lower() not in INPUT_FOLDERS[sub]:
+                res.notes.append(
+                    f"{rel}: ignored (a {sub}/ file must be {' '.join(INPUT_FOLDERS[sub])})"
+                )
+
+    @staticmethod
+    def _walk(folder: Path, root: Path, res: SampleResult):
+        """Regular files below ``folder``; links are followed only while they stay in ``root``."""
+        seen = set()
+        stack = [folder]
+        while stack:
+            d = stack.pop()
+            real = d.resolve()
+            if real in seen:  # a link loop
+                continue
+            seen.add(real)
+            try:
+                entries = sorted(d.iterdir())
+            except OSError as exc:
+                res.error(d, f"cannot list ({exc.strerror or exc.__class__.__name__})")
+                continue
+            for p in entries:
+                if p.is_symlink() and not _inside(p, root):
+                    res.notes.append(
+                        f"{p.relative_to(folder)}: a symbolic link to something outside the "
+                        "experiment folder; not followed"
+                    )
+                elif p.is_dir():
+                    stack.append(p)
+                elif p.is_file():
+                    yield p
+
+    def files(self, sub: str, exts) -> list[Path]:
+        """Readable files directly in ``sub/`` with one of the extensions, sorted."""
+        d = self.folder / sub
+        return sorted(p for p in self.usable if p.parent == d and p.suffix.lower() in exts)
+
+    def has(self, path: Path) -> bool:
+        return path in self.usable
+
+
+def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .centerline import extract_centerlines
-    from .io.images import read_image
     from .shapes import fiber_modes, fit_spectrum, modes_table
 
-    images = _files(folder / "shapes", IMAGE_EXT)
+    folder = inv.folder
+    images = inv.files("shapes", IMAGE_EXT)
     if not images:
         res.skipped["shapes"] = "no photos in shapes/"
         return None
@@ -120,10 +215,13 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
     fibers, overlays, exclusions = [], {}, []
     for path in images:
         try:
-            img, _ = read_image(path)
+            img, _ = _read_photo(path, cfg)
             lines, det = extract_centerlines(img, polarity=polarity, passes=q["passes"])
         except FiberlabError as exc:
             res.error(path, exc.reason)
+            continue
+        except Exception as exc:  # one photo's bug or memory error must not cost the others
+            _internal_error(res, path, exc, q)
             continue
         for cand in det.candidates:
             if cand.status == "excluded":
@@ -144,14 +242,21 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
                 exclusions.append({"image": path.name, "reason": f"fiber {i}: {exc}"})
                 continue
             if max_modes is not None and fm.k.size > max_modes:
-                fm = _truncate_modes(fm, max_modes)
+                fm = fm.truncated(max_modes)
             fibers.append((path.name, i, fm))
             res.centerlines[f"{path.stem}_{i}"] = np.asarray(cl.points_px)
             kept.append(cl)
         overlays[path.name] = _overlay_png(img, kept, det)
+        del img, lines, det  # the next photo's peak must not stack on this one's (budget)
+    # what was measured is kept (QC pictures, centerlines, modes) even when the fit fails
+    res.figures["overlays"] = overlays
+    res.figures["exclusions"] = exclusions
     if not fibers:
         raise StageError("no fiber could be measured in any photo", folder / "shapes")
     table = modes_table(fibers)
+    res.tables["modes"] = table[
+        ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved"]
+    ].copy()
     try:
         fit = fit_spectrum(
             table, n_boot=q["n_boot"], rng=0, subtract_floor=cfg.get("shapes", "subtract_floor")
@@ -159,9 +264,6 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
     except ValueError as exc:
         raise StageError(f"power-law fit of the spectrum failed: {exc}", folder / "shapes") from exc
     spec = fit.spectrum
-    res.tables["modes"] = table[
-        ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved"]
-    ].copy()
     res.tables["spectrum"] = spec
     slopes = [fm.max_slope for _, _, fm in fibers]
     res.values.update(
@@ -184,25 +286,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
         "amplitude": fit.amplitude,
         "q_range": [fit.q_min_per_m, fit.q_max_per_m],
     }
-    res.figures["overlays"] = overlays
-    res.figures["exclusions"] = exclusions
     return spec
-
-
-def _truncate_modes(fm, n):
-    from dataclasses import replace
-
-    sl = slice(0, n)
-    return replace(
-        fm,
-        k=fm.k[sl],
-        q_per_m=fm.q_per_m[sl],
-        amplitude_m=fm.amplitude_m[sl],
-        floor_m2=fm.floor_m2[sl],
-        leakage_m2=fm.leakage_m2[sl],
-        resolved=fm.resolved[sl],
-        in_band=fm.in_band[sl],
-    )
 
 
 def _overlay_png(img, centerlines, detection, max_px=1600):
@@ -215,11 +299,11 @@ def _overlay_png(img, centerlines, detection, max_px=1600):
     return buf.tobytes() if ok else b""
 
 
-def _stage_weighing(res: SampleResult, cfg: SampleConfig, folder: Path):
+def _stage_weighing(res: SampleResult, cfg: SampleConfig, inv: Inventory):
     from .masses import read_masses, weighing_result
 
-    path = folder / "masses.csv"
-    if not path.is_file():
+    path = inv.folder / "masses.csv"
+    if not inv.has(path):
         res.skipped["weighing"] = "no masses.csv"
         return None
     w = read_masses(path)
@@ -258,7 +342,9 @@ def _linear_density(cfg, weighing):
     return None, 0.0, None
 
 
-def _stage_oscillation(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict, weighing=None):
+def _stage_oscillation(
+    res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict, weighing=None
+):
     from .io.logs import read_oscillation_csv
     from .io.video import track_tip
     from .oscillation import (
@@ -269,7 +355,8 @@ def _stage_oscillation(res: SampleResult, cfg: SampleConfig, folder: Path, q: di
         spectral_density,
     )
 
-    files = _files(folder / "oscillation", (".csv",) + VIDEO_EXT)
+    folder = inv.folder
+    files = inv.files("oscillation", (".csv",) + VIDEO_EXT)
     if not files:
         res.skipped["oscillation"] = "no recordings in oscillation/"
         return None
@@ -313,6 +400,9 @@ def _stage_oscillation(res: SampleResult, cfg: SampleConfig, folder: Path, q: di
         except ValueError as exc:
             res.error(path, str(exc))
             continue
+        except Exception as exc:
+            _internal_error(res, path, exc, q)
+            continue
         results.append(kap)
         f, psd = spectral_density(t, y)
         traces[path.name] = {"t": t, "y": y, "unit": unit, "fit": fit, "f": f, "psd": psd}
@@ -325,14 +415,14 @@ def _stage_oscillation(res: SampleResult, cfg: SampleConfig, folder: Path, q: di
     return est
 
 
-def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dict):
+def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .centerline import extract_centerlines
-    from .io.images import read_image
     from .io.logs import read_stretching_csv
     from .shapes import fiber_modes
     from .stretching import ReferenceShape, fit_stretching, stretching_table, summarize_stretching
 
-    logs = _files(folder / "stretching", (".csv",))
+    folder = inv.folder
+    logs = inv.files("stretching", (".csv",))
     if not logs:
         res.skipped["stretching"] = "no logs in stretching/"
         return None
@@ -340,18 +430,16 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dic
     method = cfg.get("stretching", "method")
     fits, shapes = [], []
     for path in logs:
-        photo = next(
-            (path.with_suffix(e) for e in IMAGE_EXT if path.with_suffix(e).is_file()), None
-        )
+        photo = next((path.with_suffix(e) for e in IMAGE_EXT if inv.has(path.with_suffix(e))), None)
         if photo is None:
-            res.error(path, "no reference photo <name>.png|.jpg|.tif beside the log")
+            res.error(path, "no reference photo <name>.png|.jpg|.tif|.bmp beside the log")
             continue
         if pixel is None:
             res.error(path, "[stretching] pixel_size (or dpi) is needed for the reference photo")
             continue
         try:
             log = read_stretching_csv(path)
-            img, _ = read_image(photo)
+            img, _ = _read_photo(photo, cfg)
             lines, _ = extract_centerlines(
                 img, polarity=cfg.get("stretching", "polarity"), passes=q["passes"]
             )
@@ -377,6 +465,8 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, folder: Path, q: dic
             res.error(exc.path or path, exc.reason)
         except ValueError as exc:
             res.error(path, str(exc))
+        except Exception as exc:
+            _internal_error(res, path, exc, q)
     if not fits:
         raise StageError("no stretching log could be analysed", folder / "stretching")
     summary = summarize_stretching(fits)
@@ -428,10 +518,10 @@ def _stage_kappa(res, cfg, osc, stretch):
     return choice
 
 
-def _stage_compression(res, cfg, folder, q, spectrum, kappa, weighing=None):
+def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
     from .compression import fit_compression, read_compression_log, stack_geometry
 
-    logs = _files(folder / "compression", (".csv",))
+    logs = inv.files("compression", (".csv",))
     if not logs:
         res.skipped["compression"] = "no logs in compression/"
         return None
@@ -536,10 +626,11 @@ def _stage_compression(res, cfg, folder, q, spectrum, kappa, weighing=None):
     return log, fit
 
 
-def _stage_relaxation(res, cfg, folder, compression):
+def _stage_relaxation(res, cfg, inv, q, compression):
     from .relaxation import MAX_RELAXATION, fit_relaxation, read_relaxation_log, strain_rate_check
 
-    logs = _files(folder / "relaxation", (".csv",))
+    folder = inv.folder
+    logs = inv.files("relaxation", (".csv",))
     if not logs:
         res.skipped["relaxation"] = "no logs in relaxation/"
         return
@@ -549,6 +640,8 @@ def _stage_relaxation(res, cfg, folder, compression):
             fits.append(fit_relaxation(read_relaxation_log(path), name=path.name))
         except FiberlabError as exc:
             res.error(exc.path or path, exc.reason)
+        except Exception as exc:
+            _internal_error(res, path, exc, q)
     if not fits:
         raise StageError("no relaxation log could be analysed", folder / "relaxation")
     res.values["relaxation"] = {
@@ -585,31 +678,88 @@ def _stage_relaxation(res, cfg, folder, compression):
         )
 
 
-def analyse_sample(folder, quality="standard", *, debug=False, on_stage=None) -> SampleResult:
+def _internal_error(res: SampleResult, where, exc: BaseException, q: dict, stage=None):
+    """Record an unexpected exception (a bug, or a resource limit) as the error of ``where``."""
+    if q.get("debug"):
+        raise exc
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    text = text if len(text) <= 120 else text[:117] + "..."
+    scope = f" in stage {stage}" if stage else ""
+    res.error(
+        where,
+        f"internal error{scope}: {type(exc).__name__}{': ' + text if text else ''} "
+        "(the traceback is in results.json; run with --debug to see it)",
+    )
+    res.internal.append(traceback.format_exc(limit=8))
+
+
+def _read_photo(path: Path, cfg: SampleConfig):
+    from .io.images import read_image
+
+    budget = cfg.get("shapes", "max_megapixels")
+    return read_image(path) if budget is None else read_image(path, max_megapixels=budget)
+
+
+def _status(res: SampleResult, outputs: dict) -> str:
+    """ok / partial / failed: failed when no stage measured anything (a κ taken from
+    sample.toml alone is not a measurement)."""
+    if not res.errors:
+        return "ok"
+    measured = [
+        stage
+        for stage, out in outputs.items()
+        if out is not None and not (stage == "kappa" and out.source == "config")
+    ]
+    return "partial" if measured else "failed"
+
+
+def analyse_sample(
+    folder, quality="standard", *, root=None, debug=False, on_stage=None
+) -> SampleResult:
     """Run every stage whose inputs exist on one sample folder.
 
-    Never raises for bad data: errors go to ``errors`` (per file) and ``failed`` is set when
-    the sample's configuration is unusable or a stage that had inputs could not run at all.
+    Never raises for bad data, nor for a bug in a stage (unless ``debug``): errors go to
+    ``errors`` (per file, the key named where there is one), and ``status`` is ``"ok"``,
+    ``"partial"`` (some files or stages failed, results from the rest) or ``"failed"``
+    (unusable configuration, or nothing could be measured).
+    Symbolic links are followed only while they stay inside ``root`` (the experiment
+    folder; default: the sample folder itself).
     ``on_stage(sample_folder_name, stage)`` is called after each stage (progress display).
     """
     folder = Path(folder)
-    q = QUALITY[quality]
+    root = Path(root if root is not None else folder).resolve()
+    q = {**QUALITY[quality], "debug": debug}
     res = SampleResult(name=folder.name, folder=str(folder))
-    for p in sorted(folder.rglob("*")):
-        if p.is_file():
-            res.inputs[str(p.relative_to(folder))] = _sha256(p)
+    done = []
+
+    def tick(stage):
+        done.append(stage)
+        if on_stage:
+            on_stage(folder.name, stage)
+
+    outputs = {}
+    try:
+        _run_stages(res, folder, root, q, outputs, tick)
+    except Exception as exc:  # loading the sample itself went wrong: contain it here
+        _internal_error(res, folder, exc, q)
+        res.status = "failed"
+    else:
+        res.status = "failed" if res.status == "failed" else _status(res, outputs)
+    for stage in STAGES[len(done) :]:
+        tick(stage)
+    return res
+
+
+def _run_stages(res: SampleResult, folder: Path, root: Path, q: dict, outputs: dict, tick):
+    inv = Inventory(folder, root, res)
     try:
         cfg = load_sample_config(folder / "sample.toml")
     except FiberlabError as exc:
         res.error(exc.path or folder / "sample.toml", exc.reason)
-        res.failed = True
-        if on_stage:
-            for stage in STAGES:
-                on_stage(folder.name, stage)
-        return res
+        res.status = "failed"
+        return
     res.name, res.material = cfg.name, cfg.material
     res.settings = cfg.to_dict()
-    outputs = {}
 
     def guarded(stage, fn, *args):
         try:
@@ -617,52 +767,104 @@ def analyse_sample(folder, quality="standard", *, debug=False, on_stage=None) ->
         except FiberlabError as exc:
             res.error(exc.path or folder, exc.reason)
             res.skipped.setdefault(stage, f"failed: {exc.reason}")
-            res.failed = True
             outputs[stage] = None
-        except Exception as exc:  # a bug must not lose the other samples' results
-            if debug:
-                raise
-            res.error(
-                folder,
-                f"internal error in stage {stage}: {exc!r} (run with --debug for the traceback)",
-            )
-            res.notes.append(traceback.format_exc(limit=3))
+        except Exception as exc:  # a bug must not lose the other stages' or samples' results
+            _internal_error(res, folder, exc, q, stage=stage)
             res.skipped.setdefault(stage, "failed: internal error")
-            res.failed = True
             outputs[stage] = None
-        if on_stage:
-            on_stage(folder.name, stage)
+        tick(stage)
 
-    guarded("weighing", _stage_weighing, res, cfg, folder)
-    guarded("shapes", _stage_shapes, res, cfg, folder, q)
-    guarded("oscillation", _stage_oscillation, res, cfg, folder, q, outputs["weighing"])
-    guarded("stretching", _stage_stretching, res, cfg, folder, q)
+    guarded("weighing", _stage_weighing, res, cfg, inv)
+    guarded("shapes", _stage_shapes, res, cfg, inv, q)
+    guarded("oscillation", _stage_oscillation, res, cfg, inv, q, outputs["weighing"])
+    guarded("stretching", _stage_stretching, res, cfg, inv, q)
     guarded("kappa", _stage_kappa, res, cfg, outputs["oscillation"], outputs["stretching"])
     guarded(
         "compression",
         _stage_compression,
         res,
         cfg,
-        folder,
+        inv,
         q,
         outputs["shapes"],
         outputs["kappa"],
         outputs["weighing"],
     )
-    guarded("relaxation", _stage_relaxation, res, cfg, folder, outputs["compression"])
-    if res.errors:
-        res.failed = True
-    return res
+    guarded("relaxation", _stage_relaxation, res, cfg, inv, q, outputs["compression"])
 
 
-def _analyse_in_worker(folder, quality, debug, queue=None):
+def _analyse_in_worker(folder, quality, debug, root=None, queue=None):
     import os
 
     # one process = one core: BLAS/numba threads would oversubscribe the pool
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     on_stage = None if queue is None else (lambda name, stage: queue.put((name, stage)))
-    return analyse_sample(folder, quality, debug=debug, on_stage=on_stage)
+    return analyse_sample(folder, quality, root=root, debug=debug, on_stage=on_stage)
+
+
+def _lost_worker(folder, exc) -> SampleResult:
+    """The result of a sample whose worker process died (killed, out of memory)."""
+    res = SampleResult(name=Path(folder).name, folder=str(folder), status="failed")
+    res.error(
+        folder,
+        f"the process analysing this sample died ({type(exc).__name__}); "
+        "out of memory? try --jobs 1 or a smaller [shapes] max_megapixels",
+    )
+    return res
+
+
+def _run_pool(samples, quality, debug, root, jobs, tick, done):
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    def drain(q):
+        while True:
+            try:
+                tick(*q.get_nowait())
+            except queue_mod.Empty:
+                return
+
+    broken = []
+    with mp.Manager() as manager:
+        q = manager.Queue()
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(samples)))
+        try:
+            futs = {
+                pool.submit(_analyse_in_worker, str(s), quality, debug, str(root), q): i
+                for i, s in enumerate(samples)
+            }
+            pending = set(futs)
+            while pending:
+                finished, pending = wait(pending, timeout=0.2)
+                drain(q)
+                for fut in finished:
+                    try:
+                        done(futs[fut], fut.result())
+                    except BrokenProcessPool:
+                        broken.append(futs[fut])
+        except BaseException:  # Ctrl-C or SIGTERM: stop the workers now, not after their sample
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
+        # one dead worker breaks the whole pool: run the samples it took down one by one, each
+        # in a fresh process, so only the sample that kills its process is lost
+        for i in sorted(broken):
+            with ProcessPoolExecutor(max_workers=1) as single:
+                fut = single.submit(
+                    _analyse_in_worker, str(samples[i]), quality, debug, str(root), q
+                )
+                try:
+                    done(i, fut.result())
+                except BrokenProcessPool as exc:
+                    done(i, _lost_worker(samples[i], exc))
+                    for stage in STAGES:
+                        tick(samples[i].name, stage)
+            drain(q)
 
 
 def run_experiment(
@@ -678,7 +880,8 @@ def run_experiment(
     jobs : int
         Worker processes (1: in this process).
     scheduler : str, optional
-        ``"local"`` or ``"tcp://HOST:PORT"``: run the samples on a Dask cluster (``dask`` extra).
+        ``"local"`` or ``"tcp://HOST:PORT"``: run the samples on a Dask cluster (``dask`` extra;
+        check it first with :func:`fiberlab.parallel.check_scheduler`).
     progress : callable(done, total, label), optional
         Called after every stage of every sample (``total`` = samples × stages).
 
@@ -689,6 +892,7 @@ def run_experiment(
     if quality not in QUALITY:
         raise ValueError(f"quality must be one of {', '.join(QUALITY)}")
     samples, notes = find_samples(experiment)
+    root = Path(experiment).resolve()
     results = [None] * len(samples)
     total = len(samples) * len(STAGES)
     count = {"n": 0}
@@ -702,56 +906,29 @@ def run_experiment(
         results[i] = r
 
     if scheduler:
-        try:
-            from dask.distributed import Client, LocalCluster, as_completed
-        except ImportError as exc:
-            raise FiberlabError(
-                "--scheduler needs the dask extra: pip install 'fiberlab[dask]'"
-            ) from exc
-        cluster = (
-            LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True)
-            if scheduler == "local"
-            else None
-        )
-        with Client(cluster if cluster is not None else scheduler) as client:
+        from dask.distributed import as_completed
+
+        from .parallel import dask_client
+
+        with dask_client(scheduler, n_workers=max(1, jobs)) as client:
             futs = {
-                client.submit(_analyse_in_worker, str(s), quality, debug, pure=False): i
+                client.submit(_analyse_in_worker, str(s), quality, debug, str(root), pure=False): i
                 for i, s in enumerate(samples)
             }
             for fut in as_completed(futs):
-                r = fut.result()
-                done(futs[fut], r)
+                i = futs[fut]
+                try:
+                    r = fut.result()
+                except Exception as exc:  # the worker died: this sample only is lost
+                    r = _lost_worker(samples[i], exc)
+                done(i, r)
                 for stage in STAGES:  # a remote worker reports per sample
                     tick(Path(r.folder).name, stage)
-        if cluster is not None:
-            cluster.close()
     elif jobs > 1 and len(samples) > 1:
-        import multiprocessing as mp
-        import queue as queue_mod
-        from concurrent.futures import ProcessPoolExecutor, wait
-
-        with (
-            mp.Manager() as manager,
-            ProcessPoolExecutor(max_workers=min(jobs, len(samples))) as pool,
-        ):
-            q = manager.Queue()
-            futs = {
-                pool.submit(_analyse_in_worker, str(s), quality, debug, q): i
-                for i, s in enumerate(samples)
-            }
-            pending = set(futs)
-            while pending:
-                finished, pending = wait(pending, timeout=0.2)
-                while True:
-                    try:
-                        tick(*q.get_nowait())
-                    except queue_mod.Empty:
-                        break
-                for fut in finished:
-                    done(futs[fut], fut.result())
+        _run_pool(samples, quality, debug, root, jobs, tick, done)
     else:
         for i, s in enumerate(samples):
-            done(i, analyse_sample(s, quality, debug=debug, on_stage=tick))
+            done(i, analyse_sample(s, quality, root=root, debug=debug, on_stage=tick))
     seen = {}
     for r in results:
         seen.setdefault(r.name, []).append(r)

@@ -30,7 +30,7 @@ Conventions (physics.md §1):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -114,6 +114,16 @@ class FiberModes:
     reversed: bool
     x_m: np.ndarray = field(repr=False)
     zeta_m: np.ndarray = field(repr=False)
+
+    #: the per-mode arrays (one entry per k), sliced together by :meth:`truncated`
+    PER_MODE = ("k", "q_per_m", "amplitude_m", "floor_m2", "leakage_m2", "leakage_m", "resolved",
+                "in_band")  # fmt: skip
+
+    def truncated(self, n_modes: int) -> FiberModes:
+        """The same fiber with only its first ``n_modes`` modes (``[shapes] max_modes``)."""
+        if n_modes < 1:
+            raise ValueError(f"n_modes must be >= 1, got {n_modes}")
+        return replace(self, **{name: getattr(self, name)[:n_modes] for name in self.PER_MODE})
 
     @property
     def k_max_resolved(self) -> int:

@@ -594,11 +594,13 @@ def plot_stretching(fits, *, title=None):
     """
     from matplotlib.figure import Figure
 
+    from .text import plain
+
     fig = Figure(figsize=(6.0, 4.2), layout="constrained")
     ax = fig.add_subplot()
     for i, ft in enumerate(fits):
         col = f"C{i % 10}"
-        ax.semilogy(ft.length_ratio, ft.force_N, "o", ms=3, color=col, label=ft.name or None)
+        ax.semilogy(ft.length_ratio, ft.force_N, "o", ms=3, color=col, label=plain(ft.name) or None)
         ff = np.geomspace(ft.force_N.min(), ft.force_N.max(), 300)
         ax.semilogy(ft.model(ff), ff, "-", lw=1, color=col)
     ax.set_xlabel("L / L0")

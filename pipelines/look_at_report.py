@@ -1,6 +1,6 @@
 """Render a written report as a person sees it: HTML in headless Chromium, PDF with pdftoppm.
 
-    python pipelines/look_at_report.py reports/sample_images [--out screens/]
+    python pipelines/look_at_report.py reports/sample_images [--out DIR]
 
 Writes ``html.png`` (full-page screenshot) and ``pdf-<n>.png`` (one per page) and prints
 their paths; needs ``chromium`` and ``pdftoppm`` (Debian: ``apt-get install chromium
@@ -23,7 +23,7 @@ def main(argv=None):
     ap.add_argument("--height", type=int, default=6000)
     args = ap.parse_args(argv)
     rep = Path(args.report_dir).resolve()
-    out = Path(args.out or rep / "screens")
+    out = Path(args.out or rep.with_name(rep.name + "-screens"))  # not inside the report
     out.mkdir(parents=True, exist_ok=True)
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None or shutil.which("pdftoppm") is None:

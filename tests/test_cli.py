@@ -46,14 +46,14 @@ def test_usage_errors_exit_2(tmp_path):
 
 def test_atomic_dir_keeps_the_old_output_on_failure(tmp_path):
     target = tmp_path / "out"
-    target.mkdir()
-    (target / "report.html").write_text("old")
+    with atomic_dir(target) as tmp:  # only a folder fiberlab wrote may be replaced
+        (tmp / "report.html").write_text("old")
     with pytest.raises(RuntimeError):
         with atomic_dir(target) as tmp:
             (tmp / "report.html").write_text("half")
             raise RuntimeError("boom")
     assert (target / "report.html").read_text() == "old"
-    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left
     with atomic_dir(target) as tmp:
         (tmp / "report.html").write_text("new")
     assert (target / "report.html").read_text() == "new"

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .tables import csv_rows
+from .tables import check_limit, csv_rows, show_header
 
 __all__ = [
     "MIN_ROWS",
@@ -113,11 +113,9 @@ def _numeric(path, rows, ncol, names):
             try:
                 v = float(c)
             except ValueError:
-                raise InputError(
-                    f"line {lineno}, column {names[j]}: {c!r} is not a number", path
-                ) from None
+                raise InputError(f"line {lineno}, column {names[j]}: not a number", path) from None
             if not np.isfinite(v):
-                raise InputError(f"line {lineno}, column {names[j]}: {c!r} is not finite", path)
+                raise InputError(f"line {lineno}, column {names[j]}: not finite", path)
             data[i, j] = v
     if data.shape[0] < MIN_ROWS:
         raise InputError(f"only {data.shape[0]} data rows; at least {MIN_ROWS} are needed", path)
@@ -150,14 +148,16 @@ def read_oscillation_csv(path) -> OscillationLog:
     names, where = _header(lineno, head)
     if names != _OSC_HEADER:
         raise InputError(
-            f"{where}: expected header 'time_s,position_mm', found {','.join(head)!r}", path
+            f"{where}: expected header 'time_s,position_mm', found {show_header(head)}", path
         )
     data = _numeric(path, body, 2, _OSC_HEADER)
     t = data[:, 0]
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         ln = body[bad[0] + 1][0]
-        raise InputError(f"line {ln}: time_s does not increase ({t[bad[0] + 1]!r})", path)
+        raise InputError(f"line {ln}: time_s does not increase", path)
+    lines = np.array([ln for ln, _ in body])
+    check_limit(t, "time", lines, "time_s", path)
     return OscillationLog(path=path, time_s=t, position_m=data[:, 1] * 1e-3)
 
 
@@ -184,7 +184,7 @@ def read_stretching_csv(path) -> StretchingLog:
     if len(names) != 2 or "force_n" not in names or not any(n in names for n in _STRETCH_LENGTH):
         raise InputError(
             f"{where}: expected header 'length_mm,force_N' or 'extension_mm,force_N', "
-            f"found {','.join(head)!r}",
+            f"found {show_header(head)}",
             path,
         )
     i_f = names.index("force_n")
@@ -196,10 +196,12 @@ def read_stretching_csv(path) -> StretchingLog:
     if back.size:
         ln = body[back[0] + 1][0]
         raise InputError(
-            f"line {ln}: {col} decreases ({length[back[0]]!r} → {length[back[0] + 1]!r}); "
-            "a stretching log must be monotonic",
+            f"line {ln}: {col} decreases; a stretching log must be monotonic",
             path,
         )
+    lines = np.array([ln for ln, _ in body])
+    check_limit(length * 1e-3, "length", lines, col, path)
+    check_limit(data[:, i_f], "force", lines, "force_N", path)
     return StretchingLog(path=path, force_N=data[:, i_f], length_column=col, values_m=length * 1e-3)
 
 

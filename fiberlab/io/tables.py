@@ -18,7 +18,16 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Column", "read_table", "csv_rows", "ROLE_NAMES"]
+__all__ = [
+    "Column",
+    "read_table",
+    "csv_rows",
+    "show_header",
+    "check_limit",
+    "ROLE_NAMES",
+    "ROLE_LIMITS",
+    "MAX_LOG_BYTES",
+]
 
 #: accepted column names per role (lower case, without unit)
 ROLE_NAMES = {
@@ -38,6 +47,19 @@ ROLE_UNITS = {
     "mass": "kg",
     "length": "m",
 }
+
+#: Largest |value| per role in SI units: beyond it a value is a unit mix-up or a corrupt
+#: export, and it would overflow the fits downstream (a 1 MN frame, a 10 m gap, 30 years).
+ROLE_LIMITS = {
+    "gap": 10.0,
+    "displacement": 10.0,
+    "force": 1e7,
+    "time": 1e9,
+    "mass": 1e3,
+    "length": 100.0,
+}
+#: Largest log file read (a 20-cycle export of 24 000 rows is ~1 MB).
+MAX_LOG_BYTES = 256 << 20
 
 _UNIT_RE = re.compile(r"^\s*(?P<name>.*?)\s*(?:[\(\[](?P<u1>[^\)\]]*)[\)\]])?\s*$")
 
@@ -90,8 +112,36 @@ def _factor(unit: str, si: str, path, header) -> float:
         return float(_ureg().Quantity(1.0, unit).to(si).magnitude)
     except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
         raise InputError(
-            f"column {header!r}: unit {unit!r} is not convertible to {si}", path
+            f"column {show_header([header])}: its unit is not convertible to {si}", path
         ) from None
+
+
+def show_header(cells, *, max_cells=12, max_chars=30) -> str:
+    """Header cells for an error message: printable characters only, each cut short.
+
+    Messages never echo data values or raw bytes of a file; the column names are shown
+    because they are what the user has to rename or map.
+    """
+    shown = []
+    for c in list(cells)[:max_cells]:
+        c = "".join(ch if ch.isprintable() else "?" for ch in str(c))
+        shown.append(c if len(c) <= max_chars else c[: max_chars - 1] + "…")
+    more = f",… ({len(cells)} cells)" if len(cells) > max_cells else ""
+    return repr(",".join(shown) + more)
+
+
+def check_limit(values_si, role, lines, header, path):
+    """Refuse a column whose values exceed the physical limit of its role (names the line)."""
+    limit = ROLE_LIMITS.get(role)
+    if limit is None:
+        return
+    bad = np.flatnonzero(~(np.abs(values_si) <= limit))
+    if bad.size:
+        raise InputError(
+            f"line {lines[bad[0]]}, column {show_header([header])}: a value beyond the physical "
+            f"range of a {role} (|{role}| ≤ {limit:g} {ROLE_UNITS[role]}); check the unit",
+            path,
+        )
 
 
 def csv_rows(path):
@@ -102,11 +152,20 @@ def csv_rows(path):
     """
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_LOG_BYTES:
+            raise InputError(
+                f"{size / 2**20:.0f} MiB is larger than a log may be "
+                f"({MAX_LOG_BYTES / 2**20:.0f} MiB)",
+                path,
+            )
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read as UTF-8 text ({exc.__class__.__name__})", path) from None
+    except UnicodeDecodeError:
+        raise InputError("cannot read as UTF-8 text", path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
     sample = text[:4096]
     if sample.count(";") > sample.count(","):
         delim = ";"
@@ -188,7 +247,7 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
             want = " or ".join(options)
             accepted = ", ".join(sorted({n for o in options for n in ROLE_NAMES[o]}))
             raise InputError(
-                f"line {head_line}: no {want} column in header {','.join(header)!r} "
+                f"line {head_line}: no {want} column in header {show_header(header)} "
                 f"(accepted names: {accepted})",
                 path,
             )
@@ -199,22 +258,21 @@ def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
     for role, (j, cell, unit) in found.items():
         vals = np.empty(len(body))
         for i, (lineno, cells) in enumerate(body):
+            col = show_header([cell])
             if j >= len(cells):
-                raise InputError(f"line {lineno}: missing a value for column {cell!r}", path)
+                raise InputError(f"line {lineno}: missing a value for column {col}", path)
             try:
                 v = float(cells[j])
             except ValueError:
-                raise InputError(
-                    f"line {lineno}, column {cell!r}: {cells[j]!r} is not a number", path
-                ) from None
+                raise InputError(f"line {lineno}, column {col}: not a number", path) from None
             if not np.isfinite(v):
-                raise InputError(
-                    f"line {lineno}, column {cell!r}: {cells[j]!r} is not finite", path
-                )
+                raise InputError(f"line {lineno}, column {col}: not finite", path)
             vals[i] = v
         si = ROLE_UNITS[role]
         unit = unit or default_units.get(role, si)
-        out[role] = Column(
-            role, cell, unit, vals * _factor(unit, si, path, cell), np.array([ln for ln, _ in body])
-        )
+        lines = np.array([ln for ln, _ in body])
+        with np.errstate(over="ignore"):
+            values_si = vals * _factor(unit, si, path, cell)
+        check_limit(values_si, role, lines, cell, path)
+        out[role] = Column(role, cell, unit, values_si, lines)
     return out

@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..text import plain  # noqa: E402
+
 __all__ = [
     "spectrum_figure",
     "compression_figure",
@@ -112,7 +114,7 @@ def relaxation_figure(fits, *, title=""):
     for i, f in enumerate(fits):
         m = f.time_s > 0
         ax.plot(
-            f.time_s[m], f.normalised[m], "o", ms=2, color=f"C{i}", alpha=0.6, label=f"{f.name}"
+            f.time_s[m], f.normalised[m], "o", ms=2, color=f"C{i}", alpha=0.6, label=plain(f.name)
         )
         tt = np.geomspace(f.time_s[m].min(), f.time_s.max(), 200)
         for law, style in (("logarithmic", ":"), ("stretched exponential", "-")):
@@ -136,7 +138,7 @@ def phi_alpha_figure(rows):
             yerr=r.get("phi_exp_stderr"),
             fmt="o",
             capsize=3,
-            label=r["name"],
+            label=plain(r["name"]),
         )
     ax.set(xlabel="α", ylabel="Φ_exp", yscale="log", title="Φ_exp vs roughness exponent")
     ax.legend(fontsize=7)
@@ -144,66 +146,96 @@ def phi_alpha_figure(rows):
     return fig
 
 
-def sample_figures(res):
-    """(caption, Figure) pairs of one sample, in report order."""
+def _sample_figure_makers(res):
+    """(caption, function returning a Figure) of one sample, in report order."""
     from ..oscillation import plot_oscillation
     from ..stretching import plot_reference_shape, plot_stretching
 
+    label = plain(res.name)
     out = []
     if "spectrum" in res.figures and "spectrum" in res.tables:
         out.append(
             (
                 "Roughness spectrum with power-law fit (cf. paper Fig. 5)",
-                spectrum_figure(
+                lambda: spectrum_figure(
                     res.tables["spectrum"],
                     res.figures["spectrum"],
-                    title=f"{res.name}: shape spectrum",
+                    title=f"{label}: shape spectrum",
                 ),
             )
         )
     for name, tr in res.figures.get("oscillation", {}).items():
-        fig = plot_oscillation(
-            tr["t"],
-            tr["y"],
-            tr["fit"],
-            y_label=f"tip position ({tr['unit']})",
-            y_scale=1.0,
-            title=f"{res.name}: {name}",
+        out.append(
+            (
+                f"Oscillation {name}: trace, fit and spectral density (cf. Fig. 6)",
+                lambda name=name, tr=tr: plot_oscillation(
+                    tr["t"],
+                    tr["y"],
+                    tr["fit"],
+                    y_label=f"tip position ({tr['unit']})",
+                    y_scale=1.0,
+                    title=f"{label}: {plain(name)}",
+                ),
+            )
         )
-        out.append((f"Oscillation {name}: trace, fit and spectral density (cf. Fig. 6)", fig))
     if res.figures.get("stretching"):
         out.append(
             (
                 "Stretching curves with fits (cf. Fig. 8)",
-                plot_stretching(res.figures["stretching"], title=f"{res.name}: stretching"),
+                lambda: plot_stretching(res.figures["stretching"], title=f"{label}: stretching"),
             )
         )
         shapes = res.figures.get("stretching_shapes", [])
         for fit, (x_m, zeta_m) in zip(res.figures["stretching"], shapes, strict=False):
-            fig = plot_reference_shape(
-                fit.shape, x_m=x_m, zeta_m=zeta_m, title=f"{res.name}: {fit.name} reference shape"
-            )
             out.append(
                 (
                     f"Reference shape of {fit.name}: measured centerline (chord frame) and "
                     "the resolved-mode reconstruction used in the fit",
-                    fig,
+                    lambda fit=fit, x_m=x_m, zeta_m=zeta_m: plot_reference_shape(
+                        fit.shape,
+                        x_m=x_m,
+                        zeta_m=zeta_m,
+                        title=f"{label}: {plain(fit.name)} reference shape",
+                    ),
                 )
             )
     if "compression" in res.figures:
         out.append(
             (
                 "Compression: data and laws (cf. Figs. 10–11)",
-                compression_figure(res.figures["compression"], title=f"{res.name}: compression"),
+                lambda: compression_figure(
+                    res.figures["compression"], title=f"{label}: compression"
+                ),
             )
         )
     if res.figures.get("relaxation"):
         out.append(
             (
                 "Stress relaxation at fixed deformation with the two fitted laws",
-                relaxation_figure(
-                    res.figures["relaxation"], title=f"{res.name}: stress relaxation"
+                lambda: relaxation_figure(
+                    res.figures["relaxation"], title=f"{label}: stress relaxation"
                 ),
             )
         )
+    return out
+
+
+def sample_figures(res, *, failures=None, render=None):
+    """(caption, Figure) pairs of one sample, in report order.
+
+    Names and file names (the user's text) are drawn as they are, never as mathtext.  A figure
+    that cannot be drawn is left out; ``failures`` (a list), when given, receives
+    ``(caption, exception)`` for each, so the report can say so.  ``render(fig)``, when
+    given, is applied to each figure inside that protection (e.g. PNG bytes).
+    """
+    out = []
+    for caption, make in _sample_figure_makers(res):
+        try:
+            fig = make()
+            out.append((caption, fig if render is None else render(fig)))
+        except Exception as exc:  # one figure must not cost the report
+            plt.close("all")
+            if failures is None:
+                raise
+            failures.append((caption, exc))
     return out

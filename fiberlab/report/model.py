@@ -55,7 +55,7 @@ def table1_row(res):
         format_pm(v.get("alpha"), v.get("alpha_stderr")),
         format_pm(v.get("zeta_rms_m"), scale=1e6),
         format_pm(v.get("phi_exp"), v.get("phi_exp_stderr")),
-        "errors" if res.failed else "ok",
+        res.status,
     ]
 
 
@@ -203,6 +203,11 @@ def _tables(res):
     return out
 
 
+def _why(exc) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return type(exc).__name__ + (f": {text[:100]}" if text else "")
+
+
 def _pct(x):
     return "–" if x is None or not math.isfinite(x) else f"{100 * x:.1f} %"
 
@@ -211,28 +216,42 @@ def build_report(results, *, title, provenance, experiment_notes=()):
     """Assemble the report content (figures rendered to PNG once, kept for the PDF)."""
     rows = [r for r in results if "phi_exp" in r.values and "alpha" in r.values]
     summary = None
+    notes = list(experiment_notes)
     if rows:
-        fig = phi_alpha_figure([{"name": r.name, **r.values} for r in rows])
-        summary = ("Φ_exp vs α across samples (cf. paper Fig. 15)", _png(fig))
+        try:
+            fig = phi_alpha_figure([{"name": r.name, **r.values} for r in rows])
+            summary = ("Φ_exp vs α across samples (cf. paper Fig. 15)", _png(fig))
+        except Exception as exc:  # the tables and the samples' sections still go out
+            plt.close("all")
+            notes.append(f"the Φ_exp vs α figure could not be drawn ({_why(exc)})")
     rep = Report(
         title=title,
         provenance=provenance,
-        table1=[table1_row(r) for r in results],
+        table1=[],
         summary_figure=summary,
-        experiment_notes=list(experiment_notes),
+        experiment_notes=notes,
     )
     for res in results:
-        figs = [(cap, _png(fig)) for cap, fig in sample_figures(res)]
+        try:
+            rep.table1.append(table1_row(res))
+            facts = _facts(res)
+        except Exception as exc:  # a bug in one sample's section must not cost the report
+            blank = ["–"] * (len(TABLE1_COLUMNS) - 3)
+            rep.table1.append([res.name, res.material or "–", *blank, res.status])
+            facts = [("report", f"this sample's values could not be shown ({_why(exc)})")]
+        failures = []
+        figs = sample_figures(res, failures=failures, render=_png)
+        drawing = [f"figure not drawn: {cap} ({_why(exc)})" for cap, exc in failures]
         rep.samples.append(
             SampleSection(
                 name=res.name,
-                facts=_facts(res),
+                facts=facts,
                 figures=figs,
                 overlays=res.figures.get("overlays", {}),
                 skipped=res.skipped,
                 errors=res.errors,
                 warnings=res.warnings,
-                notes=[n for n in res.notes if "Traceback" not in n],
+                notes=list(res.notes) + drawing,
                 exclusions=res.figures.get("exclusions", []),
             )
         )

@@ -89,7 +89,8 @@ class _Page:
 def render_pdf(rep) -> bytes:
     """The report as PDF bytes."""
     buf = io.BytesIO()
-    with PdfPages(buf) as pdf:
+    # user text (names, file names, messages) is drawn as it is, never parsed as mathtext
+    with plt.rc_context({"text.parse_math": False}), PdfPages(buf) as pdf:
         pg = _Page(pdf)
         pg.text(rep.title, size=16, weight="bold")
         pg.text("Parameters (cf. paper Table 1)", size=11, weight="bold")

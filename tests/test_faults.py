@@ -1,0 +1,730 @@
+"""Fault injection on ``fiberlab run``: bad inputs, bad arguments, signals, bugs.
+
+Every case runs the command line on a temporary experiment holding one good sample (GOOD:
+weighing and a relaxation log, fast) beside the faulty one (BAD), and asserts what the tool
+promises (docs/safety.md):
+
+* the exit code (2 for an argument refused before any analysis, 1 when a sample is not ok);
+* no traceback, and the offending file (and key) named in one line;
+* GOOD's results are exactly those of GOOD analysed alone;
+* nothing half-written: no temporary folder left, and the output complete or absent;
+* the user's files byte-identical afterwards.
+
+The ``fiberlab simulate`` faults are in tests/test_faults_simulate.py.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fiberlab import parallel, pipeline
+from fiberlab.cli import main
+from fiberlab.outputs import REPORT_MARKER
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "sample_images"
+
+FIBERS_PER_PHOTO = 2  # enough for a spectrum with a fit range (2 × 1100 px fibers)
+GOOD_TOML = 'name = "GOOD"\n[fiber]\nlength = "200 mm"\n'
+BAD_TOML = """name = "BAD"
+[fiber]
+linear_density = "150 ug/cm"
+kappa = "4e-08 J*m"
+[shapes]
+pixel_size = "0.02 mm"
+[compression]
+Lx = "60 mm"
+Ly = "12 mm"
+fiber_count = 900
+"""
+
+
+# ---------------------------------------------------------------------------- helpers
+def snapshot(folder: Path) -> dict:
+    """sha256 of every file below ``folder`` (links not followed)."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            out[p.relative_to(folder).as_posix()] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def run(capsys, *args):
+    code = main(["run", *map(str, args), "--quality", "fast", "--quiet"])
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.out + cap.err
+    return code, cap.out, cap.err
+
+
+def no_temp_left(parent: Path):
+    left = [p.name for p in parent.iterdir() if ".tmp-" in p.name or ".old-" in p.name]
+    assert not left, left
+
+
+def png_bytes(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return buf.tobytes()
+
+
+def bomb_png(width=30000, height=30000) -> bytes:
+    """A valid PNG header announcing width × height, with a few rows of data (~1 kB)."""
+
+    def chunk(kind, data):
+        return (
+            struct.pack(">I", len(data))
+            + kind
+            + data
+            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    idat = zlib.compress(b"\x00" + b"\x80" * width)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+@pytest.fixture(scope="module")
+def photo(tmp_path_factory) -> bytes:
+    from fiberlab.synth.images import synth_image
+
+    si = synth_image(
+        shape=(400, 1200),
+        n_fibers=FIBERS_PER_PHOTO,
+        length_px=1100,
+        width_px=5,
+        seed=3,
+        pixel_size_m=2e-5,
+    )
+    p = tmp_path_factory.mktemp("photo") / "f.png"
+    si.save(p)
+    return p.read_bytes()
+
+
+def make_good(folder: Path):
+    folder.mkdir(parents=True)
+    (folder / "sample.toml").write_text(GOOD_TOML)
+    shutil.copy(DEMO / "PP1" / "masses.csv", folder / "masses.csv")
+    shutil.copytree(DEMO / "PP1" / "relaxation", folder / "relaxation")
+
+
+@pytest.fixture(scope="module")
+def good_alone(tmp_path_factory):
+    """GOOD analysed alone: what every faulty run must leave it as."""
+    base = tmp_path_factory.mktemp("good")
+    make_good(base / "exp" / "GOOD")
+    assert (
+        main(
+            [
+                "run",
+                str(base / "exp"),
+                "--out",
+                str(base / "out"),
+                "--quality",
+                "fast",
+                "--quiet",
+                "--no-pdf",
+            ]
+        )
+        == 0
+    )
+    return json.loads((base / "out" / "results.json").read_text())["samples"]["GOOD"]
+
+
+@pytest.fixture
+def exp(tmp_path):
+    e = tmp_path / "exp"
+    make_good(e / "GOOD")
+    bad = e / "BAD"
+    bad.mkdir()
+    (bad / "sample.toml").write_text(BAD_TOML)
+    return e
+
+
+def check_run(tmp_path, exp, capsys, *, code, bad_status, named=(), pdf=False, extra=()):
+    """Run EXP, check the promises, return (results.json, stdout + stderr)."""
+    before = snapshot(exp)
+    out = tmp_path / "out"
+    args = [exp, "--out", out, *extra] + ([] if pdf else ["--no-pdf"])
+    rc, so, se = run(capsys, *args)
+    text = so + se
+    assert rc == code, text
+    assert snapshot(exp) == before  # the user's files are untouched
+    no_temp_left(tmp_path)
+    doc = json.loads((out / "results.json").read_text())
+    assert (out / "report.html").is_file() and (out / REPORT_MARKER).is_file()
+    samples = doc["samples"]
+    assert samples["GOOD"] == check_run.good  # the good sample's results are unchanged
+    bad = next(v for k, v in samples.items() if k != "GOOD")
+    assert bad["status"] == bad_status, bad
+    for word in named:
+        assert word in text, (word, text)
+    for line in se.splitlines():
+        assert len(line) < 600  # one line per problem, bounded
+    return doc, text, bad
+
+
+@pytest.fixture(autouse=True)
+def _good_reference(good_alone):
+    check_run.good = good_alone
+
+
+# ---------------------------------------------------------------------------- sample.toml
+DEEP_ARRAY = "x = " + "[" * 1000 + "]" * 1000 + "\n"
+DEEP_TABLE = "x = " + "{a = " * 1000 + "1" + "}" * 1000 + "\n"
+
+CONFIG_FAULTS = {
+    "pow-overflow": ('Lx = "60 mm"', 'Lx = "10**400 mm"', ["[compression] Lx", "no arithmetic"]),
+    "power-tower": ('Lx = "60 mm"', 'Lx = "9**9**9 mm"', ["[compression] Lx"]),
+    "huge-int": ('Lx = "60 mm"', "Lx = 1" + "0" * 400, ["[compression] Lx", "physical range"]),
+    "deep-array": ('name = "BAD"', 'name = "BAD"\n' + DEEP_ARRAY, ["nested too deeply"]),
+    "deep-table": ('name = "BAD"', 'name = "BAD"\n' + DEEP_TABLE, ["nested too deeply"]),
+    "dpi-tiny": ('pixel_size = "0.02 mm"', "dpi = 1e-300", ["[shapes] dpi", "physical range"]),
+    "pixel-tiny": ('"0.02 mm"', '"1e-300 m"', ["[shapes] pixel_size", "physical range"]),
+    "fiber-count-huge": ("fiber_count = 900", "fiber_count = 1e300", ["[compression] fiber_count"]),
+    "D0-km": ("fiber_count = 900", 'fiber_count = 900\nD0 = "1 km"', ["[compression] D0", "10 m"]),
+    "wrong-dimension": ('"4e-08 J*m"', '"3 m"', ["[fiber] kappa", "not convertible"]),
+    "control-char": ('name = "BAD"', 'name = "B\\u0007D"', ["name", "control characters"]),
+    "long-unknown-key": ('name = "BAD"', 'name = "BAD"\n' + "k" * 5000 + " = 1", ["unknown key"]),
+    "budget-zero": (
+        'pixel_size = "0.02 mm"',
+        'pixel_size = "0.02 mm"\nmax_megapixels = 0',
+        ["[shapes] max_megapixels"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_FAULTS))
+def test_a_bad_sample_toml_fails_that_sample_only(tmp_path, exp, capsys, case):
+    old, new, named = CONFIG_FAULTS[case]
+    toml = exp / "BAD" / "sample.toml"
+    text = toml.read_text()
+    assert old in text
+    toml.write_text(text.replace(old, new, 1))
+    t0 = time.perf_counter()
+    _, _, bad = check_run(
+        tmp_path, exp, capsys, code=1, bad_status="failed", named=["sample.toml", *named]
+    )
+    assert time.perf_counter() - t0 < 30  # "9**9**9" is never evaluated
+    assert any(k.endswith("sample.toml") for k in bad["errors"])
+
+
+def test_non_utf8_and_oversized_sample_toml(tmp_path, exp, capsys):
+    (exp / "BAD" / "sample.toml").write_bytes(b'name = "B\xff\xfeD"\n')
+    check_run(tmp_path, exp, capsys, code=1, bad_status="failed", named=["not UTF-8"])
+    shutil.rmtree(tmp_path / "out")
+    (exp / "BAD" / "sample.toml").write_text(BAD_TOML + "#" * (2 << 20) + "\n")
+    check_run(tmp_path, exp, capsys, code=1, bad_status="failed", named=["too large"])
+
+
+def test_user_text_is_drawn_and_written_as_text(tmp_path, exp, capsys, photo):
+    toml = exp / "BAD" / "sample.toml"
+    name = r"DEN $\undefinedcmd{x}$ <b>&"
+    toml.write_text(
+        toml.read_text()
+        .replace('name = "BAD"', f"name = {json.dumps(name)}")
+        .replace("[fiber]", 'material = "<script>alert(1)</script> $x^$"\n[fiber]')
+    )
+    (exp / "BAD" / "shapes").mkdir()
+    (exp / "BAD" / "shapes" / "f.png").write_bytes(photo)
+    doc, _, bad = check_run(tmp_path, exp, capsys, code=0, bad_status="ok", pdf=True)
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "<script>alert" not in html and "&lt;script&gt;" in html
+    assert "&lt;b&gt;&amp;" in html
+    assert (tmp_path / "out" / "report.pdf").read_bytes()[:4] == b"%PDF"
+    assert "alpha" in bad  # the spectrum figure with that title was drawn
+    assert not [n for n in bad.get("skipped", {}).values() if "internal" in n]
+
+
+def with_photo(exp, photo, *names):
+    shapes = exp / "BAD" / "shapes"
+    shapes.mkdir(exist_ok=True)
+    for n in names or ("good.png",):
+        (shapes / n).write_bytes(photo)
+    return shapes
+
+
+# ---------------------------------------------------------------------------- photos
+def test_image_bomb_is_refused_by_name_and_the_other_photos_kept(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo)
+    (shapes / "bomb.png").write_bytes(bomb_png())
+    t0 = time.perf_counter()
+    _, _, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["bomb.png", "max_megapixels", "30000"],
+    )
+    assert time.perf_counter() - t0 < 30  # not decoded: 900 megapixels would need ~40 GB
+    assert "alpha" in bad and bad["n_fibers"] == FIBERS_PER_PHOTO
+
+
+def test_truncated_and_fake_photos_name_the_file_and_quote_no_bytes(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo)
+    (shapes / "cut.png").write_bytes(photo[: len(photo) // 3])
+    (shapes / "fake.png").write_bytes(b"SECRETBYTES" * 50)
+    _, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["cut.png", "truncated", "fake.png"],
+    )
+    assert "SECRET" not in text and "SECRET" not in json.dumps(bad)
+    assert "SECRET" not in (tmp_path / "out" / "report.html").read_text()
+
+
+def test_bmp_photos_are_read_and_other_files_are_listed_as_ignored(tmp_path, exp, capsys, photo):
+    import cv2
+
+    shapes = exp / "BAD" / "shapes"
+    shapes.mkdir()
+    img = cv2.imdecode(np.frombuffer(photo, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert cv2.imwrite(str(shapes / "scan.bmp"), img)
+    (shapes / "notes.txt").write_text("taken on Monday")
+    _, text, bad = check_run(
+        tmp_path, exp, capsys, code=0, bad_status="ok", named=["shapes/notes.txt: ignored"]
+    )
+    assert bad["n_fibers"] == FIBERS_PER_PHOTO and "alpha" in bad
+
+
+def test_max_modes_truncates_every_per_mode_array(tmp_path, exp, capsys, photo):
+    with_photo(exp, photo)
+    toml = exp / "BAD" / "sample.toml"
+    toml.write_text(toml.read_text().replace('"0.02 mm"', '"0.02 mm"\nmax_modes = 8'))
+    _, _, bad = check_run(tmp_path, exp, capsys, code=0, bad_status="ok")
+    modes = (tmp_path / "out" / "BAD" / "modes.csv").read_text().splitlines()
+    assert len(modes) == 1 + 8 * FIBERS_PER_PHOTO  # header + 8 modes per fiber
+
+
+# ---------------------------------------------------------------------------- files and links
+def test_an_unreadable_file_is_an_error_of_that_file_only(
+    tmp_path, exp, capsys, monkeypatch, photo
+):
+    with_photo(exp, photo, "a.png", "locked.png")
+    real = pipeline._sha256
+
+    def deny(path):  # root can read mode-000 files, so the OS refusal is injected here
+        if path.name == "locked.png":
+            raise PermissionError(13, "Permission denied", str(path))
+        return real(path)
+
+    monkeypatch.setattr(pipeline, "_sha256", deny)
+    _, _, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["locked.png", "cannot read (Permission denied)"],
+    )
+    assert bad["n_fibers"] == FIBERS_PER_PHOTO  # a.png was still measured
+    assert "shapes/locked.png" not in json.dumps(bad["skipped"])
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads mode-000 files")
+def test_a_mode_000_file(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo, "a.png", "locked.png")
+    (shapes / "locked.png").chmod(0)
+    try:
+        check_run(tmp_path, exp, capsys, code=1, bad_status="partial", named=["locked.png"])
+    finally:
+        (shapes / "locked.png").chmod(0o644)
+
+
+def test_links_out_of_the_experiment_are_not_followed(tmp_path, exp, capsys, photo):
+    outside = tmp_path / "private"
+    outside.mkdir()
+    (outside / "secret.csv").write_text("mass_mg,length_mm\nTOPSECRET,1\n" + "1,200\n" * 5)
+    shapes = with_photo(exp, photo)
+    os.symlink(outside / "secret.csv", shapes / "link.png")
+    os.symlink(outside / "secret.csv", exp / "BAD" / "masses.csv")
+    os.symlink(outside, exp / "ELSEWHERE")
+    doc, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=0,
+        bad_status="ok",
+        named=["shapes/link.png", "not followed", "ELSEWHERE: skipped"],
+    )
+    everything = text + (tmp_path / "out" / "report.html").read_text() + json.dumps(doc)
+    assert "TOPSECRET" not in everything
+    assert "masses.csv" not in json.dumps(bad["errors"])  # never read, so no error either
+    assert "weighing" in bad["skipped"]
+    assert set(doc["samples"]) == {"GOOD", "BAD"}
+
+
+# ---------------------------------------------------------------------------- logs
+def write_log(path: Path, header, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+
+
+def test_forces_beyond_any_instrument_are_refused_by_line(tmp_path, exp, capsys, photo):
+    with_photo(exp, photo)
+    text = (DEMO / "DEN" / "compression" / "stack.csv").read_text().splitlines()
+    rows = [text[0]] + [
+        f"{ln.split(',')[0]},{float(ln.split(',')[1]) * 1e300:.6g}" for ln in text[1:]
+    ]
+    (exp / "BAD" / "compression").mkdir()
+    (exp / "BAD" / "compression" / "stack.csv").write_text("\n".join(rows) + "\n")
+    _, _, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["stack.csv", "physical range", "line "],
+    )
+    assert "alpha" in bad  # the spectrum survived
+
+
+def test_a_compression_log_whose_time_goes_back_is_refused(tmp_path, exp, capsys, photo):
+    with_photo(exp, photo)
+    gaps = np.linspace(23, 15, 40)
+    t = np.arange(40.0)
+    t[20:] -= 18.5
+    write_log(
+        exp / "BAD" / "compression" / "stack.csv",
+        "time_s,gap_mm,force_N",
+        [(a, b, 0.01 * i) for i, (a, b) in enumerate(zip(t, gaps, strict=True))],
+    )
+    check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["stack.csv", "line 22", "time decreases"],
+    )
+
+
+def test_log_cells_are_named_not_quoted(tmp_path, exp, capsys):
+    shutil.copy(DEMO / "PP1" / "masses.csv", exp / "BAD" / "masses.csv")
+    lines = (exp / "BAD" / "masses.csv").read_text().splitlines()
+    lines[3] = "SECRET42,199.5"
+    lines[5] = "-1.2,199.5"
+    (exp / "BAD" / "masses.csv").write_text("\n".join(lines) + "\n")
+    _, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="failed",
+        named=["masses.csv", "line 4", "not a number"],
+    )
+    assert "SECRET42" not in text and "SECRET42" not in json.dumps(bad)
+    lines[3] = "1.3,199.5"
+    (exp / "BAD" / "masses.csv").write_text("\n".join(lines) + "\n")
+    shutil.rmtree(tmp_path / "out")
+    check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="failed",
+        named=["masses.csv", "line 6", "mass must be positive"],
+    )
+
+
+def test_stretching_forces_beyond_any_instrument(tmp_path, exp, capsys, photo):
+    st = exp / "BAD" / "stretching"
+    st.mkdir()
+    (st / "f.png").write_bytes(photo)
+    write_log(st / "f.csv", "length_mm,force_N", [(18 + 0.01 * i, 1e300 * i) for i in range(20)])
+    check_run(tmp_path, exp, capsys, code=1, bad_status="failed", named=["f.csv", "physical range"])
+
+
+def test_oscillation_trace_of_extreme_values_is_contained(tmp_path, exp, capsys):
+    t = np.arange(400) * 0.002
+    y = 1e300 * np.sin(2 * np.pi * 20 * t) * np.exp(-t)
+    write_log(exp / "BAD" / "oscillation" / "c.csv", "time_s,position_mm", zip(t, y, strict=True))
+    toml = exp / "BAD" / "sample.toml"
+    toml.write_text(toml.read_text() + '[oscillation]\nlength = "50 mm"\n')
+    _, _, bad = check_run(tmp_path, exp, capsys, code=1, bad_status="failed", named=["c.csv"])
+    assert any(k.endswith("c.csv") for k in bad["errors"])
+
+
+def test_relaxation_time_going_back(tmp_path, exp, capsys):
+    write_log(
+        exp / "BAD" / "relaxation" / "hold.csv",
+        "time_s,force_N",
+        [(i if i < 15 else i - 20, 10 - 0.01 * i) for i in range(30)],
+    )
+    check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="failed",
+        named=["hold.csv", "time does not increase"],
+    )
+
+
+# ---------------------------------------------------------------------------- bugs
+def test_a_bug_in_one_stage_keeps_the_other_stages(tmp_path, exp, capsys, monkeypatch, photo):
+    with_photo(exp, photo)
+    shutil.copy(DEMO / "PP1" / "masses.csv", exp / "BAD" / "masses.csv")
+
+    real = pipeline._stage_shapes
+
+    def boom(res, cfg, inv, q):
+        if inv.folder.name == "BAD":
+            raise ZeroDivisionError("injected")
+        return real(res, cfg, inv, q)
+
+    monkeypatch.setattr(pipeline, "_stage_shapes", boom)
+    doc, _, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["internal error in stage shapes", "ZeroDivisionError"],
+    )
+    assert "linear_density_kg_per_m" in bad  # the weighing survived
+    assert bad["internal_errors"] and "Traceback" in bad["internal_errors"][0]
+
+
+@pytest.mark.skipif(
+    __import__("multiprocessing").get_start_method() != "fork",
+    reason="the injected fault reaches the workers through fork",
+)
+def test_a_worker_that_dies_costs_only_its_own_sample(tmp_path, exp, capsys, monkeypatch):
+    shutil.copytree(exp / "GOOD", exp / "GOOD2")
+    (exp / "GOOD2" / "sample.toml").write_text(GOOD_TOML.replace("GOOD", "GOOD2"))
+    real = pipeline._stage_weighing
+
+    def die(res, cfg, inv):
+        if inv.folder.name == "BAD":
+            os._exit(9)  # as if the kernel's OOM killer took this worker
+        return real(res, cfg, inv)
+
+    monkeypatch.setattr(pipeline, "_stage_weighing", die)
+    doc, _, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="failed",
+        named=["the process analysing this sample died"],
+        extra=["--jobs", "2"],
+    )
+    good2 = doc["samples"]["GOOD2"]
+    assert good2["status"] == "ok" and good2["linear_density_kg_per_m"] > 0
+
+
+def test_a_figure_that_cannot_be_drawn_leaves_the_rest_of_the_report(
+    tmp_path, exp, capsys, monkeypatch, photo
+):
+    from fiberlab.report import figures
+
+    with_photo(exp, photo)
+
+    def boom(*a, **k):
+        raise RuntimeError("injected drawing failure")
+
+    monkeypatch.setattr(figures, "spectrum_figure", boom)
+    check_run(tmp_path, exp, capsys, code=0, bad_status="ok", pdf=True)
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "figure not drawn: Roughness spectrum" in html and "injected drawing" in html
+    assert (tmp_path / "out" / "report.pdf").is_file()
+
+
+def test_a_sample_named_dot_dot_stays_inside_the_output(tmp_path, exp, capsys):
+    toml = exp / "BAD" / "sample.toml"
+    toml.write_text(toml.read_text().replace('name = "BAD"', 'name = ".."'))
+    shutil.copy(DEMO / "PP1" / "masses.csv", exp / "BAD" / "masses.csv")
+    check_run(tmp_path, exp, capsys, code=0, bad_status="ok")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp", "out"]
+    assert (tmp_path / "out" / "sample" / "masses.csv").is_file()
+
+
+# ---------------------------------------------------------------------------- --out and friends
+@pytest.fixture
+def no_analysis(monkeypatch):
+    def refuse(*a, **k):
+        raise AssertionError("the analysis started before the arguments were checked")
+
+    monkeypatch.setattr(pipeline, "analyse_sample", refuse)
+
+
+def refused(capsys, tmp_path, exp, out, *named, extra=()):
+    before = snapshot(tmp_path)
+    rc, so, se = run(capsys, exp, "--out", out, *extra)
+    assert rc == 2, so + se
+    assert len(se.strip().splitlines()) == 1 and se.startswith("error: ")
+    for word in named:
+        assert word in se, (word, se)
+    assert snapshot(tmp_path) == before  # byte-identical, nothing added
+    no_temp_left(tmp_path)
+    return se
+
+
+def test_out_equal_to_or_inside_the_experiment_is_refused(tmp_path, exp, capsys, no_analysis):
+    refused(capsys, tmp_path, exp, exp, "inside the experiment")
+    refused(capsys, tmp_path, exp, exp / "GOOD", "inside the experiment")
+    refused(capsys, tmp_path, exp, exp / "GOOD" / "new", "inside the experiment")
+    refused(capsys, tmp_path, exp / "GOOD", tmp_path, "contains the experiment")
+
+
+def test_out_on_the_users_own_files_is_refused(tmp_path, exp, capsys, no_analysis, monkeypatch):
+    docs = tmp_path / "mydocs"
+    (docs / "sub").mkdir(parents=True)
+    (docs / "thesis.tex").write_text("three years of work")
+    (docs / "sub" / "data.bin").write_bytes(os.urandom(64))
+    refused(capsys, tmp_path, exp, docs, "no .fiberlab-report marker")
+    (tmp_path / "notes.txt").write_text("keep me")
+    refused(capsys, tmp_path, exp, tmp_path / "notes.txt", "is an existing file")
+    refused(capsys, tmp_path, exp, tmp_path / "notes.txt" / "sub", "is a file, not a folder")
+    os.symlink(docs, tmp_path / "shortcut")
+    refused(capsys, tmp_path, exp, tmp_path / "shortcut", "symbolic link")
+    monkeypatch.chdir(docs)
+    refused(capsys, tmp_path, exp, ".", "not a fiberlab output folder")
+
+
+def test_out_that_cannot_be_created_is_refused_first(tmp_path, exp, capsys, no_analysis):
+    refused(capsys, tmp_path, exp, "/proc/1/fiberlab-out", "cannot create")
+
+
+def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, exp, capsys):
+    shutil.rmtree(exp / "BAD")
+    out = tmp_path / "out"
+    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0
+    first = snapshot(out)
+    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0  # its own folder: replaced
+    assert set(snapshot(out)) == set(first)
+    no_temp_left(tmp_path)
+    (out / "my-notes.md").write_text("added by hand")
+    se = refused(capsys, tmp_path, exp, out, "'my-notes.md' was not written by fiberlab")
+    assert "choose a new or empty folder" in se
+    (out / "my-notes.md").unlink()
+    with open(out / "results.json", "a") as fh:
+        fh.write(" ")
+    refused(capsys, tmp_path, exp, out, "'results.json' was changed after fiberlab wrote it")
+
+
+def test_old_reports_without_the_marker_are_recognised_but_kept(tmp_path, exp, capsys):
+    old = tmp_path / "old-report"
+    old.mkdir()
+    (old / "results.json").write_text("{}")
+    (old / "report.html").write_text("<html></html>")
+    refused(capsys, tmp_path, exp, old, "older than 0.2", "delete it yourself")
+
+
+def test_bad_schedulers_are_refused_before_the_analysis(
+    tmp_path, exp, capsys, no_analysis, monkeypatch
+):
+    pytest.importorskip("dask.distributed")
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    refused(capsys, tmp_path, exp, out, "--scheduler 'garbage'", extra=["--scheduler", "garbage"])
+    assert time.perf_counter() - t0 < 5
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT_S", 1.0)
+    t0 = time.perf_counter()
+    refused(
+        capsys,
+        tmp_path,
+        exp,
+        out,
+        "no Dask scheduler answered within 1 s",
+        extra=["--scheduler", "tcp://127.0.0.1:1"],
+    )
+    assert time.perf_counter() - t0 < 10
+
+
+def test_a_missing_experiment_is_a_usage_error(tmp_path, capsys):
+    rc, _, se = run(capsys, tmp_path / "nope", "--out", tmp_path / "out")
+    assert rc == 2 and "does not exist" in se
+    assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------------- signals
+def test_stale_temporary_folders_of_dead_runs_are_removed(tmp_path, exp, capsys):
+    shutil.rmtree(exp / "BAD")
+    marker = json.dumps({"written_by": "fiberlab", "files": None})
+    dead = tmp_path / ".out.tmp-999999999-abc"  # above any pid_max
+    live = tmp_path / f".out.tmp-{os.getppid()}-abc"  # a running process: left alone
+    foreign = tmp_path / ".out.tmp-999999998-xyz"  # no marker: not provably ours
+    for d in (dead, live, foreign):
+        d.mkdir()
+        (d / "results.json").write_text("{}")
+    for d in (dead, live):
+        (d / REPORT_MARKER).write_text(marker)
+    rc, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
+    assert rc == 0
+    assert not dead.exists() and live.exists() and foreign.exists()
+    assert "left by an interrupted run" in se
+
+
+def _start(exp, out):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.Popen(
+        [sys.executable, "-m", "fiberlab.cli", "run", str(exp), "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def _wait_for_temp(parent: Path, proc, timeout=60):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if any(".tmp-" in p.name for p in parent.iterdir()):
+            return
+        if proc.poll() is not None:
+            pytest.fail("the run ended before it could be interrupted")
+        time.sleep(0.02)
+    pytest.fail("no temporary output folder appeared")
+
+
+@pytest.fixture
+def slow_exp(tmp_path):
+    """An experiment that takes a few seconds (photos), so that it can be interrupted."""
+    e = tmp_path / "exp"
+    shutil.copytree(DEMO / "DEN", e / "DEN")
+    return e
+
+
+def test_sigterm_removes_the_temporary_output(tmp_path, slow_exp):
+    before = snapshot(slow_exp)
+    proc = _start(slow_exp, tmp_path / "out")
+    _wait_for_temp(tmp_path, proc)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp"]
+    assert snapshot(slow_exp) == before
+
+
+def test_sigkill_leaves_a_temporary_folder_that_the_next_run_removes(tmp_path, slow_exp, capsys):
+    proc = _start(slow_exp, tmp_path / "out")
+    _wait_for_temp(tmp_path, proc)
+    proc.kill()
+    proc.communicate(timeout=60)
+    left = [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+    assert len(left) == 1
+    rc, _, se = run(capsys, slow_exp, "--out", tmp_path / "out", "--no-pdf")
+    assert rc == 0 and f"removed {left[0]}" in se
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exp", "out"]
