@@ -120,8 +120,22 @@ def _cmd_simulate(args) -> int:
         scheduler=args.scheduler,
         progress=sys.stderr.isatty() and not args.quiet,
     )
-    print(summary.to_string(index=False) if hasattr(summary, "to_string") else summary)
-    return 0
+    print(summary.to_string(index=False))
+    # 0: every task converged; 1: some task ended in error or with unconverged steps (the
+    # others are kept and summarised); 2 (refusals before any task ran) comes from main()
+    bad = summary[summary["status"] != "converged"]
+    for _, row in bad.iterrows():
+        why = row.get("error")
+        if not isinstance(why, str):
+            why = f"{int(row.get('n_unconverged', 0))} step(s) reached max_iter"
+        print(f"  {row['status']}: {row['task']}: {why}", file=sys.stderr)
+    if "error" in summary:
+        for _, row in summary[summary["status"] == "converged"].iterrows():
+            if isinstance(row["error"], str):
+                print(f"  note: {row['task']}: {row['error']}", file=sys.stderr)
+    if len(bad):
+        print(f"{len(bad)} of {len(summary)} tasks did not converge", file=sys.stderr)
+    return 1 if len(bad) else 0
 
 
 def _cmd_synth_demo(args) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import re
-import reprlib
 import tomllib
 import unicodedata
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
+from .text import one_line, show_value
 
 __all__ = [
     "SCHEMA",
@@ -27,7 +27,7 @@ __all__ = [
     "load_sample_config",
     "parse_quantity",
     "unit_factor",
-    "show_value",
+    "read_toml",
     "describe_schema",
 ]
 
@@ -141,18 +141,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
 MAX_CONFIG_BYTES = 1 << 20
 #: Longest name or material text accepted.
 MAX_TEXT_CHARS = 200
-
-_SHOW = reprlib.Repr()
-_SHOW.maxlevel, _SHOW.maxlist, _SHOW.maxdict = 2, 4, 4
-_SHOW.maxstring = _SHOW.maxother = 60
-
-
-def show_value(value) -> str:
-    """A short, bounded repr of a user's value for error messages (deep or huge values too)."""
-    try:
-        return _SHOW.repr(value)
-    except (RecursionError, ValueError):
-        return f"<{type(value).__name__}>"
 
 
 @lru_cache(maxsize=1)
@@ -395,27 +383,56 @@ def parse_sample_config(data: dict, *, path=None, default_name="sample") -> Samp
     )
 
 
+def read_toml(path, *, max_bytes: int = MAX_CONFIG_BYTES, what: str = "configuration") -> dict:
+    """Read a TOML file safely: bounded size, UTF-8, bounded nesting, one-line errors.
+
+    Used for sample.toml and for simulation sweep files.
+
+    Raises
+    ------
+    ConfigError
+        Missing, not a file, larger than ``max_bytes``, unreadable, not UTF-8, not TOML,
+        nested too deeply, or an integer beyond Python's digit limit.
+    """
+    path = Path(path)
+    try:
+        st = path.stat()
+        if not path.is_file():
+            raise ConfigError(f"is not a file (expected a {what} file)", path)
+        if st.st_size > max_bytes:
+            raise ConfigError(
+                f"is {st.st_size:,} bytes, too large for a {what} (at most {max_bytes:,})",
+                path,
+            )
+        with open(path, "rb") as fh:
+            raw = fh.read(max_bytes + 1)
+    except FileNotFoundError:
+        raise ConfigError(f"{what} file not found", path) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
+    if len(raw) > max_bytes:
+        raise ConfigError(f"is larger than {max_bytes:,} bytes", path)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x}); save it as UTF-8",
+            path,
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"invalid TOML: {one_line(exc)}", path) from None
+    except RecursionError:
+        raise ConfigError("invalid TOML: arrays or tables nested too deeply", path) from None
+    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+        raise ConfigError(f"invalid TOML: {one_line(exc)}", path) from None
+
+
 def load_sample_config(path) -> SampleConfig:
     """Read and validate ``sample.toml``; the sample name defaults to the folder name."""
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise ConfigError(
-                f"{size} bytes is too large for a configuration (at most {MAX_CONFIG_BYTES})",
-                path,
-            )
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError("not UTF-8 text", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"invalid TOML: {exc}", path) from None
-    except RecursionError:
-        raise ConfigError("invalid TOML: arrays or tables nested too deeply", path) from None
+    data = read_toml(path, what="sample.toml")
     return parse_sample_config(data, path=path, default_name=path.parent.name)
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "check_output_target",
     "remove_stale",
     "claim_folder",
+    "atomic_write_file",
     "read_marker",
     "to_jsonable",
     "REPORT_MARKER",
@@ -142,7 +143,9 @@ def _not_ours(folder: Path, marker: str) -> str | None:
     return None
 
 
-def check_output_target(target, *, protect=(), marker=REPORT_MARKER, replace=True) -> Path:
+def check_output_target(
+    target, *, protect=(), marker=REPORT_MARKER, replace=True, adopted=False
+) -> Path:
     """Refuse an output path that could cost the user data; return it as an absolute path.
 
     Parameters
@@ -156,6 +159,8 @@ def check_output_target(target, *, protect=(), marker=REPORT_MARKER, replace=Tru
     replace : bool
         True: an existing folder will be replaced, so everything in it must be listed in its
         marker's manifest, unchanged.  False (resumable sweeps): it must only carry the marker.
+    adopted : bool
+        The caller has recognised an unmarked folder as fiberlab's (see :func:`claim_folder`).
 
     Raises
     ------
@@ -193,7 +198,7 @@ def check_output_target(target, *, protect=(), marker=REPORT_MARKER, replace=Tru
         try:
             if replace:
                 why = _not_ours(target, marker)
-            elif any(target.iterdir()) and read_marker(target, marker) is None:
+            elif not adopted and any(target.iterdir()) and read_marker(target, marker) is None:
                 why = f"it holds files that fiberlab did not write (no {marker} marker)"
             else:
                 why = None
@@ -344,28 +349,55 @@ class OutputFolder:
         return False
 
 
-def claim_folder(target, *, protect=(), marker=SWEEP_MARKER, version="") -> Path:
+def claim_folder(target, *, protect=(), marker=SWEEP_MARKER, version="", adopt=None) -> Path:
     """Create (or reuse) a resumable output folder that fiberlab adds to but never replaces.
 
     An existing folder is accepted only when it is empty or carries ``marker``; the marker is
-    written on first use.  Returns the absolute path.
+    written on first use.  ``adopt(folder) -> bool``, when given, recognises a folder that
+    an older fiberlab wrote before the marker existed (it is then marked and accepted).
+    Returns the absolute path.
 
     Raises
     ------
     UsageError
         As :func:`check_output_target`, or the folder cannot be created.
     """
-    target = check_output_target(target, protect=protect, marker=marker, replace=False)
+    absolute = Path(os.path.abspath(Path(target).expanduser()))
+    note = None
+    if adopt is not None and read_marker(absolute, marker) is None and adopt(absolute):
+        note = "written before the marker existed; adopted"
+    target = check_output_target(
+        target, protect=protect, marker=marker, replace=False, adopted=note is not None
+    )
     try:
         target.mkdir(parents=True, exist_ok=True)
         if read_marker(target, marker) is None:
             doc = {"written_by": "fiberlab", "fiberlab_version": version, "pid": os.getpid()}
+            if note:
+                doc["adopted"] = note
             (target / marker).write_text(json.dumps(doc, indent=1), encoding="utf-8")
     except OSError as exc:
         raise UsageError(
             f"--out {target}: cannot create it ({exc.strerror or exc.__class__.__name__})"
         ) from None
     return target
+
+
+def atomic_write_file(path, writer):
+    """``writer(tmp_path)`` fills a temporary file beside ``path``, which then replaces it.
+
+    Readers see the old file or the new one, never half of one; on any error the temporary
+    file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def atomic_dir(target, *, protect=(), version=""):

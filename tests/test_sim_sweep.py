@@ -6,8 +6,9 @@ import sys
 import pandas as pd
 import pytest
 
-from fiberlab.errors import ConfigError
-from fiberlab.sim.sweep import load_sweep, run_sweep
+from fiberlab.errors import ConfigError, UsageError
+from fiberlab.outputs import SWEEP_MARKER
+from fiberlab.sim.sweep import load_sweep, run_sweep, task_id_value
 
 SWEEP = """
 [sweep]
@@ -69,12 +70,33 @@ def test_bad_keys_raise_config_error(tmp_path, old, new, match):
     assert exc.value.path == p
 
 
+def test_task_ids_are_unique_and_keep_the_old_form():
+    # :g when it reads back exactly (the ids of every sweep written so far), else repr
+    assert [task_id_value(v) for v in (2.0, 0.5, 3.5, 1e-05, 1000.0, 7)] == [
+        "2", "0.5", "3.5", "1e-05", "1000", "7",
+    ]  # fmt: skip
+    assert task_id_value(2.0000001) == "2.0000001"
+    assert task_id_value(0.1234567) == "0.1234567"
+    for a, b in ((2.0, 2.0000001), (1 / 3, 0.333333), (1e-7, 1.0000001e-7)):
+        assert task_id_value(a) != task_id_value(b)
+
+
+def test_close_values_are_distinct_tasks(tmp_path):
+    cfg = load_sweep(_write(tmp_path, SWEEP.replace("amplitude = [0.5, 1.0]",
+                                                    "amplitude = [1.0, 1.0000001]")))  # fmt: skip
+    ids = [t["id"] for t in cfg["tasks"]]
+    assert ids[:2] == ["smd_amplitude1_s0", "smd_amplitude1_s1"]
+    assert ids[2:] == ["smd_amplitude1.0000001_s0", "smd_amplitude1.0000001_s1"]
+
+
 def test_sweep_runs_and_rerun_skips(tmp_path):
     p = _write(tmp_path, SWEEP)
     out = tmp_path / "out"
     s1 = run_sweep(p, out_dir=out, jobs=2, progress=False)
     assert len(s1) == 4 and (s1["status"] == "converged").all()
     assert (out / "summary.csv").exists() and (out / "summary.png").stat().st_size > 1000
+    assert (out / SWEEP_MARKER).is_file()
+    assert not [p for p in out.rglob("*.tmp")]  # atomic writes leave no temporary files
     assert not s1["skipped"].any()
     s2 = run_sweep(p, out_dir=out, jobs=1, progress=False)
     assert s2["skipped"].all()
@@ -87,8 +109,9 @@ def test_dask_scheduler_without_dask_is_a_clear_error(tmp_path, monkeypatch):
     # a None entry in sys.modules makes the import fail exactly as if dask were absent
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     p = _write(tmp_path, SWEEP)
-    with pytest.raises(ConfigError, match="needs dask.distributed"):
+    with pytest.raises(UsageError, match="needs dask.distributed"):
         run_sweep(p, out_dir=tmp_path / "o", scheduler="tcp://127.0.0.1:8786", progress=False)
+    assert not (tmp_path / "o").exists()  # refused before anything was written
 
 
 @pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="needs dask")
@@ -100,3 +123,47 @@ def test_dask_local_cluster_matches_local_processes(tmp_path):
     assert s_dask["task"].tolist() == s_proc["task"].tolist()
     pd.testing.assert_series_equal(s_dask["iterations"], s_proc["iterations"])
     assert (tmp_path / "dask" / "tasks" / "smd_amplitude1_s0" / "final.npz").exists()
+
+
+def test_folder_written_before_the_marker_is_resumed(tmp_path):
+    p = _write(tmp_path, SWEEP.replace("seeds = [0, 1]", "seeds = [0]"))
+    out = tmp_path / "out"
+    run_sweep(p, out_dir=out, jobs=1, progress=False)
+    (out / SWEEP_MARKER).unlink()  # as an older fiberlab left it
+    s2 = run_sweep(p, out_dir=out, jobs=1, progress=False)
+    assert s2["skipped"].all() and (out / SWEEP_MARKER).is_file()
+    # with a file of the user's in it, it is no longer recognisably fiberlab's
+    (out / SWEEP_MARKER).unlink()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(UsageError, match="did not write"):
+        run_sweep(p, out_dir=out, jobs=1, progress=False)
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_a_failing_task_is_an_error_row_not_a_lost_sweep(tmp_path, monkeypatch):
+    import fiberlab.sim.protocol as protocol
+
+    def boom(*a, **k):
+        raise MemoryError("simulated")
+
+    monkeypatch.setattr(protocol, "run_compression", boom)
+    p = _write(tmp_path, SWEEP.replace("seeds = [0, 1]", "seeds = [0]"))
+    s = run_sweep(p, out_dir=tmp_path / "out", jobs=1, progress=False)
+    assert (s["status"] == "error").all()
+    assert s["error"].str.contains("MemoryError").all()
+    assert (tmp_path / "out" / "summary.csv").exists()
+
+
+def test_long_sweep_gives_one_note_and_is_not_refused(tmp_path, capsys):
+    from fiberlab.sim.sweep import _time_note
+
+    text = SWEEP.replace("n_fibers = 3", "n_fibers = 50").replace("n_beads = 120", "n_beads = 2000")
+    text = text.replace("n_waves = 2", "n_waves = 20").replace("n_steps = 3", "n_steps = 300")
+    p = _write(tmp_path, text)
+    cfg = load_sweep(p)
+    assert len(cfg["tasks"]) == 4 and cfg["task_bytes"] > 300 * 2**20
+    _time_note(cfg, 2, p)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "estimated" in err and "max_iter" in err
+    _time_note(load_sweep(_write(tmp_path, SWEEP)), 2, p)  # a small sweep: silent
+    assert capsys.readouterr().err == ""
