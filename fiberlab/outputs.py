@@ -27,6 +27,7 @@ __all__ = [
     "remove_stale",
     "claim_folder",
     "atomic_write_file",
+    "sha256_file",
     "read_marker",
     "to_jsonable",
     "REPORT_MARKER",
@@ -74,7 +75,8 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _sha256(path: Path) -> str:
+def sha256_file(path) -> str:
+    """Hex sha256 of a file, read in 1 MiB chunks."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -135,7 +137,7 @@ def _not_ours(folder: Path, marker: str) -> str | None:
         if key not in manifest:
             return f"{key!r} was not written by fiberlab"
         try:
-            digest = _sha256(path)
+            digest = sha256_file(path)
         except OSError as exc:
             return f"{key!r} cannot be read ({exc.strerror or exc.__class__.__name__})"
         if digest != manifest[key]:
@@ -301,7 +303,7 @@ class OutputFolder:
             raise RuntimeError("commit() before reserve()")
         tmp, target = self.tmp, self.target
         files = {
-            rel.as_posix(): _sha256(tmp / rel)
+            rel.as_posix(): sha256_file(tmp / rel)
             for rel in sorted(_walk_files(tmp))
             if rel.as_posix() != REPORT_MARKER
         }

@@ -9,7 +9,6 @@ one bad file is recorded in ``errors`` without losing the results of the good on
 
 from __future__ import annotations
 
-import hashlib
 import traceback
 import warnings
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ import pandas as pd
 
 from .config import SampleConfig, load_sample_config
 from .errors import FiberlabError, InputError, StageError
+from .outputs import sha256_file
 
 __all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_experiment", "STAGES"]
 
@@ -117,14 +117,6 @@ def _inside(path: Path, root: Path) -> bool:
     return real == root or root in real.parents
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 #: What each sample sub-folder may hold (anything else there is listed as ignored).
 INPUT_FOLDERS = {
     "shapes": IMAGE_EXT,
@@ -149,7 +141,7 @@ class Inventory:
         for p in self._walk(folder, root, res):
             rel = p.relative_to(folder)
             try:
-                res.inputs[rel.as_posix()] = _sha256(p)
+                res.inputs[rel.as_posix()] = sha256_file(p)
             except OSError as exc:
                 res.error(p, f"cannot read ({exc.strerror or exc.__class__.__name__})")
                 continue

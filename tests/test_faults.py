@@ -319,14 +319,14 @@ def test_an_unreadable_file_is_an_error_of_that_file_only(
     tmp_path, exp, capsys, monkeypatch, photo
 ):
     with_photo(exp, photo, "a.png", "locked.png")
-    real = pipeline._sha256
+    real = pipeline.sha256_file
 
     def deny(path):  # root can read mode-000 files, so the OS refusal is injected here
         if path.name == "locked.png":
             raise PermissionError(13, "Permission denied", str(path))
         return real(path)
 
-    monkeypatch.setattr(pipeline, "_sha256", deny)
+    monkeypatch.setattr(pipeline, "sha256_file", deny)
     _, _, bad = check_run(
         tmp_path,
         exp,

@@ -25,8 +25,6 @@ Protocol
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -298,15 +296,10 @@ def _soft_prerelax(model: StackModel, pos, gap, fire: FireParams, path=None):
 
 
 def _atomic_write(path: Path, writer):
+    from ..outputs import atomic_write_file
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write_file(path, writer)
 
 
 def _npz_writer(arrays):
