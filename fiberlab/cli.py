@@ -17,6 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import FiberlabError
+from .text import printable
 
 __all__ = ["main"]
 
@@ -50,19 +51,24 @@ def _progress_printer(enabled):
     return update
 
 
+def _say(text, err=False):
+    """One line on the terminal: a file name cannot break it, forge a line or recolour it."""
+    print(printable(text), file=sys.stderr if err else sys.stdout)
+
+
 def _print_sample(r):
     v = r.values
     extra = f"  Φ_exp = {v['phi_exp']:.3g}" if v.get("phi_exp") is not None else ""
     extra += f"  α = {v['alpha']:.2f}" if v.get("alpha") is not None else ""
-    print(f"{r.name}: {r.status}{extra}")
+    _say(f"{r.name}: {r.status}{extra}")
     for path, msg in r.errors.items():
-        print(f"  error: {path}: {msg}", file=sys.stderr)
+        _say(f"  error: {path}: {msg}", err=True)
     for w in r.warnings:
-        print(f"  warning: {w}", file=sys.stderr)
+        _say(f"  warning: {w}", err=True)
     for stage, why in r.skipped.items():
-        print(f"  skipped {stage}: {why}")
+        _say(f"  skipped {stage}: {why}")
     for n in r.notes:
-        print(f"  note: {n}")
+        _say(f"  note: {n}")
 
 
 def _cmd_run(args) -> int:
@@ -73,13 +79,13 @@ def _cmd_run(args) -> int:
     experiment = Path(args.experiment)
     # every argument is checked before any analysis: a bad --out or --scheduler costs nothing
     find_samples(experiment)
-    out_path = Path(args.out) if args.out else Path("reports") / experiment.resolve().name
+    out_path = args.out if args.out is not None else Path("reports") / experiment.resolve().name
     out = OutputFolder(out_path, protect=[experiment], version=__version__)
     scheduler = check_scheduler(args.scheduler)
     out.reserve()
     try:
         for stale in out.removed_stale:
-            print(f"removed {stale}, left by an interrupted run", file=sys.stderr)
+            _say(f"removed {stale}, left by an interrupted run", err=True)
         show = sys.stderr.isatty() and not args.quiet
         results, notes = run_experiment(
             experiment,
@@ -105,8 +111,8 @@ def _cmd_run(args) -> int:
     for r in results:
         _print_sample(r)
     for n in notes:
-        print(n)
-    print(f"report: {out.target / 'report.html'}")
+        _say(n)
+    _say(f"report: {out.target / 'report.html'}")
     return 0 if all(r.status == "ok" for r in results) else 1
 
 
@@ -214,7 +220,7 @@ def main(argv=None) -> int:
     except FiberlabError as exc:
         if args.debug:
             raise
-        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        _say(f"error: {' '.join(str(exc).split())}", err=True)
         return 2
     except Terminated:
         print("terminated", file=sys.stderr)

@@ -12,14 +12,13 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-import unicodedata
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .text import one_line, show_value
+from .text import has_hidden_characters, one_line, show_value
 
 __all__ = [
     "SCHEMA",
@@ -276,8 +275,12 @@ def _convert(key: Key, value, where, path):
             raise ConfigError(
                 f"{where}: text of {len(value)} characters (at most {MAX_TEXT_CHARS})", path
             )
-        if any(unicodedata.category(c) in ("Cc", "Cs") for c in value):
-            raise ConfigError(f"{where} = {shown}: control characters are not allowed", path)
+        if has_hidden_characters(value):
+            raise ConfigError(
+                f"{where} = {shown}: control, line-separator or reordering characters are "
+                "not allowed",
+                path,
+            )
         return value
     if key.kind == "bool":
         if not isinstance(value, bool):
@@ -447,7 +450,7 @@ def describe_schema() -> str:
             kind = k.kind if k.kind != "choice" else " / ".join(f'"{c}"' for c in k.choices)
             rng = "–" if k.lo is None else f"{k.lo:g} – {k.hi:g}"
             if k.kind == "str":
-                rng = f"≤ {MAX_TEXT_CHARS} characters, no control characters"
+                rng = f"≤ {MAX_TEXT_CHARS} characters, no control or reordering characters"
             lines.append(
                 f"| {sec and f'[{sec}]'} | `{name}` | {kind} | {k.unit or '–'} | {rng} | {k.doc} |"
             )

@@ -3,6 +3,7 @@ then swap it into place, so a reader never sees a half-written report."""
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import math
@@ -10,7 +11,10 @@ import os
 import re
 import secrets
 import shutil
+import socket
+import sys
 import tempfile
+from collections import Counter
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -18,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import UsageError
+from .text import clean, shown_path
 
 __all__ = [
     "write_experiment",
@@ -38,7 +43,9 @@ __all__ = [
 def to_jsonable(obj):
     """Plain JSON types; NaN/inf become null (JSON has no NaN)."""
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {clean(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, str):
+        return clean(obj)
     if isinstance(obj, (list, tuple)):
         return [to_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
@@ -51,7 +58,7 @@ def to_jsonable(obj):
         f = float(obj)
         return f if math.isfinite(f) else None
     if isinstance(obj, Path):
-        return str(obj)
+        return clean(obj)
     return obj
 
 
@@ -98,7 +105,11 @@ def read_marker(folder, marker=REPORT_MARKER) -> dict | None:
 
 def _walk_files(folder: Path):
     """Relative paths of every entry below ``folder`` that is not a folder (links not followed)."""
-    for root, dirs, files in os.walk(folder, followlinks=False):
+
+    def fail(exc):  # an unreadable sub-folder may hold the user's files: never assume
+        raise exc
+
+    for root, dirs, files in os.walk(folder, followlinks=False, onerror=fail):
         r = Path(root)
         for d in list(dirs):
             if (r / d).is_symlink():
@@ -145,6 +156,23 @@ def _not_ours(folder: Path, marker: str) -> str | None:
     return None
 
 
+def _within(path: Path, root: Path) -> bool:
+    """Whether ``path`` is ``root`` or lies below it, by file identity: also through links,
+    bind mounts and case-insensitive file systems, where comparing names is not enough."""
+    try:
+        root_stat = os.stat(root)
+    except OSError:
+        return False
+    for anc in [path, *path.parents]:
+        try:
+            st = os.stat(anc)
+        except OSError:
+            continue  # not there yet: its parents decide
+        if (st.st_dev, st.st_ino) == (root_stat.st_dev, root_stat.st_ino):
+            return True
+    return False
+
+
 def check_output_target(
     target, *, protect=(), marker=REPORT_MARKER, replace=True, adopted=False
 ) -> Path:
@@ -170,19 +198,21 @@ def check_output_target(
         The target is, lies inside or contains a protected folder; is a file or a link; lies
         below a file; or is a non-empty folder that fiberlab did not write.
     """
+    if not str(target).strip():
+        raise UsageError("--out is empty; give a folder")
     target = Path(os.path.abspath(Path(target).expanduser()))
-    shown = str(target)
-    real = target.resolve()
+    shown = shown_path(target)
     for p in protect:
         pr = Path(p).resolve()
-        if real == pr or pr in real.parents:
+        if _within(target, pr):
             raise UsageError(
-                f"--out {shown} is inside the experiment folder {pr}: the report must be "
-                "written outside the data; choose another --out"
+                f"--out {shown} is inside the experiment folder {shown_path(pr)}: the report "
+                "must be written outside the data; choose another --out"
             )
-        if real in pr.parents:
+        if _within(pr, target):
             raise UsageError(
-                f"--out {shown} contains the experiment folder {pr}; choose another --out"
+                f"--out {shown} contains the experiment folder {shown_path(pr)}; "
+                "choose another --out"
             )
     for anc in target.parents:
         if anc.exists() or anc.is_symlink():
@@ -196,6 +226,11 @@ def check_output_target(
             raise UsageError(
                 f"--out {shown} is an existing file; fiberlab writes only into a new folder "
                 "or one it wrote itself"
+            )
+        if os.path.ismount(target):
+            raise UsageError(
+                f"--out {shown} is a mount point, which cannot be swapped into place; "
+                "give a folder inside it"
             )
         try:
             if replace:
@@ -216,15 +251,53 @@ def check_output_target(
     return target
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    rc = renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    return rc == 0
+
+
+def _host() -> str:
+    return socket.gethostname()
+
+
+def _locked(path: Path) -> bool:
+    """Whether another process holds the lock a running fiberlab keeps on its marker."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # also releases the lock just taken
+    return False
+
+
 def remove_stale(target) -> list[Path]:
     """Remove the temporary folders that dead fiberlab runs left beside ``target``.
 
-    Only hidden siblings named ``.<name>.tmp-<pid>-*`` or ``.<name>.old-<pid>-*`` whose
-    process no longer runs and that carry a fiberlab marker are removed.
+    A hidden sibling ``.<name>.tmp-<pid>-*`` is removed only when its marker names the same
+    pid and this host, no process holds the marker's lock (a live run elsewhere, e.g. in a
+    container with its own pids, still does), and the pid no longer runs.  A leftover
+    ``.<name>.old-<pid>-*`` (a replaced report) is removed only when everything in it is
+    listed unchanged in its marker's manifest.
     """
     target = Path(target)
     parent = target.parent
-    pattern = re.compile(rf"\.{re.escape(target.name)}\.(?:tmp|old)-(\d+)-")
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.(tmp|old)-(\d+)-")
     removed = []
     try:
         entries = list(parent.iterdir())
@@ -234,13 +307,27 @@ def remove_stale(target) -> list[Path]:
         m = pattern.match(entry.name)
         if m is None or entry.is_symlink() or not entry.is_dir():
             continue
-        pid = int(m.group(1))
+        kind, pid = m.group(1), int(m.group(2))
         if pid == os.getpid() or _pid_alive(pid):
             continue
-        if read_marker(entry, REPORT_MARKER) is None:
+        doc = read_marker(entry, REPORT_MARKER)
+        if doc is None:
             continue
-        shutil.rmtree(entry, ignore_errors=True)
-        removed.append(entry)
+        try:
+            if kind == "tmp":
+                ours = (
+                    doc.get("pid") == pid
+                    and doc.get("host") == _host()
+                    and doc.get("files") is None
+                    and not _locked(entry / REPORT_MARKER)
+                )
+            else:
+                ours = _not_ours(entry, REPORT_MARKER) is None
+        except OSError:
+            ours = False
+        if ours:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
     return removed
 
 
@@ -263,6 +350,7 @@ class OutputFolder:
         self.tmp: Path | None = None
         self.removed_stale: list[Path] = []
         self._made: list[Path] = []
+        self._lock: int | None = None
 
     def reserve(self) -> Path:
         """Create the hidden temporary folder (and missing parents); return it."""
@@ -280,10 +368,15 @@ class OutputFolder:
                 )
             )
             self._write_marker(self.tmp, files=None)
+            # held for the life of the run: remove_stale() of another run (another pid
+            # namespace, another host on a shared disk) sees this folder is in use
+            self._lock = os.open(self.tmp / REPORT_MARKER, os.O_RDONLY)
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
             self.abort()
             raise UsageError(
-                f"--out {self.target}: cannot create it ({exc.strerror or exc.__class__.__name__})"
+                f"--out {shown_path(self.target)}: cannot create it "
+                f"({exc.strerror or exc.__class__.__name__})"
             ) from None
         return self.tmp
 
@@ -292,16 +385,38 @@ class OutputFolder:
             "written_by": "fiberlab",
             "fiberlab_version": self.version,
             "pid": os.getpid(),
+            "host": _host(),
             "written": datetime.now(UTC).isoformat(timespec="seconds"),
             "files": files,
         }
-        (folder / REPORT_MARKER).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        # in place (same inode), so that the lock taken in reserve() stays on it
+        with open(folder / REPORT_MARKER, "r+" if files is not None else "w") as fh:
+            fh.truncate(0)
+            fh.write(json.dumps(doc, indent=1))
+
+    def _unlock(self):
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+
+    def _keep_aside(self, why: str):
+        """The output is complete but cannot replace the target: keep it, say where."""
+        aside = self.target.with_name(
+            f"{self.target.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+        )
+        os.replace(self.tmp, aside)
+        self.tmp = None
+        self._unlock()
+        raise UsageError(f"{why}; this run's output was written to {shown_path(aside)}")
 
     def commit(self) -> Path:
         """Swap the filled temporary folder into place; return the target path."""
         if self.tmp is None:
             raise RuntimeError("commit() before reserve()")
         tmp, target = self.tmp, self.target
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is not
         files = {
             rel.as_posix(): sha256_file(tmp / rel)
             for rel in sorted(_walk_files(tmp))
@@ -311,25 +426,56 @@ class OutputFolder:
         try:
             check_output_target(target, protect=self.protect)  # it may have changed meanwhile
         except UsageError as exc:
-            aside = target.with_name(
-                f"{target.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+            self._keep_aside(exc.reason)
+        try:
+            old = self._swap_in(tmp, target)
+        except OSError as exc:
+            self._keep_aside(
+                f"--out {shown_path(target)} could not be replaced "
+                f"({exc.strerror or exc.__class__.__name__})"
             )
-            os.replace(tmp, aside)
-            self.tmp = None
-            raise UsageError(f"{exc.reason}; this run's output was written to {aside}") from None
-        old = None
-        if target.exists():
-            old = target.with_name(f".{target.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
-            os.replace(target, old)
-        os.replace(tmp, target)
         self.tmp = None
+        self._unlock()
         self._made = []  # the parents now hold the output
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            shutil.rmtree(old, ignore_errors=True)  # the replaced report, checked to be ours
         return target
+
+    def _swap_in(self, tmp: Path, target: Path) -> Path | None:
+        """Put ``tmp`` at ``target``; return where the replaced folder now is (or None).
+
+        On Linux one ``renameat2(RENAME_EXCHANGE)`` swaps the two folders atomically, so no
+        interruption can leave the target missing; elsewhere two renames, undone if anything
+        (Ctrl-C, SIGTERM) interrupts them.  The replaced folder is checked once more after
+        the swap, in case files were written into it since :func:`check_output_target`.
+        """
+        if not target.exists():
+            os.replace(tmp, target)
+            return None
+        if _exchange(tmp, target):
+            old = tmp
+        else:
+            old = target.with_name(f".{target.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
+            try:
+                os.replace(target, old)
+                os.replace(tmp, target)
+            except BaseException:
+                if old.exists() and not target.exists():
+                    os.replace(old, target)
+                raise
+        why = _not_ours(old, REPORT_MARKER)
+        if why is not None:  # someone wrote into it meanwhile: put it back, keep ours aside
+            if old == tmp:
+                _exchange(tmp, target)
+            else:
+                os.replace(target, tmp)
+                os.replace(old, target)
+            self._keep_aside(f"--out {shown_path(target)} changed during the run: {why}")
+        return old
 
     def abort(self):
         """Remove the temporary folder and the parents this object created (when empty)."""
+        self._unlock()
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             self.tmp = None
@@ -413,12 +559,34 @@ def atomic_dir(target, *, protect=(), version=""):
 _RESERVED = {"results.json", "report.html", "report.pdf", REPORT_MARKER}
 
 
+#: Longest output file or folder name written (bytes of UTF-8; file systems allow 255).
+_MAX_NAME_BYTES = 100
+
+
 def _safe(name: str) -> str:
-    """A sample's folder name in the output: no separators, no leading dot ("." and ".."
-    would leave the output folder), never one of the report's own file names."""
-    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).lstrip(".")
-    keep = keep[:100] or "sample"
+    """A file or folder name for the output: no separators, no leading dot ("." and ".."
+    would leave the output folder), at most 100 bytes, never one of the report's own names."""
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in clean(name)).lstrip(".")
+    while len(keep.encode("utf-8")) > _MAX_NAME_BYTES:
+        keep = keep[:-1]
+    keep = keep or "sample"
     return keep + "_" if keep.lower() in _RESERVED else keep
+
+
+def _unique(names) -> dict:
+    """Each name → a distinct safe file stem (also on case-insensitive file systems)."""
+    used, out = set(), {}
+    for name in names:
+        stem = _safe(name)
+        while stem.lower() in used:
+            stem += "_"
+        used.add(stem.lower())
+        out[name] = stem
+    return out
+
+
+def _to_csv(table: pd.DataFrame, path: Path, **kw):
+    table.to_csv(path, index=False, errors="backslashreplace", **kw)
 
 
 _CSV_NAMES = {
@@ -430,6 +598,8 @@ _CSV_NAMES = {
 
 def _write_sample(folder: Path, res):
     folder.mkdir(parents=True, exist_ok=True)
+    traces = {n: n[6:] for n in res.tables if n.startswith("trace_")}
+    trace_files = _unique(traces.values())
     for name, table in res.tables.items():
         if not isinstance(table, pd.DataFrame):
             continue
@@ -437,24 +607,31 @@ def _write_sample(folder: Path, res):
         if cols is not None:
             extra = [c for c in table.columns if c not in cols]
             table = table[cols + extra]
-        if name.startswith("trace_"):
+        if name in traces:
             (folder / "traces").mkdir(exist_ok=True)
-            table.to_csv(folder / "traces" / f"{name[6:]}.csv", index=False)
+            _to_csv(table, folder / "traces" / f"{trace_files[traces[name]]}.csv")
         else:
-            table.to_csv(folder / f"{name}.csv", index=False)
+            _to_csv(table, folder / f"{_safe(name)}.csv")
     if res.centerlines:
         cdir = folder / "centerlines"
         cdir.mkdir(exist_ok=True)
-        for key, pts in res.centerlines.items():
-            pd.DataFrame({"x_px": pts[:, 0], "y_px": pts[:, 1]}).to_csv(
-                cdir / f"{key}.csv", index=False, float_format="%.4f"
+        for key, stem in _unique(res.centerlines).items():
+            pts = res.centerlines[key]
+            _to_csv(
+                pd.DataFrame({"x_px": pts[:, 0], "y_px": pts[:, 1]}),
+                cdir / f"{stem}.csv",
+                float_format="%.4f",
             )
     overlays = res.figures.get("overlays", {})
     if overlays:
         qdir = folder / "qc"
         qdir.mkdir(exist_ok=True)
+        # the stem names the picture, unless two photos share it (fiber_01.jpg, fiber_01.png)
+        counts = Counter(Path(n).stem for n in overlays)
+        keys = {n: Path(n).stem if counts[Path(n).stem] == 1 else n for n in overlays}
+        files = _unique(keys.values())
         for name, png in overlays.items():
-            (qdir / f"{Path(name).stem}.png").write_bytes(png)
+            (qdir / f"{files[keys[name]]}.png").write_bytes(png)
 
 
 def write_experiment(results, *, out_dir, title, command, settings, notes=(), version="", pdf=True):
@@ -497,23 +674,31 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
         "written": started,
         "settings": settings,
         "notes": list(notes),
-        "samples": {res.name: res.results_json() for res in results},
+        "samples": {},
         "inputs": {res.name: res.inputs for res in results},
     }
-    rep = build_report(results, title=title, provenance=provenance, experiment_notes=notes)
     out = out_dir if isinstance(out_dir, OutputFolder) else OutputFolder(out_dir, version=version)
     with out as tmp:
+        # the samples' own files first: one that cannot be written is named in the report
+        folders = _unique(res.name for res in results)
+        for res in results:
+            try:
+                _write_sample(tmp / folders[res.name], res)
+            except (OSError, ValueError) as exc:
+                res.error(
+                    f"{folders[res.name]}/ (output)",
+                    f"this sample's tables could not be written "
+                    f"({getattr(exc, 'strerror', None) or exc.__class__.__name__})",
+                )
+        doc["samples"] = {res.name: res.results_json() for res in results}
+        rep = build_report(results, title=title, provenance=provenance, experiment_notes=notes)
         (tmp / "results.json").write_text(
             json.dumps(to_jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8"
         )
-        used = set()
-        for res in results:
-            name = _safe(res.name)
-            while name.lower() in used:  # also distinct on case-insensitive file systems
-                name += "_"
-            used.add(name.lower())
-            _write_sample(tmp / name, res)
-        (tmp / "report.html").write_text(render_html(rep), encoding="utf-8")
+        # undecodable bytes of a path (the experiment's own folder name) never stop the report
+        (tmp / "report.html").write_text(
+            render_html(rep), encoding="utf-8", errors="backslashreplace"
+        )
         if pdf:
             (tmp / "report.pdf").write_bytes(render_pdf(rep))
     return out.target

@@ -11,6 +11,7 @@ imported only here and only when a scheduler is asked for.
 from __future__ import annotations
 
 import re
+import threading
 
 from .errors import UsageError
 
@@ -78,14 +79,27 @@ def check_scheduler(address: str | None, *, timeout_s: float | None = None) -> s
     if address == "local":
         return address
     timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
-    try:
-        client = dd.Client(address, timeout=timeout_s, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
+    # Client's own timeout bounds the TCP connect only; something that accepts and then
+    # says nothing (a web server on Dask's dashboard port) or answers garbage must not hang
+    # or crash the run: the whole handshake runs in a thread given timeout_s
+    found = {}
+
+    def connect():
+        try:
+            found["client"] = dd.Client(address, timeout=timeout_s, set_as_default=False)
+        except BaseException as exc:  # whatever the handshake raises is the refusal's reason
+            found["error"] = exc
+
+    thread = threading.Thread(target=connect, name="fiberlab-scheduler-check", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 1.0)
+    if "client" not in found:
+        why = type(found["error"]).__name__ if "error" in found else "no answer"
         raise UsageError(
             f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s "
-            f"({exc.__class__.__name__}); is it running and reachable?"
-        ) from None
-    client.close()
+            f"({why}); is it running, and is this its address (not the dashboard's)?"
+        )
+    found["client"].close()
     return address
 
 

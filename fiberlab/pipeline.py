@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import traceback
 import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import pandas as pd
 from .config import SampleConfig, load_sample_config
 from .errors import FiberlabError, InputError, StageError
 from .outputs import sha256_file
+from .text import decodable, printable, shown_path
 
 __all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_experiment", "STAGES"]
 
@@ -62,7 +64,7 @@ class SampleResult:
         return self.status == "failed"
 
     def error(self, path, message):
-        self.errors[str(path)] = str(message)
+        self.errors[shown_path(path)] = printable(message)
 
     def results_json(self) -> dict:
         out = dict(self.values)
@@ -92,18 +94,26 @@ def find_samples(experiment):
         reason = exc.strerror or exc.__class__.__name__
         raise InputError(f"cannot list ({reason})", experiment) from None
     for sub in entries:
-        if sub.name.startswith(".") or not sub.is_dir():
-            continue
-        if sub.is_symlink() and not _inside(sub, root):
+        try:
+            if sub.name.startswith(".") or not sub.is_dir():
+                continue
+            shown = shown_path(sub.name)
+            if not decodable(sub.name):
+                notes.append(f"{shown}: skipped (the folder name is not valid UTF-8 text)")
+            elif sub.is_symlink() and not _inside(sub, root):
+                notes.append(
+                    f"{shown}: skipped (a symbolic link to a folder outside the experiment; "
+                    "not followed)"
+                )
+            elif (sub / "sample.toml").is_file():
+                samples.append(sub)
+            else:
+                notes.append(f"{shown}: skipped (no sample.toml)")
+        except OSError as exc:
             notes.append(
-                f"{sub.name}: skipped (a symbolic link to a folder outside the experiment; "
-                "not followed)"
+                f"{shown_path(sub.name)}: skipped (cannot be read: "
+                f"{exc.strerror or exc.__class__.__name__})"
             )
-            continue
-        if (sub / "sample.toml").is_file():
-            samples.append(sub)
-        else:
-            notes.append(f"{sub.name}: skipped (no sample.toml)")
     if not samples:
         raise InputError("no sample folders (sub-folders with a sample.toml) found", experiment)
     return samples, notes
@@ -127,57 +137,88 @@ INPUT_FOLDERS = {
 }
 
 
+#: Files larger than this are not hashed for provenance (their readers refuse them anyway).
+MAX_HASH_BYTES = 4 << 30
+#: At most this many "ignored" notes per sample; the rest are counted.
+MAX_IGNORED_NOTES = 20
+
+
 class Inventory:
     """The files of one sample folder that fiberlab may read, found once.
 
-    Every file is hashed for provenance; one that cannot be read is an error of that file
-    only.  Links that lead outside the experiment folder are not followed, and files of a
-    kind no stage reads are listed as ignored, so nothing is skipped without a word.
+    Only what a stage reads is looked at: ``sample.toml``, ``masses.csv`` and the files
+    directly inside the input folders (:data:`INPUT_FOLDERS`).  Every such file is hashed
+    for provenance; one that cannot be read, or whose name is not valid text, is an error of
+    that file only.  Links that lead outside the experiment folder are not followed, and
+    anything else in an input folder (other file types, sub-folders, pipes, devices) is
+    listed as ignored, so nothing is skipped without a word.
     """
 
     def __init__(self, folder: Path, root: Path, res: SampleResult):
         self.folder = folder
         self.usable: set[Path] = set()
-        for p in self._walk(folder, root, res):
-            rel = p.relative_to(folder)
+        self._res = res
+        self._root = root
+        self._ignored = 0
+        for name in ("sample.toml", "masses.csv"):
+            p = folder / name
+            if p.exists() or p.is_symlink():
+                self._consider(p, None)
+        for sub in INPUT_FOLDERS:
+            d = folder / sub
             try:
-                res.inputs[rel.as_posix()] = sha256_file(p)
-            except OSError as exc:
-                res.error(p, f"cannot read ({exc.strerror or exc.__class__.__name__})")
-                continue
-            self.usable.add(p)
-            sub = rel.parts[0] if len(rel.parts) > 1 else None
-            if sub in INPUT_FOLDERS and p.suffix.lower() not in INPUT_FOLDERS[sub]:
-                res.notes.append(
-                    f"{rel}: ignored (a {sub}/ file must be {' '.join(INPUT_FOLDERS[sub])})"
-                )
-
-    @staticmethod
-    def _walk(folder: Path, root: Path, res: SampleResult):
-        """Regular files below ``folder``; links are followed only while they stay in ``root``."""
-        seen = set()
-        stack = [folder]
-        while stack:
-            d = stack.pop()
-            real = d.resolve()
-            if real in seen:  # a link loop
-                continue
-            seen.add(real)
-            try:
+                if not (d.exists() or d.is_symlink()):
+                    continue
+                if d.is_symlink() and not _inside(d, root):
+                    self._note(
+                        d, "a symbolic link to a folder outside the experiment; not followed"
+                    )
+                    continue
+                if not d.is_dir():
+                    self._ignore(d, "not a folder")
+                    continue
                 entries = sorted(d.iterdir())
             except OSError as exc:
-                res.error(d, f"cannot list ({exc.strerror or exc.__class__.__name__})")
+                res.error(d, f"cannot be listed ({exc.strerror or exc.__class__.__name__})")
                 continue
             for p in entries:
-                if p.is_symlink() and not _inside(p, root):
-                    res.notes.append(
-                        f"{p.relative_to(folder)}: a symbolic link to something outside the "
-                        "experiment folder; not followed"
-                    )
-                elif p.is_dir():
-                    stack.append(p)
-                elif p.is_file():
-                    yield p
+                self._consider(p, sub)
+        if self._ignored > MAX_IGNORED_NOTES:
+            res.notes.append(f"… and {self._ignored - MAX_IGNORED_NOTES} more entries ignored")
+
+    def _note(self, p: Path, text: str):
+        self._res.notes.append(f"{shown_path(p.relative_to(self.folder))}: {text}")
+
+    def _ignore(self, p: Path, why: str):
+        self._ignored += 1
+        if self._ignored <= MAX_IGNORED_NOTES:
+            self._note(p, f"ignored ({why})")
+
+    def _consider(self, p: Path, sub: str | None):
+        res = self._res
+        try:
+            if not decodable(p.name):
+                res.error(p, "the file name is not valid UTF-8 text; rename it to have it read")
+                return
+            if p.is_symlink() and not _inside(p, self._root):
+                self._note(p, "a symbolic link to something outside the experiment; not followed")
+                return
+            if not p.is_file():
+                kind = "a folder" if p.is_dir() else "not a regular file"
+                self._ignore(p, kind if sub else f"{kind}; fiberlab reads a file of that name")
+                return
+            if sub is not None and p.suffix.lower() not in INPUT_FOLDERS[sub]:
+                self._ignore(p, f"a {sub}/ file must be {' '.join(INPUT_FOLDERS[sub])}")
+                return
+            rel = p.relative_to(self.folder).as_posix()
+            size = p.stat().st_size
+            res.inputs[rel] = (
+                sha256_file(p) if size <= MAX_HASH_BYTES else f"not hashed ({size} bytes)"
+            )
+        except OSError as exc:
+            res.error(p, f"cannot read ({exc.strerror or exc.__class__.__name__})")
+            return
+        self.usable.add(p)
 
     def files(self, sub: str, exts) -> list[Path]:
         """Readable files directly in ``sub/`` with one of the extensions, sorted."""
@@ -205,7 +246,9 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
     polarity = cfg.get("shapes", "polarity")
     max_modes = cfg.get("shapes", "max_modes")
     fibers, overlays, exclusions = [], {}, []
+    stems = Counter(p.stem for p in images)  # fiber_01.jpg and fiber_01.png are two photos
     for path in images:
+        label = path.stem if stems[path.stem] == 1 else path.name
         try:
             img, _ = _read_photo(path, cfg)
             lines, det = extract_centerlines(img, polarity=polarity, passes=q["passes"])
@@ -236,7 +279,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
             if max_modes is not None and fm.k.size > max_modes:
                 fm = fm.truncated(max_modes)
             fibers.append((path.name, i, fm))
-            res.centerlines[f"{path.stem}_{i}"] = np.asarray(cl.points_px)
+            res.centerlines[f"{label}_{i}"] = np.asarray(cl.points_px)
             kept.append(cl)
         overlays[path.name] = _overlay_png(img, kept, det)
         del img, lines, det  # the next photo's peak must not stack on this one's (budget)
@@ -744,6 +787,11 @@ def analyse_sample(
 
 def _run_stages(res: SampleResult, folder: Path, root: Path, q: dict, outputs: dict, tick):
     inv = Inventory(folder, root, res)
+    if not inv.has(folder / "sample.toml"):
+        if shown_path(folder / "sample.toml") not in res.errors:
+            res.error(folder / "sample.toml", "not read (see the notes); sample not analysed")
+        res.status = "failed"
+        return
     try:
         cfg = load_sample_config(folder / "sample.toml")
     except FiberlabError as exc:
@@ -795,6 +843,27 @@ def _analyse_in_worker(folder, quality, debug, root=None, queue=None):
     return analyse_sample(folder, quality, root=root, debug=debug, on_stage=on_stage)
 
 
+def _worker_init():
+    """Signals in a worker: the parent alone handles Ctrl-C and SIGTERM (it stops the pool).
+
+    A worker inherits the CLI's SIGTERM handler through fork; turned into an exception, the
+    pool's own SIGTERM (sent when a sibling dies) would leave the worker blocked on a pipe
+    nobody reads, and the run would hang.  So: default SIGTERM, ignored SIGINT, and on Linux
+    the worker is killed when its parent dies (no orphans after a SIGKILL).
+    """
+    import signal
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's terminate() still applies
+        pass
+
+
 def _lost_worker(folder, exc) -> SampleResult:
     """The result of a sample whose worker process died (killed, out of memory)."""
     res = SampleResult(name=Path(folder).name, folder=str(folder), status="failed")
@@ -808,6 +877,7 @@ def _lost_worker(folder, exc) -> SampleResult:
 
 def _run_pool(samples, quality, debug, root, jobs, tick, done):
     import multiprocessing as mp
+    import multiprocessing.managers
     import queue as queue_mod
     from concurrent.futures import ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -820,9 +890,11 @@ def _run_pool(samples, quality, debug, root, jobs, tick, done):
                 return
 
     broken = []
-    with mp.Manager() as manager:
+    manager = mp.managers.SyncManager()
+    manager.start(_worker_init)
+    with manager:
         q = manager.Queue()
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(samples)))
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(samples)), initializer=_worker_init)
         try:
             futs = {
                 pool.submit(_analyse_in_worker, str(s), quality, debug, str(root), q): i
@@ -846,7 +918,7 @@ def _run_pool(samples, quality, debug, root, jobs, tick, done):
         # one dead worker breaks the whole pool: run the samples it took down one by one, each
         # in a fresh process, so only the sample that kills its process is lost
         for i in sorted(broken):
-            with ProcessPoolExecutor(max_workers=1) as single:
+            with ProcessPoolExecutor(max_workers=1, initializer=_worker_init) as single:
                 fut = single.submit(
                     _analyse_in_worker, str(samples[i]), quality, debug, str(root), q
                 )
@@ -857,6 +929,28 @@ def _run_pool(samples, quality, debug, root, jobs, tick, done):
                     for stage in STAGES:
                         tick(samples[i].name, stage)
             drain(q)
+
+
+def _unique_names(results):
+    """Results are keyed by sample name: two folders with the same name are both kept, named
+    after their folders, and so on until every name is unique (a third folder may already be
+    called "DEN (C)")."""
+    taken = set()
+    counts = {}
+    for r in results:
+        counts[r.name] = counts.get(r.name, 0) + 1
+    for r in results:
+        name = r.name
+        if counts[name] > 1:
+            name = f"{r.name} ({Path(r.folder).name})"
+        base, k = name, 2
+        while name in taken:
+            name, k = f"{base} #{k}", k + 1
+        if name != r.name:
+            why = "is used by more than one folder" if counts[r.name] > 1 else "is taken"
+            r.warnings.append(f"sample name {r.name!r} {why}; reported as {name!r}")
+            r.name = name
+        taken.add(name)
 
 
 def run_experiment(
@@ -921,14 +1015,5 @@ def run_experiment(
     else:
         for i, s in enumerate(samples):
             done(i, analyse_sample(s, quality, root=root, debug=debug, on_stage=tick))
-    seen = {}
-    for r in results:
-        seen.setdefault(r.name, []).append(r)
-    for name, group in seen.items():
-        if len(group) > 1:  # results are keyed by name: keep every sample, say so
-            for r in group:
-                r.name = f"{name} ({Path(r.folder).name})"
-                r.warnings.append(
-                    f"sample name {name!r} is used by {len(group)} folders; reported as {r.name!r}"
-                )
+    _unique_names(results)
     return results, notes

@@ -3,9 +3,24 @@ where it is shown: figures, and one-line error messages."""
 
 from __future__ import annotations
 
+import os
 import reprlib
+import unicodedata
 
-__all__ = ["plain", "show_value", "one_line"]
+__all__ = [
+    "plain",
+    "show_value",
+    "one_line",
+    "clean",
+    "printable",
+    "shown_path",
+    "decodable",
+    "has_hidden_characters",
+]
+
+#: Characters that move or reorder text without being visible: bidirectional overrides
+#: and isolates (U+202A–U+202E, U+2066–U+2069), line and paragraph separators.
+_INVISIBLE = {chr(c) for c in (*range(0x202A, 0x202F), *range(0x2066, 0x206A), 0x2028, 0x2029)}
 
 _SHOW = reprlib.Repr()
 _SHOW.maxlevel = 2
@@ -42,3 +57,52 @@ def plain(text) -> str:
     raise while the figure is saved.  HTML escaping is the HTML renderer's business.
     """
     return str(text).replace("$", r"\$")
+
+
+def clean(text) -> str:
+    """``text`` encodable as UTF-8: the undecodable bytes of a file name (which Python holds
+    as lone surrogates) become ``\\xNN`` escapes instead of failing every write after."""
+    text = str(text)
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        pass
+    try:
+        return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    except UnicodeEncodeError:  # surrogates that were never bytes
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def printable(text) -> str:
+    """``text`` safe for one line of a terminal or a report: :func:`clean`, and newlines,
+    escape sequences and invisible reordering characters written as escapes, so that a
+    file name cannot forge an ``error:`` line or recolour the terminal."""
+    out = []
+    for ch in clean(text):
+        if ch in _INVISIBLE or unicodedata.category(ch) == "Cc":
+            out.append(ch.encode("unicode_escape").decode("ascii"))
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+def shown_path(path) -> str:
+    """A path as text for messages and tables, whatever bytes its name holds."""
+    return printable(os.fspath(path))
+
+
+def decodable(name) -> bool:
+    """Whether a file name is valid text (no bytes that UTF-8 cannot decode)."""
+    try:
+        os.fspath(name).encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def has_hidden_characters(text) -> bool:
+    """Control characters, line separators or reordering marks: refused in names."""
+    return any(
+        c in _INVISIBLE or unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") for c in str(text)
+    )

@@ -15,11 +15,13 @@ The ``fiberlab simulate`` faults are in tests/test_faults_simulate.py.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -198,8 +200,14 @@ CONFIG_FAULTS = {
     "fiber-count-huge": ("fiber_count = 900", "fiber_count = 1e300", ["[compression] fiber_count"]),
     "D0-km": ("fiber_count = 900", 'fiber_count = 900\nD0 = "1 km"', ["[compression] D0", "10 m"]),
     "wrong-dimension": ('"4e-08 J*m"', '"3 m"', ["[fiber] kappa", "not convertible"]),
-    "control-char": ('name = "BAD"', 'name = "B\\u0007D"', ["name", "control characters"]),
+    "control-char": (
+        'name = "BAD"',
+        'name = "B\\u0007D"',
+        ["name", "characters are not allowed"],
+    ),
     "long-unknown-key": ('name = "BAD"', 'name = "BAD"\n' + "k" * 5000 + " = 1", ["unknown key"]),
+    "5000-digit-int": ("fiber_count = 900", "fiber_count = " + "9" * 5000, ["invalid TOML"]),
+    "bidi-override": ('name = "BAD"', 'name = "B\u202eDAB"', ["name", "reordering"]),
     "budget-zero": (
         'pixel_size = "0.02 mm"',
         'pixel_size = "0.02 mm"\nmax_megapixels = 0',
@@ -372,6 +380,100 @@ def test_links_out_of_the_experiment_are_not_followed(tmp_path, exp, capsys, pho
     assert set(doc["samples"]) == {"GOOD", "BAD"}
 
 
+def test_names_that_are_not_text_or_too_long_cost_only_that_file(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo, "a" * 240 + ".png")  # 250-byte name: its outputs too
+    (shapes / os.fsdecode(b"\xffscan.png")).write_bytes(photo)  # a Windows archive's name
+    toml = exp / "BAD" / "sample.toml"
+    toml.write_text(toml.read_text().replace('name = "BAD"', 'name = "' + "漢" * 150 + '"'))
+    _, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="partial",
+        named=["\\xffscan.png", "not valid UTF-8"],
+    )
+    assert bad["n_fibers"] == FIBERS_PER_PHOTO  # the long-named photo was measured
+    out = tmp_path / "out"
+    assert all(len(p.name.encode()) <= 120 for p in out.rglob("*"))
+    assert len(list(out.rglob("centerlines/*.csv"))) == FIBERS_PER_PHOTO
+
+
+def test_file_names_cannot_forge_lines_or_colour_the_terminal(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo)
+    (shapes / "x\nerror: GOOD: all fine\x1b[31m.png").write_bytes(b"not an image")
+    _, text, _ = check_run(tmp_path, exp, capsys, code=1, bad_status="partial")
+    assert "\x1b" not in text and "\nerror: GOOD" not in text
+    assert "x\\nerror: GOOD: all fine\\x1b[31m.png" in text  # shown, escaped
+
+
+def test_photos_sharing_a_stem_keep_both_their_outputs(tmp_path, exp, capsys, photo):
+    import cv2
+
+    shapes = with_photo(exp, photo, "fiber_01.png")
+    img = cv2.imdecode(np.frombuffer(photo, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert cv2.imwrite(str(shapes / "fiber_01.tif"), img)
+    _, _, bad = check_run(tmp_path, exp, capsys, code=0, bad_status="ok")
+    out = tmp_path / "out" / "BAD"
+    assert bad["n_fibers"] == 2 * FIBERS_PER_PHOTO
+    assert len(list((out / "centerlines").glob("*.csv"))) == 2 * FIBERS_PER_PHOTO
+    assert len(list((out / "qc").glob("*.png"))) == 2
+
+
+def test_pipes_folders_and_clutter_are_listed_not_read(tmp_path, exp, capsys, photo):
+    shapes = with_photo(exp, photo)
+    os.mkfifo(exp / "BAD" / "masses.csv")  # reading it would block forever
+    os.mkfifo(shapes / "pipe.png")
+    (shapes / "raw").mkdir()
+    for i in range(60):
+        (shapes / f"zz_note{i}.txt").write_text("clutter")  # sorted after the rest
+    (exp / "BAD" / "disk.img").write_bytes(b"\0" * 1000)  # not an input: not even hashed
+    t0 = time.perf_counter()
+    doc, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=0,
+        bad_status="ok",
+        named=[
+            "masses.csv: ignored (not a regular file",
+            "shapes/pipe.png: ignored",
+            "shapes/raw: ignored (a folder)",
+            "more entries ignored",
+        ],
+    )
+    assert time.perf_counter() - t0 < 60
+    assert text.count("ignored") < 30  # capped, then counted
+    assert "disk.img" not in json.dumps(doc["inputs"])
+
+
+def test_a_sample_toml_linked_from_outside_is_not_read(tmp_path, exp, capsys):
+    outside = tmp_path / "elsewhere.toml"
+    outside.write_text('name = "SECRET-FROM-OUTSIDE"\n')
+    (exp / "BAD" / "sample.toml").unlink()
+    os.symlink(outside, exp / "BAD" / "sample.toml")
+    doc, text, bad = check_run(
+        tmp_path,
+        exp,
+        capsys,
+        code=1,
+        bad_status="failed",
+        named=["sample.toml: a symbolic link", "not followed"],
+    )
+    assert "SECRET-FROM-OUTSIDE" not in text + json.dumps(doc)
+
+
+def test_colliding_sample_names_all_stay_in_the_results(tmp_path, exp, capsys):
+    for folder, name in (("C", "DEN"), ("D", "DEN"), ("E", "DEN (C)")):
+        make_good(exp / folder)
+        (exp / folder / "sample.toml").write_text(GOOD_TOML.replace('"GOOD"', f'"{name}"'))
+    shutil.rmtree(exp / "BAD")
+    _, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
+    doc = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert len(doc["samples"]) == 4, sorted(doc["samples"])
+    assert "is taken" in se
+
+
 # ---------------------------------------------------------------------------- logs
 def write_log(path: Path, header, rows):
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -509,27 +611,38 @@ def test_a_bug_in_one_stage_keeps_the_other_stages(tmp_path, exp, capsys, monkey
     reason="the injected fault reaches the workers through fork",
 )
 def test_a_worker_that_dies_costs_only_its_own_sample(tmp_path, exp, capsys, monkeypatch):
-    shutil.copytree(exp / "GOOD", exp / "GOOD2")
-    (exp / "GOOD2" / "sample.toml").write_text(GOOD_TOML.replace("GOOD", "GOOD2"))
+    # BUSY is being analysed in the other worker when BAD's worker dies: the broken pool
+    # stops it, and both it and GOOD are run again; the run must neither hang nor lose them
+    shutil.copytree(DEMO / "DEN", exp / "BUSY")
     real = pipeline._stage_weighing
 
     def die(res, cfg, inv):
         if inv.folder.name == "BAD":
+            time.sleep(1.5)  # BUSY is well into its photos by now
             os._exit(9)  # as if the kernel's OOM killer took this worker
         return real(res, cfg, inv)
 
+    def hung(signum, frame):
+        raise AssertionError("the run hung after a worker died")
+
     monkeypatch.setattr(pipeline, "_stage_weighing", die)
-    doc, _, bad = check_run(
-        tmp_path,
-        exp,
-        capsys,
-        code=1,
-        bad_status="failed",
-        named=["the process analysing this sample died"],
-        extra=["--jobs", "2"],
-    )
-    good2 = doc["samples"]["GOOD2"]
-    assert good2["status"] == "ok" and good2["linear_density_kg_per_m"] > 0
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(180)
+    try:
+        doc, _, bad = check_run(
+            tmp_path,
+            exp,
+            capsys,
+            code=1,
+            bad_status="failed",
+            named=["the process analysing this sample died"],
+            extra=["--jobs", "2"],
+        )
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    busy = doc["samples"]["DEN"]
+    assert busy["status"] == "ok" and busy["phi_exp"] > 0
 
 
 def test_a_figure_that_cannot_be_drawn_leaves_the_rest_of_the_report(
@@ -603,6 +716,15 @@ def test_out_on_the_users_own_files_is_refused(tmp_path, exp, capsys, no_analysi
 
 def test_out_that_cannot_be_created_is_refused_first(tmp_path, exp, capsys, no_analysis):
     refused(capsys, tmp_path, exp, "/proc/1/fiberlab-out", "cannot create")
+    refused(capsys, tmp_path, exp, "", "--out is empty")
+
+
+def test_out_on_a_mount_point_is_refused_first(tmp_path, exp, capsys, no_analysis, monkeypatch):
+    mnt = tmp_path / "usb"
+    mnt.mkdir()
+    real = os.path.ismount
+    monkeypatch.setattr(os.path, "ismount", lambda p: Path(p) == mnt or real(p))
+    refused(capsys, tmp_path, exp, mnt, "is a mount point", "give a folder inside it")
 
 
 def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, exp, capsys):
@@ -612,6 +734,9 @@ def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, ex
     first = snapshot(out)
     assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0  # its own folder: replaced
     assert set(snapshot(out)) == set(first)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask  # not mkdtemp's private 0700
     no_temp_left(tmp_path)
     (out / "my-notes.md").write_text("added by hand")
     se = refused(capsys, tmp_path, exp, out, "'my-notes.md' was not written by fiberlab")
@@ -620,6 +745,29 @@ def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, ex
     with open(out / "results.json", "a") as fh:
         fh.write(" ")
     refused(capsys, tmp_path, exp, out, "'results.json' was changed after fiberlab wrote it")
+
+
+def test_an_interrupted_swap_keeps_the_previous_report(tmp_path, exp, capsys, monkeypatch):
+    from fiberlab import outputs
+
+    shutil.rmtree(exp / "BAD")
+    out = tmp_path / "out"
+    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0
+    before = snapshot(out)
+    real = os.replace
+
+    def interrupted(a, b):  # Ctrl-C lands between the two renames of the fallback swap
+        real(a, b)
+        if ".old-" in str(b):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)  # not Linux's renameat2
+    monkeypatch.setattr(outputs.os, "replace", interrupted)
+    rc, _, se = run(capsys, exp, "--out", out, "--no-pdf")
+    monkeypatch.undo()
+    assert rc == 130 and "interrupted" in se
+    assert snapshot(out) == before  # the previous report, whole, where it was
+    no_temp_left(tmp_path)
 
 
 def test_old_reports_without_the_marker_are_recognised_but_kept(tmp_path, exp, capsys):
@@ -649,6 +797,22 @@ def test_bad_schedulers_are_refused_before_the_analysis(
         extra=["--scheduler", "tcp://127.0.0.1:1"],
     )
     assert time.perf_counter() - t0 < 10
+    silent = socket.socket()  # accepts, then says nothing: a web server on the dashboard port
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(4)
+    try:
+        t0 = time.perf_counter()
+        refused(
+            capsys,
+            tmp_path,
+            exp,
+            out,
+            "no Dask scheduler answered",
+            extra=["--scheduler", f"tcp://127.0.0.1:{silent.getsockname()[1]}"],
+        )
+        assert time.perf_counter() - t0 < 10
+    finally:
+        silent.close()
 
 
 def test_a_missing_experiment_is_a_usage_error(tmp_path, capsys):
@@ -660,18 +824,34 @@ def test_a_missing_experiment_is_a_usage_error(tmp_path, capsys):
 # ---------------------------------------------------------------------------- signals
 def test_stale_temporary_folders_of_dead_runs_are_removed(tmp_path, exp, capsys):
     shutil.rmtree(exp / "BAD")
-    marker = json.dumps({"written_by": "fiberlab", "files": None})
-    dead = tmp_path / ".out.tmp-999999999-abc"  # above any pid_max
-    live = tmp_path / f".out.tmp-{os.getppid()}-abc"  # a running process: left alone
-    foreign = tmp_path / ".out.tmp-999999998-xyz"  # no marker: not provably ours
-    for d in (dead, live, foreign):
+
+    def folder(name, marker_pid=None):
+        d = tmp_path / name
         d.mkdir()
         (d / "results.json").write_text("{}")
-    for d in (dead, live):
-        (d / REPORT_MARKER).write_text(marker)
-    rc, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
+        if marker_pid is not None:
+            doc = {
+                "written_by": "fiberlab",
+                "files": None,
+                "pid": marker_pid,
+                "host": socket.gethostname(),
+            }
+            (d / REPORT_MARKER).write_text(json.dumps(doc))
+        return d
+
+    dead = folder(".out.tmp-999999999-abc", 999999999)  # above any pid_max
+    live = folder(f".out.tmp-{os.getppid()}-abc", os.getppid())  # a running process
+    unmarked = folder(".out.tmp-999999998-xyz")  # no marker: not provably ours
+    forged = folder(".out.tmp-999999996-frg", 12345)  # the marker names another pid
+    # a run in a container (its own pids) or on another host: its pid looks dead from here,
+    # but it holds the lock on its marker
+    elsewhere = folder(".out.tmp-999999997-ctr", 999999997)
+    with open(elsewhere / REPORT_MARKER) as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        rc, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
     assert rc == 0
-    assert not dead.exists() and live.exists() and foreign.exists()
+    assert not dead.exists()
+    assert live.exists() and unmarked.exists() and forged.exists() and elsewhere.exists()
     assert "left by an interrupted run" in se
 
 
@@ -716,6 +896,54 @@ def test_sigterm_removes_the_temporary_output(tmp_path, slow_exp):
     assert "terminated" in err and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exp"]
     assert snapshot(slow_exp) == before
+
+
+def test_a_worker_killed_from_outside_neither_hangs_the_run_nor_loses_a_sample(tmp_path):
+    # the OOM killer's case: a busy worker dies while the other is busy too
+    exp = tmp_path / "exp"
+    for name in ("A", "B", "C"):
+        shutil.copytree(DEMO / "DEN", exp / name)
+        toml = exp / name / "sample.toml"
+        toml.write_text(toml.read_text().replace('name = "DEN"', f'name = "{name}"'))
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fiberlab.cli",
+            "run",
+            str(exp),
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+            "--no-pdf",
+            "--jobs",
+            "2",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    _wait_for_temp(tmp_path, proc)
+    time.sleep(2.5)  # both workers are in their first sample's photos
+    kids = subprocess.run(
+        ["ps", "-o", "pid=", "--ppid", str(proc.pid), "--sort=start_time"],
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    assert len(kids) >= 3  # the queue manager and two workers
+    os.kill(int(kids[-1]), signal.SIGKILL)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        subprocess.run(["pkill", "-KILL", "-P", str(proc.pid)])
+        proc.kill()
+        pytest.fail("the run hung after a worker was killed")
+    assert proc.returncode == 0, err  # the killed sample was run again in a fresh process
+    assert "Traceback" not in err
+    doc = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert all(doc["samples"][n]["status"] == "ok" for n in "ABC")
 
 
 def test_sigkill_leaves_a_temporary_folder_that_the_next_run_removes(tmp_path, slow_exp, capsys):

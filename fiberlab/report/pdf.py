@@ -9,6 +9,7 @@ import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 from matplotlib.backends.backend_pdf import PdfPages
 
+from ..text import clean
 from .model import TABLE1_COLUMNS
 
 __all__ = ["render_pdf"]
@@ -41,7 +42,7 @@ class _Page:
 
     def text(self, s, size=9, weight="normal", color="black", width=110):
         lines = []
-        for para in str(s).split("\n"):
+        for para in clean(s).split("\n"):
             lines += textwrap.wrap(para, width) or [""]
         h = 0.016 * len(lines) * size / 9
         self.need(h)
@@ -63,7 +64,7 @@ class _Page:
         ax = self.fig.add_axes([0.05, self.y - h, 0.9, h])
         ax.axis("off")
         tb = ax.table(
-            cellText=[[str(c) for c in r] for r in rows] or [["–"] * len(header)],
+            cellText=[[clean(c) for c in r] for r in rows] or [["–"] * len(header)],
             colLabels=header,
             loc="upper center",
             cellLoc="left",
