@@ -3,8 +3,10 @@
 Two stages, both pure functions of arrays:
 
 1. :func:`detect_fibers` — flatten the background (median of a block-averaged image), threshold
-   the smoothed fractional contrast at a multiple of the robust noise, label connected
-   components, reject specks and blobs, and *exclude* (with a reason) fibers that touch the
+   the smoothed fractional contrast at a multiple of the robust noise (floored at the
+   quantisation noise), label connected components, reject (with a reason) specks, blobs,
+   objects shorter or wider than the settings and border/illumination artefacts, and
+   *exclude* (with a reason) fibers that touch the
    border, contain a closed loop, branch (touch or cross another fiber), or are not single-valued
    along their chord.  Each surviving fiber comes with a seed path: the longest path through its
    skeleton.
@@ -36,6 +38,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.special import erf, erfc
 
+from .errors import InputError
+
 __all__ = [
     "Candidate",
     "Detection",
@@ -47,6 +51,8 @@ __all__ = [
     "refine_centerline",
     "extract_centerlines",
     "qc_overlay",
+    "short_reason",
+    "infer_quantum",
 ]
 
 _SQRT2 = math.sqrt(2.0)
@@ -74,7 +80,8 @@ class Candidate:
         area / length, a threshold-dependent width estimate.
     status : str
         ``"fiber"`` (measured), ``"excluded"`` (a fiber that cannot be measured reliably) or
-        ``"rejected"`` (not a fiber: speck, blob).
+        ``"rejected"`` (not a fiber: speck, blob, too short or too wide, border or
+        illumination artefact).
     reason : str
         Why it was excluded or rejected ("" for fibers).
     path_px : ndarray, shape (M, 2)
@@ -103,7 +110,8 @@ class Detection:
     background : ndarray
         Estimated illumination in the input's units.
     noise_sigma : float
-        Robust per-pixel noise of ``signal``.
+        Robust per-pixel noise of ``signal`` (:func:`estimate_noise` of the image relative to
+        the background level, at least the quantisation noise).
     threshold : float
         Threshold applied to the smoothed signal.
     labels : ndarray of int32
@@ -136,7 +144,11 @@ def flatten_background(image, *, polarity="dark", scale_px=64):
     ``scale_px``/2 of a 4× block-averaged copy, plus the smoothed residual of those medians: a
     thin fiber or a speck covers a small fraction of every block, so B follows illumination
     gradients and vignetting (up to the borders) but not the fibers.
-    Dividing (rather than subtracting) makes the contrast uniform under uneven illumination.
+    Dividing (rather than subtracting) makes the contrast uniform under uneven illumination;
+    it needs a background well above 0, so an image whose background level is ≤ 0, under
+    :data:`MIN_BACKGROUND_FRACTION` of its robust range, or under 5 % of its median over more
+    than 1 % of the image raises :class:`~fiberlab.errors.InputError` (a height map, a
+    background-subtracted or a dark-field image with a black background, a black field stop).
 
     Parameters
     ----------
@@ -214,6 +226,7 @@ def flatten_background(image, *, polarity="dark", scale_px=64):
     if up.shape != (h, w):
         up = cv2.copyMakeBorder(up, 0, h - up.shape[0], 0, w - up.shape[1], cv2.BORDER_REPLICATE)
     background += up
+    _check_background(img, med, background)
     floor = max(float(np.median(med)) * 1e-3, 1e-12)
     safe = np.maximum(background, floor)
     if polarity == "dark":
@@ -225,18 +238,137 @@ def flatten_background(image, *, polarity="dark", scale_px=64):
     return signal, background
 
 
-def estimate_noise(signal) -> float:
-    """Robust per-pixel noise σ from horizontal neighbour differences (MAD / √2).
+#: Background levels below this fraction of the image's robust range (0.1–99.9 %) count as
+#: "near 0": the fractional contrast (B − I)/B is then dominated by the noise of B itself.
+MIN_BACKGROUND_FRACTION = 0.02
 
-    Differences cancel smooth structure; fibers and specks are a small fraction of the pixels,
-    so the median absolute deviation ignores them.
+
+def _check_background(img, block_medians, background):
+    """Refuse images whose background is ≤ 0 or near 0 (InputError, see docs/images.md).
+
+    The contrast is a *ratio* to the local background (what makes the threshold and the
+    reported contrast independent of exposure, gradients and vignetting).  A ratio needs a
+    positive background well above 0: a float height map, a background-subtracted or a
+    dark-field image with a black background is not a bright-field photo, and dividing by a
+    background ≈ 0 turns its noise into huge contrast (before this check: 18 % of such an image
+    ended up in the detection mask, silently).
     """
-    s = np.asarray(signal, float)
-    # ~2e5 differences are plenty for a median (and keep this cheap on big images)
-    step = max(1, int(s.size // 200_000))
-    d = np.diff(s[::step], axis=1).ravel()
-    mad = np.median(np.abs(d - np.median(d)))
-    return float(1.4826 * mad / _SQRT2)
+    bmed = float(np.median(block_medians))
+    sub = img[:: max(1, img.shape[0] // 400), :: max(1, img.shape[1] // 400)]
+    lo, hi = (float(v) for v in np.percentile(sub, [0.1, 99.9]))
+    span = hi - lo
+    advice = (
+        "the detection divides by the background (contrast = (B − I)/B), so it needs a "
+        "bright-field photo with a positive background (dark fibers on a light background, "
+        "or polarity='light' for light fibers on a dimmer but positive one); offset or invert "
+        "a height map or background-subtracted image first"
+    )
+    if not bmed > 0:
+        raise InputError(f"background level {bmed:.3g} is ≤ 0: {advice}")
+    if bmed < MIN_BACKGROUND_FRACTION * span:
+        raise InputError(
+            f"background level {bmed:.3g} is near 0 ({100 * bmed / span:.2g} % of the image's "
+            f"range {lo:.3g}..{hi:.3g}; at least {100 * MIN_BACKGROUND_FRACTION:g} % needed): "
+            f"{advice}"
+        )
+    bsub = background[:: max(1, img.shape[0] // 400), :: max(1, img.shape[1] // 400)]
+    low = float(np.mean(bsub < 0.05 * bmed))
+    if low > 0.01:
+        raise InputError(
+            f"the background falls below 5 % of its median level {bmed:.3g} over "
+            f"{100 * low:.0f} % of the image (a black mask or field stop, or not a bright-field "
+            f"photo; crop it to the illuminated field): {advice}"
+        )
+
+
+def infer_quantum(image) -> float:
+    """Grey-level step of an image: the lattice its distinct levels lie on.
+
+    1/255 for 8-bit data scaled to [0, 1], 1/65535 for 16-bit, 1 for raw counts.  Where the
+    levels form no lattice (float data, colour converted to grey) the result is the safe
+    default of an 8-bit image of the same scale: 1/255 of max(1, 99.9th percentile of |I|).
+    """
+    img = np.asarray(image)
+    sub = img[:: max(1, img.shape[0] // 250), :: max(1, img.shape[1] // 250)].astype(np.float64)
+    top = float(np.percentile(np.abs(sub), 99.9)) if sub.size else 1.0
+    default = max(1.0, top) / 255.0
+    u = np.unique(sub[np.isfinite(sub)])
+    if u.size < 2:
+        return default
+    q = float(np.min(np.diff(u)))
+    k = (u - u[0]) / q
+    if q > 0 and np.max(np.abs(k - np.round(k))) < 1e-3:
+        return q
+    return default
+
+
+def estimate_noise(values, *, quantum=None, floor=0.0) -> float:
+    """Robust per-pixel noise σ from neighbour differences, at least ``floor``.
+
+    Differences of horizontal and of vertical neighbours cancel smooth structure (the
+    illumination, the slow parts of the fibers); fibers and specks are a small fraction of the
+    pixels, so a robust spread of the differences ignores them: σ = spread / √2, the spread
+    being 1.4826 × MAD, or, when ``quantum`` is given and the differences lie on its lattice
+    (integer grey levels), the interquartile range / 1.349 of the interpolated distribution
+    (each level spread uniformly over its bin, that bin's variance q²/12 removed again).  The
+    MAD of integer differences is itself an integer: it is exactly 0 for noise below about
+    half a grey level and jumps to 1 level above; the interpolated quantiles follow the noise
+    (within 20 % for σ ≥ 0.5 level, 2 % for σ ≥ 1).
+
+    On a clipped (saturated) or noise-free background every difference is 0: ``floor`` (the
+    quantisation noise, quantum/√12 in the units of ``values``) keeps a threshold built on the
+    estimate meaningful.
+
+    Parameters
+    ----------
+    values : ndarray, shape (H, W)
+        The image, or any map with the same noise (e.g. the flattened contrast).
+    quantum : float, optional
+        Grey-level step of ``values`` (1/255 for 8-bit data scaled to [0, 1]).
+    floor : float
+        Lower bound of the result.
+    """
+    s = np.asarray(values, float)
+    # ~1e5 differences of each kind are plenty (and keep this cheap on big images): every
+    # step-th row with its right neighbours and with the row below it
+    step = max(1, int(s.size // 100_000))
+    top = s[: s.shape[0] - 1 : step]
+    d = np.r_[np.diff(top, axis=1).ravel(), (s[1::step][: top.shape[0]] - top).ravel()]
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return float(floor)
+    sigma = float(1.4826 * np.median(np.abs(d - np.median(d))) / _SQRT2)
+    if quantum is not None and quantum > 0:
+        k = d / quantum
+        kr = np.round(k)
+        if np.max(np.abs(k - kr)) < 1e-3 and np.ptp(kr) < 1e6:
+            sigma = _lattice_sigma(kr.astype(np.int64)) * float(quantum)
+    return float(max(sigma, float(floor)))
+
+
+def _lattice_sigma(k) -> float:
+    """σ per pixel from integer neighbour differences k (units of the grey-level step)."""
+    kmin = int(k.min())
+    counts = np.bincount(k - kmin).astype(float)
+    p = counts / counts.sum()
+    upper = np.cumsum(p)  # F at the top of each level's bin
+    lower = upper - p
+
+    def quantile(f):
+        i = int(np.searchsorted(upper, f))  # first bin whose top reaches f
+        return (i + kmin) - 0.5 + (f - lower[i]) / p[i]
+
+    iqr = quantile(0.75) - quantile(0.25)
+    var_d = (iqr / 1.349) ** 2 - 1.0 / 12.0  # remove the uniform spread put into each bin
+    return math.sqrt(max(var_d, 0.0) / 2.0)
+
+
+def _smoothing_gain(sigma_px) -> float:
+    """σ of white noise after cv2.GaussianBlur(σ) relative to before (Σ k² of the 1-D kernel)."""
+    if sigma_px <= 0:
+        return 1.0
+    k = cv2.getGaussianKernel(int(round(sigma_px * 8 + 1)) | 1, sigma_px, cv2.CV_64F).ravel()
+    return float(np.sum(k * k))
 
 
 def detect_fibers(
@@ -247,16 +379,20 @@ def detect_fibers(
     smooth_px=1.0,
     min_area_px=40,
     min_length_px=150.0,
+    max_width_px=None,
     min_elongation=12.0,
     max_branch_px=None,
     background_scale_px=64,
+    quantum=None,
+    max_step_asymmetry=0.15,
 ) -> Detection:
     """Find fibers in a grey image and decide which can be measured.
 
     Parameters
     ----------
     image : ndarray, shape (H, W)
-        Grey image, e.g. from :func:`fiberlab.io.images.read_image`.
+        Grey image, e.g. from :func:`fiberlab.io.images.read_image`.  Its background must be
+        positive and well above 0 (a bright-field photo): otherwise :class:`InputError`.
     polarity : {"dark", "light"}
         Dark fibers on a light background (default) or the reverse.
     threshold_sigma : float
@@ -266,15 +402,29 @@ def detect_fibers(
     min_area_px : int
         Smaller components are specks.
     min_length_px : float
-        Components whose bounding-box diagonal is shorter are specks/blobs, not fibers.
+        Minimum fiber length (px): components whose skeleton (longest path) is shorter are
+        rejected.  ``[shapes] min_length`` (a length with units) divided by the pixel size.
+    max_width_px : float, optional
+        Maximum fiber width (px); a component whose mean width (area / skeleton length) is
+        larger is rejected (a blob, a bundle).  ``[shapes] max_width`` / pixel size; default
+        no limit.
     min_elongation : float
-        diagonal² / area below this is a blob (a fiber of length ℓ and width w has about
-        ℓ/w); so is anything whose pixel scatter is nearly isotropic (√(λ1/λ2) < 1.5).
+        Skeleton length / mean width below this is a blob, whatever its bounding box (a wavy
+        or curled fiber covers little of it).
     max_branch_px : float, optional
         Longest side branch off the skeleton's main path tolerated as an end spur or noise;
         default max(3 × width, 10 px).  Longer branches mean a touching or crossing fiber.
     background_scale_px : int
         Window of :func:`flatten_background`.
+    quantum : float, optional
+        Grey-level step of the image, in its units (1/255 for an 8-bit image scaled to
+        [0, 1]).  The noise estimate is at least the quantisation noise quantum/√12 (relative
+        to the background), so that a clipped or noise-free background cannot give a zero
+        noise and a threshold of ~0.  Default: :func:`infer_quantum` (the lattice of the
+        distinct grey levels; 1/255 of the image's scale where they form none).
+    max_step_asymmetry : float
+        Reject a component whose contrast, averaged along it, differs between its two flanks
+        by more than this fraction of its peak: a step in the illumination, not a line.
 
     Returns
     -------
@@ -282,50 +432,115 @@ def detect_fibers(
     """
     img = np.asarray(image)
     signal, background = flatten_background(img, polarity=polarity, scale_px=background_scale_px)
-    noise = estimate_noise(signal)
+    q = infer_quantum(img) if quantum is None else float(quantum)
+    if not q >= 0:
+        raise ValueError("quantum must be >= 0")
+    # quantisation noise in contrast units: step/√12 relative to the background level
+    b_sub = background[:: max(1, img.shape[0] // 200), :: max(1, img.shape[1] // 200)]
+    b_level = float(np.median(b_sub))
+    # per-pixel noise of the image (lattice-aware, floored at the quantisation noise), as a
+    # fraction of the background, i.e. in the units of the contrast
+    noise = estimate_noise(img, quantum=q, floor=q / math.sqrt(12.0)) / b_level
     sm = cv2.GaussianBlur(signal, (0, 0), smooth_px) if smooth_px > 0 else signal
     sub = sm[:: max(1, sm.shape[0] // 300), :: max(1, sm.shape[1] // 300)]
+    # the smoothed image's own spread (includes correlated noise and left-over illumination),
+    # but never below what the per-pixel noise floor gives after the smoothing
     sm_noise = 1.4826 * float(np.median(np.abs(sub - np.median(sub))))
-    threshold = float(np.median(sub) + threshold_sigma * max(sm_noise, 1e-12))
+    sm_noise = max(sm_noise, noise * _smoothing_gain(smooth_px))
+    threshold = float(np.median(sub) + threshold_sigma * sm_noise)
     mask = (sm > threshold).astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     h, w = img.shape
     cands = []
+    empty = np.zeros((0, 2))
     for lab in range(1, n):
         x0, y0, bw, bh, area = (int(v) for v in stats[lab])
         bbox = (x0, y0, x0 + bw, y0 + bh)
-        diag = math.hypot(bw, bh)
-        empty = np.zeros((0, 2))
-        if area < min_area_px or diag < min_length_px:
-            why = f"speck or small blob ({diag:.0f} px across, {area} px)"
+        # an 8-connected curve of length ℓ has at least ℓ/√2 pixels: cheap speck test first
+        if area < min_area_px or area < min_length_px / _SQRT2:
+            why = f"speck ({area} px)"
             cands.append(Candidate(lab, bbox, area, np.nan, np.nan, "rejected", why, empty))
             continue
         crop = labels[y0 : y0 + bh, x0 : x0 + bw] == lab
-        # a fiber of any (single-valued or not) shape covers little of its bounding box
-        # diagonal squared; a blob is compact in both measures
-        if diag * diag / area < min_elongation or _elongation(crop) < 1.5:
-            cands.append(
-                Candidate(
-                    lab, bbox, area, np.nan, np.nan, "rejected", "blob (not elongated)", empty
-                )
-            )
-            continue
-        cands.append(_classify(crop, bbox, area, lab, (h, w), max_branch_px))
+        cands.append(
+            _classify(
+                crop,
+                bbox,
+                area,
+                lab,
+                (h, w),
+                sm,
+                min_length_px,
+                max_width_px,
+                min_elongation,
+                max_branch_px,
+                max_step_asymmetry,
+            )  # fmt: skip
+        )
     return Detection(signal, background, noise, threshold, labels, tuple(cands))
 
 
-def _elongation(crop) -> float:
-    """√(λ1/λ2) of the pixel scatter matrix: ≈ 1 for a blob, ≈ ℓ/(w/√3·…) ≫ 1 for a fiber."""
-    m = cv2.moments(crop.astype(np.uint8), binaryImage=True)
-    if m["m00"] == 0:
+def _elongation(length_px, area_px) -> float:
+    """Skeleton length over mean width (area / length): ≈ ℓ/w for a fiber of any shape.
+
+    (The bounding-box diagonal, used before, is short for a wavy or curled fiber: a 5 px wide,
+    250 px long wavy hair came out as a "blob".)
+    """
+    if not length_px > 0:
         return 0.0
-    a, b, c = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
-    root = math.sqrt(max((a - b) ** 2 + 4 * c * c, 0.0))
-    lam1, lam2 = 0.5 * (a + b + root), 0.5 * (a + b - root)
-    return math.sqrt(lam1 / lam2) if lam2 > 1e-12 else float("inf")
+    return float(length_px * length_px / max(area_px, 1))
 
 
-def _classify(crop, bbox, area, lab, shape, max_branch_px) -> Candidate:
+def _border_run(path_img, width, shape) -> float:
+    """Length (px) of the path that lies within max(width, 2) + 1 px of the image border."""
+    h, w = shape
+    if len(path_img) < 2:
+        return 0.0
+    d = np.minimum.reduce([path_img[:, 0], path_img[:, 1], w - 1 - path_img[:, 0],
+                           h - 1 - path_img[:, 1]])  # fmt: skip
+    near = d <= max(width, 2.0) + 1.0
+    seg = np.hypot(*np.diff(path_img, axis=0).T)
+    return float(np.sum(seg[near[1:] & near[:-1]]))
+
+
+def _flank_asymmetry(sm, path_img, width):
+    """(left − right flank) / peak of the contrast profile across a path, averaged along it.
+
+    Profiles across the path (every ~3 px of its middle 80 %) are sampled on the smoothed
+    contrast and their median taken; the peak is its maximum within half a width of the
+    path, the flanks the medians beyond width/2 + 3 px on either side up to
+    max(2 w, w/2 + 8).  A fiber (a line) has both flanks at the background level: ≈ 0.  The
+    band that a brightness step leaves in the contrast has one flank on the plateau and the
+    other on the far side of the step: 0.5–1.  NaN when too short or a flank is outside the
+    image.
+    """
+    n = len(path_img)
+    if n < 20:
+        return float("nan")
+    idx = np.arange(int(0.1 * n), int(0.9 * n), 3)
+    k = max(3, int(round(width)))
+    a = path_img[np.clip(idx + k, 0, n - 1)] - path_img[np.clip(idx - k, 0, n - 1)]
+    a /= np.maximum(np.hypot(a[:, 0], a[:, 1]), 1e-12)[:, None]
+    nrm = np.column_stack([-a[:, 1], a[:, 0]])
+    reach = max(2.0 * width, 0.5 * width + 8.0)
+    t = np.linspace(-reach, reach, 49)
+    xy = path_img[idx][:, None, :] + t[None, :, None] * nrm[:, None, :]
+    v = ndimage.map_coordinates(sm, [xy[..., 1].ravel(), xy[..., 0].ravel()], order=1,
+                                mode="constant", cval=np.nan).reshape(xy.shape[:2])  # fmt: skip
+    good = np.all(np.isfinite(v), axis=1)
+    if good.sum() < 5:
+        return float("nan")
+    prof = np.median(v[good], axis=0)
+    peak = float(np.max(prof[np.abs(t) <= 0.5 * width + 1.0]))
+    left = float(np.median(prof[t <= -(0.5 * width + 3.0)]))
+    right = float(np.median(prof[t >= 0.5 * width + 3.0]))
+    if not peak > 0:
+        return float("nan")
+    return (left - right) / peak
+
+
+def _classify(crop, bbox, area, lab, shape, sm, min_length_px, max_width_px, min_elongation,
+              max_branch_px, max_step_asymmetry) -> Candidate:  # fmt: skip
     x0, y0, x1, y1 = bbox
     h, w = shape
     filled = _fill_holes(crop)
@@ -339,6 +554,34 @@ def _classify(crop, bbox, area, lab, shape, max_branch_px) -> Candidate:
     def make(status, reason):
         return Candidate(lab, bbox, area, length, width, status, reason, path_img)
 
+    # --- not fibers (rejected)
+    elong = _elongation(length, area)
+    if length < min_length_px:
+        if elong < 4.0:  # compact: a dust blob rather than a piece of fiber
+            return make("rejected", f"blob (length/width {elong:.1f}, {area} px)")
+        return make("rejected", f"too short ({length:.0f} px < min_length_px {min_length_px:g})")
+    if elong < min_elongation:
+        return make(
+            "rejected",
+            f"blob (not elongated: length/width {elong:.1f} < {min_elongation:g})",
+        )
+    if max_width_px is not None and width > max_width_px:
+        return make("rejected", f"too wide ({width:.1f} px > max_width_px {max_width_px:g})")
+    run = _border_run(path_img, width, shape)
+    if run > 0.5 * length:
+        return make(
+            "rejected",
+            f"border artefact: runs along the image border for {run:.0f} of {length:.0f} px "
+            "(scan edge or illumination step, not a fiber)",
+        )
+    asym = _flank_asymmetry(sm, path_img, width)
+    if abs(asym) > max_step_asymmetry:
+        return make(
+            "rejected",
+            f"illumination step: contrast profile is a step, not a line (flanks differ by "
+            f"{100 * abs(asym):.0f} % of the peak)",
+        )
+    # --- fibers that cannot be measured reliably (excluded)
     if x0 <= 0 or y0 <= 0 or x1 >= w or y1 >= h:
         return make("excluded", "touches the image border (an end may be cut off)")
     # a closed loop leaves a hole far larger than noise pinholes inside a thick fiber
@@ -888,7 +1131,10 @@ def _end(signal, pts, sigma, which, model, p1, p2):
     rel = (pts if which == 0 else pts[::-1]) - tip
     sig = sigma if which == 0 else sigma[::-1]
     tau_p, lat_p = rel @ e, rel @ nrm
-    near = tau_p >= -max(width, 5.0)
+    # the last max(w, 5) px before the end: along the end tangent *and* along the path (a
+    # curled fiber has other parts of itself in the same half-plane)
+    arc_p = np.r_[0.0, np.cumsum(np.hypot(*np.diff(rel, axis=0).T))]
+    near = (tau_p >= -max(width, 5.0)) & (arc_p <= max(width, 5.0) + 2.0)
     lat, s_lat = 0.0, float(sig[0])
     if near.sum() >= 3:
         x_fit = tau_p[near] - t0
@@ -899,8 +1145,10 @@ def _end(signal, pts, sigma, which, model, p1, p2):
         lat, s_lat = float(coef[0]), float(np.sqrt(max(cov[0, 0], 0.0)))
     end = tip + t0 * e + lat * nrm
     # drop fitted points that lie beyond (or within half a pixel of) the fitted end
+    # (only near this end along the path: a curled fiber has other parts in that half-plane)
     along = (pts - end) @ (-e)
-    keep = along > 0.5
+    arc_tip = arc_p if which == 0 else arc_p[::-1]
+    keep = (along > 0.5) | (arc_tip > reach_out + reach_in)
     return end, s_lat, s_end, pts[keep], sigma[keep]
 
 
@@ -911,6 +1159,9 @@ def extract_centerlines(
     passes=2,
     half_width_px=None,
     spacing_px=1.0,
+    min_length_px=150.0,
+    max_width_px=None,
+    quantum=None,
     **detect_kwargs,
 ):
     """Detect fibers and refine each accepted one: ``(centerlines, detection)``.
@@ -918,12 +1169,29 @@ def extract_centerlines(
     Parameters
     ----------
     image : ndarray, shape (H, W)
-        Grey image.
+        Grey image (float, e.g. :func:`fiberlab.io.images.read_image`'s [0, 1] of full scale)
+        with a positive background; :class:`~fiberlab.errors.InputError` if its background
+        is ≤ 0 or near 0 (see :func:`flatten_background`).
     polarity : {"dark", "light"}
     passes, half_width_px, spacing_px
         See :func:`refine_centerline`.
+    min_length_px : float
+        Minimum fiber length in pixels, measured along the skeleton (so a wavy or curled
+        fiber counts its full length); shorter objects are rejected.  From sample.toml:
+        ``[shapes] min_length`` (m) / pixel size (m).
+    max_width_px : float, optional
+        Maximum mean width in pixels (area / skeleton length of the detection mask, which is
+        the fiber's width plus about 2 × blur + 2 px); wider objects are rejected.  From
+        sample.toml: ``[shapes] max_width`` (m) / pixel size (m).  Default: no limit.
+    quantum : float, optional
+        Grey-level step of ``image`` in its units: 1/(2^bits − 1) for an integer image scaled
+        to [0, 1] (1/255 for 8-bit, 1/65535 for 16-bit).  It sets the floor of the noise
+        estimate (quantum/√12).  Default: inferred from the distinct grey levels
+        (:func:`infer_quantum`; 1/255 of the image's scale when they form no lattice, e.g.
+        after a colour → grey conversion: pass 1/65535 there for 16-bit colour files).
     **detect_kwargs
-        Passed to :func:`detect_fibers`.
+        Passed to :func:`detect_fibers` (threshold_sigma, smooth_px, min_area_px,
+        min_elongation, max_branch_px, background_scale_px, max_step_asymmetry).
 
     Returns
     -------
@@ -932,7 +1200,14 @@ def extract_centerlines(
         is moved to ``detection.excluded`` with the reason instead of raising.
     detection : Detection
     """
-    det = detect_fibers(image, polarity=polarity, **detect_kwargs)
+    det = detect_fibers(
+        image,
+        polarity=polarity,
+        min_length_px=min_length_px,
+        max_width_px=max_width_px,
+        quantum=quantum,
+        **detect_kwargs,
+    )
     out, cands, changed = [], [], False
     for cand in det.candidates:
         if cand.status == "fiber":
@@ -957,9 +1232,39 @@ def extract_centerlines(
     return out, det
 
 
-def qc_overlay(image, centerlines, detection, *, max_side_px=None) -> np.ndarray:
+_SHORT_REASONS = (
+    # (start of the reason, label drawn in the QC overlay; "{n}" = first number in the reason)
+    ("touches the image border", "border"),
+    ("crosses itself", "loop"),
+    ("branched skeleton", "crossing"),
+    ("not single-valued", "hook"),
+    ("centerline fit failed", "fit failed"),
+    ("speck", "speck"),
+    ("too short", "short {n}px"),
+    ("blob", "blob"),
+    ("too wide", "wide {n}px"),
+    ("border artefact", "border artefact"),
+    ("illumination step", "step"),
+)
+
+
+def short_reason(reason: str) -> str:
+    """A few words for the QC overlay from a candidate's reason (``"short 36px"``, ``"hook"``)."""
+    for start, label in _SHORT_REASONS:
+        if reason.startswith(start):
+            if "{n}" in label:
+                num = next((t for t in reason.replace("(", " ").split() if t[:1].isdigit()), "")
+                return label.format(n=num.rstrip(".,"))
+            return label
+    return reason[:24]
+
+
+def qc_overlay(
+    image, centerlines, detection, *, max_side_px=None, labels=True, excluded=()
+) -> np.ndarray:
     """QC picture: the photo with measured centerlines (green), their ends (yellow), excluded
-    fibers' seed paths (red, with the reason) and rejected objects' boxes (grey).
+    fibers' seed paths (red) and rejected objects' boxes (grey), each excluded or rejected
+    object labelled with its reason in a few words (:func:`short_reason`).
 
     Parameters
     ----------
@@ -968,8 +1273,16 @@ def qc_overlay(image, centerlines, detection, *, max_side_px=None) -> np.ndarray
     centerlines : sequence of Centerline
     detection : Detection
     max_side_px : int, optional
-        Downscale so that the longer side is at most this (the drawing is done at full
+        Downscale so that the longer side is at most this (the lines are drawn at full
         resolution first, with sub-pixel coordinates).
+    excluded : sequence of (Centerline, str)
+        Traced fibers that a later stage left out, drawn red with their few-word reason
+        (e.g. a slope above the small-slope bound).
+    labels : bool
+        Write the reasons.  They are drawn after the downscaling, on a light (or, on a dark
+        picture, dark) veil, at a text height
+        of max(12, longer side / 110) px of the returned picture, next to their object (moved
+        down where two would overlap).
 
     Returns
     -------
@@ -981,30 +1294,72 @@ def qc_overlay(image, centerlines, detection, *, max_side_px=None) -> np.ndarray
                            [0.5, 99.5])  # fmt: skip
     grey = np.clip((img - lo) / max(hi - lo, 1e-12) * 255, 0, 255).astype(np.uint8)
     out = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+    f = 1.0
+    if max_side_px is not None and max(out.shape[:2]) > max_side_px:
+        f = max_side_px / max(out.shape[:2])
     shift = 4  # sub-pixel drawing: coordinates in 1/16 px
-    thick = max(1, int(round(max(img.shape) / 1500)))
+    # lines at least ~1.5 px wide in the returned picture
+    thick = max(1, int(round(max(img.shape) / 1500)), int(math.ceil(1.5 / f)))
 
     def poly(points, colour):
         # pixel centres at integer coordinates, as everywhere in fiberlab
         p = np.round(np.asarray(points) * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(out, [p], False, colour, thick, cv2.LINE_AA, shift)
 
+    notes = []  # (anchor (x, y) in full-resolution px, text, colour)
     for c in detection.candidates:
         if c.status == "rejected":
             x0, y0, x1, y1 = c.bbox
-            cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), (160, 160, 160), 1)
-        elif c.status == "excluded" and len(c.path_px) > 1:
-            poly(c.path_px, (0, 0, 255))
-            org = tuple(int(v) for v in c.path_px[len(c.path_px) // 2])
-            cv2.putText(out, c.reason[:60], org, cv2.FONT_HERSHEY_SIMPLEX, 0.4 * thick,
-                        (0, 0, 255), thick, cv2.LINE_AA)  # fmt: skip
+            cv2.rectangle(out, (x0, y0), (x1 - 1, y1 - 1), (150, 150, 150), thick)
+            notes.append(((x0, y0), short_reason(c.reason), (90, 90, 90)))
+        elif c.status == "excluded":
+            if len(c.path_px) > 1:
+                poly(c.path_px, (0, 0, 255))
+                anchor = c.path_px[len(c.path_px) // 2]
+            else:
+                anchor = c.bbox[:2]
+            notes.append((tuple(anchor), short_reason(c.reason), (0, 0, 230)))
+    for c, why in excluded:
+        poly(c.points_px, (0, 0, 255))
+        notes.append((tuple(c.points_px[len(c.points_px) // 2]), why, (0, 0, 230)))
     for c in centerlines:
         poly(c.points_px, (0, 200, 0))
         for end in (c.points_px[0], c.points_px[-1]):
             centre = tuple(int(v) for v in np.round(end * (1 << shift)))
             cv2.circle(out, centre, (3 * thick) << shift, (0, 220, 255), thick, cv2.LINE_AA, shift)
-    if max_side_px is not None and max(out.shape[:2]) > max_side_px:
-        f = max_side_px / max(out.shape[:2])
+    if f < 1.0:
         size = (max(1, int(out.shape[1] * f)), max(1, int(out.shape[0] * f)))
         out = cv2.resize(out, size, interpolation=cv2.INTER_AREA)
+    if labels and notes:
+        _draw_labels(out, notes, f)
     return out
+
+
+def _draw_labels(out, notes, f):
+    """Reasons next to their objects on a veil; moved down where they would overlap."""
+    hh, ww = out.shape[:2]
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    text_h = max(12.0, max(hh, ww) / 110.0)
+    scale = text_h / 22.0  # Hershey simplex: cap height ≈ 22 px at scale 1
+    tw = max(1, int(round(text_h / 12)))
+    placed = []
+    for (ax, ay), text, colour in notes:
+        (w_t, h_t), base = cv2.getTextSize(text, font, scale, tw)
+        x = int(np.clip(ax * f + 4, 2, max(2, ww - w_t - 2)))
+        y = int(np.clip(ay * f - base - 3, h_t + 2, max(h_t + 2, hh - base - 2)))
+        for _ in range(6):  # step down past labels already there
+            box = (x - 2, y - h_t - 2, x + w_t + 2, y + base + 1)
+            if not any(b[0] < box[2] and box[0] < b[2] and b[1] < box[3] and box[1] < b[3]
+                       for b in placed):  # fmt: skip
+                break
+            y = min(y + h_t + base + 4, hh - base - 2)
+        box = (x - 2, y - h_t - 2, x + w_t + 2, y + base + 1)
+        placed.append(box)
+        # a veil behind the text (light on a light picture, dark on a dark one)
+        x0, y0, x1, y1 = max(box[0], 0), max(box[1], 0), min(box[2], ww), min(box[3], hh)
+        region = out[y0:y1, x0:x1]
+        bright = region.size == 0 or float(region.mean()) > 110
+        veil = 255.0 if bright else 0.0
+        out[y0:y1, x0:x1] = (0.35 * region + 0.65 * veil).astype(np.uint8)
+        ink = colour if bright else tuple(min(255, v + 140) for v in colour)
+        cv2.putText(out, text, (x, y), font, scale, ink, tw, cv2.LINE_AA)

@@ -67,8 +67,6 @@ def _print_sample(r):
         _say(f"  warning: {w}", err=True)
     for stage, why in r.skipped.items():
         _say(f"  skipped {stage}: {why}")
-    for n in r.notes:
-        _say(f"  note: {n}")
 
 
 def _cmd_run(args) -> int:

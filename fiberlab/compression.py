@@ -7,19 +7,22 @@ Pure functions over arrays; the log reader is :func:`read_compression_log`, the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import lmfit
 import numpy as np
 import pandas as pd
 
 from .errors import InputError, StageError
-from .io.tables import read_table
+from .io.tables import read_log
 from .theory import p_ref_2d, self_consistent_eos
 
 __all__ = [
     "CompressionLog",
+    "CompressionRamps",
     "read_compression_log",
+    "read_compression_ramps",
+    "split_ramps",
     "StackGeometry",
     "stack_geometry",
     "detect_contact",
@@ -27,78 +30,235 @@ __all__ = [
     "fit_compression",
     "PeerFit",
     "fit_peer_laws",
+    "fit_stress",
 ]
 
 
 @dataclass(frozen=True, eq=False)
 class CompressionLog:
-    """Gap and force of a compression test, loading branch, ordered by decreasing gap."""
+    """Gap and force of one loading ramp of a compression test, ordered by decreasing gap.
+
+    Attributes
+    ----------
+    lines : ndarray or None
+        File line of each row (same order), to say which part of the log was used.
+    cycle : int
+        Which loading ramp of the log this is (1 = the first).
+    n_cycles : int
+        Loading ramps found in the log.
+    """
 
     path: object
     gap_m: np.ndarray
     force_N: np.ndarray
     time_s: np.ndarray | None = None
     notes: tuple[str, ...] = ()
+    lines: np.ndarray | None = field(default=None, repr=False)
+    cycle: int = 1
+    n_cycles: int = 1
 
 
-def read_compression_log(path, *, D0_m=None, gap_start_m=None) -> CompressionLog:
-    """Read a compression force log (gap or displacement column + force column, any units).
+@dataclass(frozen=True, eq=False)
+class CompressionRamps:
+    """Every loading and unloading ramp of a compression log (see :func:`split_ramps`)."""
 
-    A displacement-only log is converted with ``gap = gap_start − displacement`` (or
-    ``D0 − displacement`` when only D0 is known: the displacement then counts from contact).
-    Compressive forces logged as negative numbers are flipped.  When the log holds a loading
-    and an unloading branch, the loading branch (to the smallest gap) is kept.
+    path: object
+    loading: tuple  # CompressionLog per loading ramp, in order
+    unloading: tuple  # (gap_m, force_N) per unloading ramp that follows a loading ramp
+    notes: tuple = ()
+    description: tuple = ()  # which column was taken for which role
+
+    @property
+    def n_cycles(self) -> int:
+        return len(self.loading)
+
+    def hysteresis(self, i: int) -> float:
+        """Fraction of loading ramp i's work that its unloading ramp does not give back:
+        (W_load − W_unload) / W_load over their common gap range (NaN without an unloading)."""
+        if i >= len(self.unloading) or self.unloading[i] is None:
+            return float("nan")
+        lo = self.loading[i]
+        g_u, f_u = self.unloading[i]
+        a, b = max(lo.gap_m.min(), g_u.min()), min(lo.gap_m.max(), g_u.max())
+        if not b > a:
+            return float("nan")
+        grid = np.linspace(a, b, 200)
+        f_l = np.interp(grid, lo.gap_m[::-1], lo.force_N[::-1])
+        order = np.argsort(g_u)
+        f_un = np.interp(grid, g_u[order], f_u[order])
+        w_l = float(np.trapezoid(f_l, grid))
+        return float((w_l - np.trapezoid(f_un, grid)) / w_l) if w_l > 0 else float("nan")
+
+
+def split_ramps(gap_m, *, min_travel_fraction=0.02):
+    """Monotone ramps of a gap signal: ``[(start, stop, direction), ...]``.
+
+    A reversal counts once the gap has moved back by more than ``min_travel_fraction`` of its
+    whole range from the last extremum, so that noise on a ramp is not taken for cycles.
+    ``direction`` is −1 for a loading ramp (gap decreasing) and +1 for an unloading one;
+    ``stop`` is exclusive and each ramp ends at its extremum.
+    """
+    g = np.asarray(gap_m, float)
+    if g.size < 2:
+        return [(0, g.size, -1)]
+    travel = min_travel_fraction * float(np.ptp(g))
+    ramps, start, ext, direction = [], 0, 0, 0
+    for i in range(1, g.size):
+        if direction == 0:
+            if abs(g[i] - g[start]) > travel:
+                direction = -1 if g[i] < g[start] else 1
+                ext = i
+            continue
+        if (g[i] - g[ext]) * direction > 0:  # further along the ramp
+            ext = i
+        elif abs(g[i] - g[ext]) > travel:  # turned back for real
+            ramps.append((start, ext + 1, direction))
+            start, direction = ext, -direction
+            ext = i
+    ramps.append((start, g.size, direction or -1))
+    return ramps
+
+
+def read_compression_ramps(path, *, D0_m=None, gap_start_m=None, columns=None):
+    """Read a compression force log and cut it into its loading and unloading ramps.
+
+    Columns are recognised by name and unit in any common export (:func:`fiberlab.io.tables
+    .read_log`), or mapped in ``columns`` (sample.toml's ``[compression.columns]``: role →
+    header name or ``{name, unit}``; roles ``gap``, ``displacement``, ``position``, ``force``,
+    ``time``).  A ``position`` column that is not mapped is taken as the gap when all its
+    values are positive, else as a displacement (and the notes say so).  A displacement log
+    is converted with ``gap = gap_start − displacement`` (or ``D0 − displacement`` when only
+    D0 is known: the displacement then counts from contact).  Compressive forces logged as
+    negative numbers are flipped.
 
     Raises
     ------
     InputError
-        Wrong columns, non-numeric cells, < 10 rows, a displacement log without D0/gap_start.
+        Wrong columns, non-numeric cells, too few rows, a displacement log without
+        D0/gap_start, a time column that goes back, a non-positive gap.
     """
-    cols = read_table(
+    table = read_log(
         path,
-        ["gap", "displacement", "force", "time"],
-        required=[("gap", "displacement"), "force"],
-        default_units={"gap": "mm", "displacement": "mm"},
+        ["gap", "displacement", "position", "force", "time"],
+        required=[("gap", "displacement", "position"), "force"],
+        columns=columns,
+        default_units={"gap": "mm", "displacement": "mm", "position": "mm"},
+        section="compression",
     )
-    notes = []
-    if "gap" in cols:
-        gap = cols["gap"].values_si
+    notes = list(table.notes)
+    if "gap" in table:
+        gap_col, kind = table["gap"], "gap"
+    elif "displacement" in table:
+        gap_col, kind = table["displacement"], "displacement"
+    else:
+        gap_col = table["position"]
+        kind = "gap" if np.all(gap_col.values_si > 0) else "displacement"
+        notes.append(
+            f"column {gap_col.header!r} taken as the {kind} ([compression.columns] "
+            f"{'displacement' if kind == 'gap' else 'gap'} = … says otherwise)"
+        )
+    if kind == "gap":
+        gap = gap_col.values_si
     else:
         start = gap_start_m if gap_start_m is not None else D0_m
         if start is None:
             raise InputError(
                 "displacement-only log: set [compression] gap_start or D0 in sample.toml", path
             )
-        disp = cols["displacement"].values_si
+        disp = gap_col.values_si
+        # a compression displacement grows into the stack: either sign convention is used
+        if np.median(disp - disp[0]) < 0:
+            disp = -disp
         gap = start - (disp - disp[0]) if gap_start_m is not None else start - disp
         notes.append(f"gap computed from displacement ({'gap_start' if gap_start_m else 'D0'})")
-    force = cols["force"].values_si
+    force = table["force"].values_si
     if np.median(force) < 0 and abs(np.min(force)) > abs(np.max(force)):
         force = -force
         notes.append("compressive forces were negative: sign flipped")
-    t = cols["time"].values_si if "time" in cols else None
+    lines = table.lines
+    t = table["time"].values_si if "time" in table else None
     if t is not None:
         back = np.flatnonzero(np.diff(t) < 0)
         if back.size:
             raise InputError(
-                f"line {cols['time'].lines[back[0] + 1]}: time decreases; a log's time column "
+                f"line {lines[back[0] + 1]}: time decreases; a log's time column "
                 "must not go backwards",
                 path,
             )
-    i_min = int(np.argmin(gap))
-    if i_min < gap.size - 1:
-        notes.append(f"unloading branch after row {i_min + 1} ignored")
-    sl = slice(0, i_min + 1)
-    gap, force = gap[sl], force[sl]
-    t = None if t is None else t[sl]
-    if np.any(gap <= 0):
-        raise InputError("gap must be positive (check gap_start/D0 or the gap column)", path)
-    if gap.size < 10:
-        raise InputError(f"only {gap.size} rows on the loading branch; need ≥ 10", path)
-    order = np.argsort(-gap, kind="stable")
-    return CompressionLog(
-        path, gap[order], force[order], None if t is None else t[order], tuple(notes)
-    )
+    loading, unloading = [], []
+    ramps = split_ramps(gap)
+    for j, (a, b, direction) in enumerate(ramps):
+        if direction > 0:
+            continue
+        sl = slice(a, b)
+        g, f = gap[sl], force[sl]
+        if np.any(g <= 0):
+            raise InputError(
+                f"gap must be positive (lines {lines[a]}–{lines[b - 1]}; check gap_start/D0 "
+                "or the gap column)",
+                path,
+            )
+        if g.size < 10:
+            continue
+        order = np.argsort(-g, kind="stable")
+        loading.append(
+            CompressionLog(
+                path,
+                g[order],
+                f[order],
+                None if t is None else t[sl][order],
+                (),
+                lines[sl][order],
+                len(loading) + 1,
+            )  # fmt: skip
+        )
+        nxt = ramps[j + 1] if j + 1 < len(ramps) else None
+        unloading.append(
+            (gap[nxt[0] : nxt[1]], force[nxt[0] : nxt[1]]) if nxt and nxt[2] > 0 else None
+        )
+    if not loading:
+        raise InputError("no loading ramp of ≥ 10 rows (the gap never decreases for long)", path)
+    n = len(loading)
+    loading = [replace(lo, n_cycles=n) for lo in loading]
+    return CompressionRamps(path, tuple(loading), tuple(unloading), tuple(notes), table.describe())
+
+
+def read_compression_log(
+    path, *, D0_m=None, gap_start_m=None, columns=None, cycle=1
+) -> CompressionLog:
+    """Read one loading ramp of a compression force log (see :func:`read_compression_ramps`).
+
+    Parameters
+    ----------
+    cycle : int
+        Which loading ramp (1 = the first).  A log with several is cycled: the notes say
+        how many ramps it holds and which rows were used, so that a cyclic export is never
+        read as one zig-zag curve.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_compression_ramps`, or no such cycle.
+    """
+    ramps = read_compression_ramps(path, D0_m=D0_m, gap_start_m=gap_start_m, columns=columns)
+    if not 1 <= cycle <= ramps.n_cycles:
+        raise InputError(
+            f"[compression] cycle = {cycle}: the log holds {ramps.n_cycles} loading ramp(s)",
+            path,
+        )
+    log = ramps.loading[cycle - 1]
+    notes = list(ramps.notes)
+    if ramps.n_cycles > 1 or any(u is not None for u in ramps.unloading):
+        lo, hi = int(log.lines.min()), int(log.lines.max())
+        notes.append(
+            f"{ramps.n_cycles} loading ramp(s) in the log; ramp {cycle} used (lines {lo}–{hi})"
+            + (
+                '; set [compression] cycle to choose another, or "all"'
+                if ramps.n_cycles > 1
+                else ""
+            )
+        )
+    return replace(log, notes=tuple(notes))
 
 
 @dataclass(frozen=True)
@@ -191,6 +351,8 @@ class PeerFit:
     stderr: dict
     aic: float
     P_Pa: np.ndarray = field(repr=False)
+    #: why the law's fit is not a result (a parameter at the edge of its range), or ""
+    warning: str = ""
 
 
 @dataclass(frozen=True)
@@ -273,19 +435,15 @@ def fit_compression(
             log, **args, fit_max_D0_over_D=fit_max_D0_over_D, _window_D0_m=first.D0_m
         )
     notes = list(log.notes)
-    gap = log.gap_m
-    D0_det, base, noise_N = detect_contact(gap, log.force_N)
-    force = log.force_N - base
-    area = geometry.Lx_m * geometry.Ly_m
-    P = force / area
-    noise_Pa = noise_N / area
+    gap, P, noise, noise_Pa, D0_det, window, binned = _stress_points(
+        log, geometry, fit_min_stress_Pa
+    )
+    notes += binned
     q = np.asarray(q_per_m, float)
     z = np.asarray(z_m2, float)
     lam = float(wavelength_m) if wavelength_m is not None else 2 * np.pi / q[0]
     n_pl = geometry.planes_count
     rho = geometry.rho_per_m
-    floor = max(5 * noise_Pa, fit_min_stress_Pa or 0.0)
-    window = P > floor
     if fit_max_D0_over_D is not None:
         window &= (D0_m if D0_m is not None else _window_D0_m) / gap <= fit_max_D0_over_D
     if window.sum() < 3:
@@ -307,7 +465,7 @@ def fit_compression(
     # Log-stress residuals are weighted by their expected scatter: the additive force noise
     # (known from the pre-contact baseline) dominates at low stress, a relative scatter r
     # (estimated from the high-stress points after a first pass) at high stress.
-    add_rel = noise_Pa / P[window]
+    add_rel = noise[window] / P[window]
     sigma = {"r": 0.05}
 
     def resid(params):
@@ -381,6 +539,96 @@ def fit_compression(
     )
 
 
+def fit_stress(
+    log: CompressionLog,
+    *,
+    geometry: StackGeometry,
+    D0_m=None,
+    fit_min_stress_Pa=None,
+    fit_max_D0_over_D=None,
+) -> CompressionFit:
+    """What a compression log gives without κ or a spectrum: P(D), D0 and the peer laws.
+
+    D0 is given or detected (:func:`detect_contact`); van Wyk and Toll are fitted to the
+    stress above the noise (as in :func:`fit_compression`) at that D0, with the same weights,
+    so their AICs compare.  The fields of P_self (``phi_exp`` …) are NaN.
+    """
+    notes = list(log.notes)
+    gap, P, noise, noise_Pa, D0_det, window, binned = _stress_points(
+        log, geometry, fit_min_stress_Pa
+    )
+    notes += binned
+    if fit_max_D0_over_D is not None:
+        window &= (D0_m if D0_m is not None else D0_det) / gap <= fit_max_D0_over_D
+    if window.sum() < 4:
+        raise StageError("fewer than 4 points above the stress noise inside the fit window")
+    g = gap[window]
+    w = 1.0 / np.sqrt((noise[window] / P[window]) ** 2 + 0.05**2)
+    # without P_self there is no model whose shape pins D0 near contact (a peer law with D0
+    # free runs to the largest gap): D0 is the contact detector's
+    D0 = float(D0_m) if D0_m is not None else D0_det
+    D0_err = 0.0 if D0_m is not None else float("nan")
+    peers = fit_peer_laws(g, P[window], D0, gap_all_m=gap, weights=w)
+    if D0_m is None:
+        notes.append(
+            f"D0 = {D0:.4g} m from the contact detector (the rise extrapolated to zero force; "
+            "without P_self it is not refined by a fit)"
+        )
+    nan = np.full(gap.size, np.nan)
+    table = pd.DataFrame(
+        {
+            "gap_m": gap,
+            "D0_over_D": D0 / gap,
+            "P_Pa": P,
+            "P_ref_Pa": nan,
+            "P_self_Pa": nan,
+            "P_tot_Pa": nan,
+            "in_fit": window,
+        }  # fmt: skip
+    )
+    return CompressionFit(
+        table=table, phi_exp=float("nan"), phi_exp_stderr=float("nan"), D0_m=D0,
+        D0_stderr_m=D0_err, D0_detected=D0_m is None, d0_m=D0 / geometry.planes_count,
+        wavelength_m=float("nan"), geometry=geometry, kappa_J_m=float("nan"),
+        k_max_per_m=float("nan"), n_modes=0, noise_Pa=noise_Pa, aic=float("nan"), peers=peers,
+        notes=tuple(notes),
+    )  # fmt: skip
+
+
+#: Above this many rows on the loading ramp, the fit runs on bins in log D (its cost would
+#: otherwise grow with the row count: a 10 M-row log took > 170 s per P_self evaluation).
+MAX_FIT_POINTS = 2000
+
+
+def _stress_points(log, geometry, fit_min_stress_Pa):
+    """(gap, P, noise per point, noise of one row, D0 detected, points above the noise,
+    notes) of a loading ramp; long ramps binned in log D (the noise of a bin mean is
+    noise/√n)."""
+    gap = log.gap_m
+    D0_det, base, noise_N = detect_contact(gap, log.force_N)
+    area = geometry.Lx_m * geometry.Ly_m
+    P = (log.force_N - base) / area
+    noise_Pa = noise_N / area
+    notes = []
+    noise = np.full(gap.size, noise_Pa)
+    if gap.size > MAX_FIT_POINTS:
+        edges = np.geomspace(gap.min(), gap.max() * (1 + 1e-12), MAX_FIT_POINTS + 1)
+        idx = np.clip(np.searchsorted(edges, gap, side="right") - 1, 0, MAX_FIT_POINTS - 1)
+        cnt = np.bincount(idx, minlength=MAX_FIT_POINTS)
+        keep = cnt > 0
+        g = (np.bincount(idx, gap, MAX_FIT_POINTS)[keep] / cnt[keep])[::-1]
+        P = (np.bincount(idx, P, MAX_FIT_POINTS)[keep] / cnt[keep])[::-1]
+        n_per = cnt[keep][::-1]
+        notes.append(
+            f"{gap.size} rows on the loading ramp: fitted as {g.size} bins equal in log D "
+            f"(median {int(np.median(n_per))} rows per bin)"
+        )
+        gap = g
+        noise = noise_Pa / np.sqrt(n_per)
+    window = P > np.maximum(5 * noise, fit_min_stress_Pa or 0.0)
+    return gap, P, noise, noise_Pa, D0_det, window, tuple(notes)
+
+
 def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
     """van Wyk (P = A((D0/D)³ − 1)) and Toll (P = A((D0/D)ⁿ − 1)) fitted in log P, with AIC.
 
@@ -419,6 +667,8 @@ def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
             "A_Pa": A * A_err if A_err is not None else float("nan"),
             "n": float(n_err) if (free_n and n_err is not None) else float("nan"),
         }
+        n_fit = params_out["n"]
+        at_edge = free_n and (n_fit <= 0.5 * (1 + 1e-6) or n_fit >= 30.0 * (1 - 1e-6))
         out.append(
             PeerFit(
                 name,
@@ -426,7 +676,11 @@ def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
                 params_out,
                 stderr,
                 _aic(res.residual, 2 if free_n else 1),
-                A * np.clip(x_all ** params_out["n"] - 1, 0.0, None),
+                A * np.clip(x_all**n_fit - 1, 0.0, None),
+                f"{name} law: n = {n_fit:.3g} ran to the edge of its range (0.5–30): the law "
+                "does not describe this curve"
+                if at_edge
+                else "",
             )
         )
     return tuple(out)

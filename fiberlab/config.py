@@ -46,6 +46,20 @@ class Key:
     hi: float | None = None
 
 
+#: Roles a stage's ``[<section>.columns]`` table may map to a header (see docs/sample_toml.md).
+COLUMN_ROLES = {
+    "compression": ("gap", "displacement", "position", "force", "time"),
+    "stretching": ("length", "extension", "displacement", "force"),
+    "oscillation": ("time", "position", "signal"),
+    "relaxation": ("time", "force"),
+    "masses": ("mass", "length"),
+}
+_COLUMNS_DOC = (
+    "table role → header name, or role → {{ name = …, unit = … }}, for columns fiberlab "
+    "does not recognise; roles: {}"
+)
+
+
 def _length(lo, hi, doc, **kw):
     return Key("quantity", "m", lo=lo, hi=hi, doc=doc, **kw)
 
@@ -85,6 +99,34 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "subtract_floor": Key(
             "bool", default=False, doc="subtract the noise floor from ⟨a_k²⟩ before the α fit"
         ),
+        "ends": Key(
+            "choice",
+            choices=("auto", "free", "clamped"),
+            default="auto",
+            doc="how the photographed fibers' ends are held: free (lying loose: free–free "
+            "modes), clamped, or auto (per fiber, from the end slopes against their errors)",
+        ),
+        "max_slope": Key(
+            "float",
+            lo=0.01,
+            hi=10.0,
+            default=0.5,
+            doc="largest |ζ0'| of a fiber analysed with the small-slope model (the α bias "
+            "stays ≤ 0.05 up to 0.5, docs/images.md); steeper fibers are excluded by name",
+        ),
+        "alpha_min_span": Key(
+            "float",
+            lo=1.1,
+            hi=1e4,
+            default=3.0,
+            doc="α is reported only when its fit spans at least this factor in q",
+        ),
+        "alpha_min_bins": Key(
+            "int", lo=3, hi=10_000, default=5, doc="… and uses at least this many spectrum bins"
+        ),
+        "alpha_max_stderr": Key(
+            "float", lo=1e-3, hi=100.0, default=0.5, doc="… and its bootstrap error is below this"
+        ),
         "max_megapixels": Key(
             "float",
             lo=0.01,
@@ -94,12 +136,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
     },
     "oscillation": {
+        "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["oscillation"]))),
         "fps": Key(
             "quantity", "Hz", lo=1e-3, hi=1e8, doc="video frame rate (default: from the container)"
         ),
         "length": _length(1e-5, 100.0, "free length of every cantilever, or a table file → length"),
     },
     "stretching": {
+        "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["stretching"]))),
         "pixel_size": _length(1e-9, 1e-2, "pixel size of the reference photos"),
         "dpi": Key("float", lo=1.0, hi=2.54e7, doc="scan resolution instead of pixel_size"),
         "polarity": Key("choice", choices=("dark", "light"), default="dark", doc="as [shapes]"),
@@ -111,7 +155,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "form (κ 0.96–1.45× the matrix value, docs/mechanics.md)",
         ),
     },
+    "relaxation": {
+        "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["relaxation"]))),
+    },
+    "masses": {
+        "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["masses"]))),
+    },
     "compression": {
+        "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["compression"]))),
+        "cycle": Key(
+            "cycle",
+            default=1,
+            doc='which loading ramp of a cyclic log is fitted: 1, 2, … or "all" (each ramp, '
+            "with Φ_exp per cycle and the hysteresis)",
+        ),
         "Lx": _length(1e-5, 100.0, "stack length along the fibers"),
         "Ly": _length(1e-5, 100.0, "stack width across the fibers"),
         "fiber_count": Key("float", lo=1.0, hi=1e12, doc="number of fibers N in the stack"),
@@ -286,6 +343,14 @@ def _convert(key: Key, value, where, path):
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {shown}", path)
         return value
+    if key.kind == "columns":
+        return _convert_columns(value, where, path)
+    if key.kind == "cycle":
+        if value == "all":
+            return value
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100_000:
+            raise ConfigError(f'{where}: expected a cycle number ≥ 1 or "all", got {shown}', path)
+        return int(value)
     if key.kind == "choice":
         if not isinstance(value, str) or value not in key.choices:
             raise ConfigError(
@@ -293,6 +358,42 @@ def _convert(key: Key, value, where, path):
             )
         return value
     raise AssertionError(key.kind)
+
+
+def _convert_columns(value, where, path) -> dict:
+    """A ``[<section>.columns]`` table: role → (header name, unit or None)."""
+    from .io.tables import ROLE_ALIASES, ROLE_UNITS
+
+    section = where.strip("[]").split("]")[0]
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be a table ([{section}.columns])", path)
+    allowed = COLUMN_ROLES[section]
+    out = {}
+    for role, spec in value.items():
+        at = f"[{section}.columns] {show_value(role)}"
+        if role not in allowed:
+            raise ConfigError(f"unknown role {at} (known: {', '.join(allowed)})", path)
+        if isinstance(spec, str):
+            name, unit = spec, None
+        elif isinstance(spec, dict) and set(spec) <= {"name", "unit"} and "name" in spec:
+            name, unit = spec["name"], spec.get("unit")
+        else:
+            raise ConfigError(
+                f"{at}: expected a header name or {{ name = …, unit = … }}, got {show_value(spec)}",
+                path,
+            )
+        if not isinstance(name, str) or not name.strip() or len(name) > MAX_TEXT_CHARS:
+            raise ConfigError(f"{at}: the header name must be non-empty text", path)
+        si = ROLE_UNITS.get(ROLE_ALIASES.get(role, role))
+        if unit is not None:
+            if not isinstance(unit, str) or si is None:
+                raise ConfigError(f"{at}: a unit is text, and only for roles that have one", path)
+            try:
+                unit_factor(unit, si)
+            except ValueError as exc:
+                raise ConfigError(f"{at}: {exc}", path) from None
+        out[role] = (name, unit)
+    return out
 
 
 @dataclass(frozen=True)

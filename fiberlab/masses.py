@@ -15,7 +15,7 @@ import pandas as pd
 from uncertainties import ufloat, umath
 
 from .errors import InputError
-from .io.tables import read_table
+from .io.tables import read_log
 
 __all__ = ["Weighing", "read_masses", "weighing_result", "WeighingResult"]
 
@@ -28,8 +28,10 @@ class Weighing:
     table: pd.DataFrame  # mass_kg, length_m, linear_density_kg_m, line
 
 
-def read_masses(path) -> Weighing:
+def read_masses(path, *, columns=None) -> Weighing:
     """Read ``masses.csv`` (mass and length columns; units from the header, default mg and mm).
+
+    ``columns`` maps roles to header names (sample.toml's ``[masses.columns]``).
 
     Raises
     ------
@@ -37,12 +39,14 @@ def read_masses(path) -> Weighing:
         Missing columns, non-numeric cells, fewer than 2 rows, a negative or zero mass or length
         (the message names the file and the line).
     """
-    cols = read_table(
+    cols = read_log(
         path,
         ["mass", "length"],
         required=["mass", "length"],
+        columns=columns,
         min_rows=2,
         default_units={"mass": "mg", "length": "mm"},
+        section="masses",
     )
     m, L = cols["mass"], cols["length"]
     for col, what in ((m, "mass"), (L, "length")):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-__all__ = ["clamped_roots", "clamped_modes", "project", "wavenumbers"]
+__all__ = ["clamped_roots", "clamped_modes", "free_modes", "project", "wavenumbers"]
 
 
 def clamped_roots(n: int) -> np.ndarray:
@@ -98,6 +98,36 @@ def clamped_modes(s, n: int, derivative: int = 0) -> np.ndarray:
         - np.cos(bs + shift)
         + sigma * np.sin(bs + shift)
     )
+
+
+def free_modes(s, n: int, derivative: int = 0) -> np.ndarray:
+    """Orthonormal free–free modes Ψ_k(s) (or derivatives) on s ∈ [0, 1]: the basis for a
+    fiber whose ends are not held (a snippet lying free on a scanner).
+
+    Ψ_k = Φ_k''/β_k² with Φ_k the clamped mode of the same index: Ψ'''' = β⁴Ψ and
+    Ψ'' = Ψ''' = 0 at both ends (from Φ = Φ' = 0), the same roots β_k, and
+    ∫Ψ_j Ψ_k ds = δ_jk (two integrations by parts).  Together with the rigid motions 1 and
+    s, to which they are orthogonal, they span every shape whatever its end slopes: end
+    *slopes* do not leak into them (end curvature leaks as 1/β³, against 1/β² for end slopes
+    in the clamped basis).
+
+    Parameters
+    ----------
+    s : array_like
+        Reduced coordinate s = x/L in [0, 1].
+    n : int
+        Number of modes.
+    derivative : int, optional
+        Order of the s-derivative, 0 to 2.
+
+    Returns
+    -------
+    ndarray, shape (n, len(s))
+    """
+    if derivative not in (0, 1, 2):
+        raise ValueError(f"derivative must be 0..2, got {derivative!r}")
+    beta = clamped_roots(n)[:, None]
+    return clamped_modes(s, n, derivative=derivative + 2) / beta**2
 
 
 def project(x, zeta, n: int, *, spline_degree: int = 5) -> np.ndarray:

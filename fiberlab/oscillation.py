@@ -231,6 +231,12 @@ class OscillationFit:
     drift_fitted : bool
     success : bool
         lmfit's convergence flag.
+    explained_variance : float
+        1 − var(residual)/var(trace): how much of the trace the model describes.
+    warnings : tuple of str
+        When the model does not describe the trace (it explains less than half of it, the
+        oscillation grows instead of decaying, the sensor clipped): f0 may still be right
+        (it is the periodogram's peak), but the decay and the errors are not.
     """
 
     f0_Hz: float
@@ -254,6 +260,8 @@ class OscillationFit:
     n_periods: float
     drift_fitted: bool
     success: bool
+    explained_variance: float = float("nan")
+    warnings: tuple = ()
 
     def model(self, t_s):
         """The fitted curve at times ``t_s`` (s)."""
@@ -422,7 +430,32 @@ def fit_damped_sinusoid(t_s, y, *, drift=True, window_s=None, min_periods=3.0):
         n_periods=float(fd * T),
         drift_fitted=bool(drift),
         success=bool(out.success),
+        explained_variance=float(1.0 - np.var(res) / np.var(y)) if np.var(y) > 0 else np.nan,
+        warnings=_trace_warnings(y, res, r, r_err),
     )
+
+
+def _trace_warnings(y, res, rate, rate_err):
+    """Doubts about a damped-sinusoid fit (see :attr:`OscillationFit.warnings`)."""
+    out = []
+    ev = 1.0 - np.var(res) / np.var(y) if np.var(y) > 0 else np.nan
+    if not ev >= 0.5:
+        out.append(
+            f"the damped sinusoid describes {100 * max(ev, 0.0):.0f} % of the trace's "
+            "variance: it is not one decaying oscillation (several plucks, noise, a pause?)"
+        )
+    if rate < 0 and rate_err > 0 and -rate > 3 * rate_err:
+        out.append(
+            "the fitted oscillation grows instead of decaying: the trace is not a free decay"
+        )
+    lo, hi = float(np.min(y)), float(np.max(y))
+    clipped = np.mean((y <= lo) | (y >= hi))
+    if clipped > 0.01 and hi > lo:
+        out.append(
+            f"{100 * clipped:.1f} % of the samples sit at the trace's extremes: the sensor "
+            "clipped (saturated)"
+        )
+    return tuple(out)
 
 
 def f0_cramer_rao_bound(

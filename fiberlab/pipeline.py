@@ -170,7 +170,7 @@ class Inventory:
                 if not (d.exists() or d.is_symlink()):
                     continue
                 if d.is_symlink() and not _inside(d, root):
-                    self._note(
+                    self._warn(
                         d, "a symbolic link to a folder outside the experiment; not followed"
                     )
                     continue
@@ -184,15 +184,16 @@ class Inventory:
             for p in entries:
                 self._consider(p, sub)
         if self._ignored > MAX_IGNORED_NOTES:
-            res.notes.append(f"… and {self._ignored - MAX_IGNORED_NOTES} more entries ignored")
+            res.warnings.append(f"… and {self._ignored - MAX_IGNORED_NOTES} more entries ignored")
 
-    def _note(self, p: Path, text: str):
-        self._res.notes.append(f"{shown_path(p.relative_to(self.folder))}: {text}")
+    def _warn(self, p: Path, text: str):
+        # a warning, printed: a file the user put where fiberlab looks is not read
+        self._res.warnings.append(f"{shown_path(p.relative_to(self.folder))}: {text}")
 
     def _ignore(self, p: Path, why: str):
         self._ignored += 1
         if self._ignored <= MAX_IGNORED_NOTES:
-            self._note(p, f"ignored ({why})")
+            self._warn(p, f"ignored ({why})")
 
     def _consider(self, p: Path, sub: str | None):
         res = self._res
@@ -201,7 +202,7 @@ class Inventory:
                 res.error(p, "the file name is not valid UTF-8 text; rename it to have it read")
                 return
             if p.is_symlink() and not _inside(p, self._root):
-                self._note(p, "a symbolic link to something outside the experiment; not followed")
+                self._warn(p, "a symbolic link to something outside the experiment; not followed")
                 return
             if not p.is_file():
                 kind = "a folder" if p.is_dir() else "not a regular file"
@@ -230,8 +231,9 @@ class Inventory:
 
 
 def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
-    from .centerline import extract_centerlines
+    from .centerline import extract_centerlines, short_reason
     from .shapes import fiber_modes, fit_spectrum, modes_table
+    from .spectra import AlphaCriteria
 
     folder = inv.folder
     images = inv.files("shapes", IMAGE_EXT)
@@ -245,7 +247,8 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         )
     polarity = cfg.get("shapes", "polarity")
     max_modes = cfg.get("shapes", "max_modes")
-    fibers, overlays, exclusions = [], {}, []
+    max_slope = cfg.get("shapes", "max_slope")
+    fibers, overlays, exclusions, steep = [], {}, [], []
     stems = Counter(p.stem for p in images)  # fiber_01.jpg and fiber_01.png are two photos
     for path in images:
         label = path.stem if stems[path.stem] == 1 else path.name
@@ -261,76 +264,114 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         for cand in det.candidates:
             if cand.status == "excluded":
                 exclusions.append({"image": path.name, "reason": cand.reason})
-        n_rej = sum(c.status == "rejected" for c in det.candidates)
-        if n_rej:
-            exclusions.append(
-                {"image": path.name, "reason": f"{n_rej} specks/blobs rejected (not fibers)"}
-            )
+        rejected = Counter(short_reason(c.reason) for c in det.candidates if c.status == "rejected")
+        if rejected:
+            what = ", ".join(f"{n} × {why}" for why, n in sorted(rejected.items()))
+            exclusions.append({"image": path.name, "reason": f"not fibers: {what}"})
         if not lines:
             res.error(path, "no usable fiber found in the image")
             continue
-        kept = []
+        kept, left_out = [], []
         for i, cl in enumerate(lines):
             try:
-                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel)
+                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel, ends=cfg.get("shapes", "ends"))
             except (ValueError, FiberlabError) as exc:
                 exclusions.append({"image": path.name, "reason": f"fiber {i}: {exc}"})
+                left_out.append((cl, "not single-valued" if "folds" in str(exc) else "failed"))
+                continue
+            if fm.max_slope > max_slope:
+                steep.append(fm.max_slope)
+                left_out.append((cl, f"slope {fm.max_slope:.2g} > {max_slope:g}"))
+                exclusions.append(
+                    {
+                        "image": path.name,
+                        "reason": f"fiber {i}: largest slope |ζ0'| = {fm.max_slope:.2g} is "
+                        f"above the small-slope bound {max_slope:g} ([shapes] max_slope): "
+                        "its chord-frame spectrum would be biased",
+                    }
+                )
                 continue
             if max_modes is not None and fm.k.size > max_modes:
                 fm = fm.truncated(max_modes)
             fibers.append((path.name, i, fm))
             res.centerlines[f"{label}_{i}"] = np.asarray(cl.points_px)
             kept.append(cl)
-        overlays[path.name] = _overlay_png(img, kept, det)
+        overlays[path.name] = _overlay_png(img, kept, det, left_out)
         del img, lines, det  # the next photo's peak must not stack on this one's (budget)
     # what was measured is kept (QC pictures, centerlines, modes) even when the fit fails
     res.figures["overlays"] = overlays
     res.figures["exclusions"] = exclusions
     if not fibers:
+        if steep:
+            raise StageError(
+                f"no fiber is within the small-slope model: {len(steep)} fiber(s) reach "
+                f"|ζ0'| up to {max(steep):.2g}, above the bound {max_slope:g} "
+                "([shapes] max_slope; a large-slope analysis is not implemented)",
+                folder / "shapes",
+            )
         raise StageError("no fiber could be measured in any photo", folder / "shapes")
     table = modes_table(fibers)
     res.tables["modes"] = table[
-        ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved"]
+        ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved", "ends"]
     ].copy()
-    try:
-        fit = fit_spectrum(
-            table, n_boot=q["n_boot"], rng=0, subtract_floor=cfg.get("shapes", "subtract_floor")
-        )
-    except ValueError as exc:
-        raise StageError(f"power-law fit of the spectrum failed: {exc}", folder / "shapes") from exc
+    criteria = AlphaCriteria(
+        min_span=cfg.get("shapes", "alpha_min_span"),
+        min_bins=cfg.get("shapes", "alpha_min_bins"),
+        max_stderr=cfg.get("shapes", "alpha_max_stderr"),
+    )
+    fit = fit_spectrum(
+        table,
+        n_boot=q["n_boot"],
+        rng=0,
+        subtract_floor=cfg.get("shapes", "subtract_floor"),
+        criteria=criteria,
+    )
     spec = fit.spectrum
     res.tables["spectrum"] = spec
     slopes = [fm.max_slope for _, _, fm in fibers]
+    n_free = sum(fm.ends == "free" for _, _, fm in fibers)
     res.values.update(
         {
-            "alpha": fit.alpha,
-            "alpha_stderr": fit.alpha_stderr,
+            "alpha": fit.alpha if fit.ok else None,
+            "alpha_stderr": fit.alpha_stderr if fit.ok else None,
+            "alpha_verdict": fit.verdict,
             "alpha_fit_range_per_m": [fit.q_min_per_m, fit.q_max_per_m],
+            "alpha_rms_log_residual": fit.rms_log_residual,
+            "alpha_chi2_reduced": fit.chi2_reduced,
             "zeta_rms_m": fit.zeta_rms_m,
             "n_fibers": len(fibers),
+            "n_fibers_free_ends": n_free,
             "max_slope": float(np.max(slopes)),
             "k_max_resolved": int(max(fm.k_max_resolved for _, _, fm in fibers)),
         }
     )
-    if np.max(slopes) > 0.3:
-        res.warnings.append(
-            f"largest fiber slope |ζ0'| = {np.max(slopes):.2f}: the small-slope theory is stretched"
-        )
+    ends = cfg.get("shapes", "ends")
+    res.notes.append(
+        f"shapes: {n_free} of {len(fibers)} fibers analysed with free ends, the others clamped "
+        f"([shapes] ends = {ends!r}; per fiber in modes.csv)"
+    )
+    if not fit.ok:
+        why = "; ".join(fit.reasons)
+        res.values["alpha_withheld"] = why
+        res.warnings.append(f"α withheld: {why} (the spectrum is still written and plotted)")
+    res.warnings.extend(fit.warnings)
     res.figures["spectrum"] = {
-        "alpha": fit.alpha,
+        "alpha": fit.alpha if fit.ok else None,
         "amplitude": fit.amplitude,
         "q_range": [fit.q_min_per_m, fit.q_max_per_m],
+        "withheld": None if fit.ok else "; ".join(fit.reasons),
     }
     return spec
 
 
-def _overlay_png(img, centerlines, detection, max_px=1600):
+def _overlay_png(img, centerlines, detection, excluded=(), max_px=1600):
     """The QC picture (detected centerlines, exclusions with reasons) as PNG bytes."""
     import cv2
 
     from .centerline import qc_overlay
 
-    ok, buf = cv2.imencode(".png", qc_overlay(img, centerlines, detection, max_side_px=max_px))
+    picture = qc_overlay(img, centerlines, detection, max_side_px=max_px, excluded=excluded)
+    ok, buf = cv2.imencode(".png", picture)
     return buf.tobytes() if ok else b""
 
 
@@ -341,7 +382,7 @@ def _stage_weighing(res: SampleResult, cfg: SampleConfig, inv: Inventory):
     if not inv.has(path):
         res.skipped["weighing"] = "no masses.csv"
         return None
-    w = read_masses(path)
+    w = read_masses(path, columns=cfg.get("masses", "columns"))
     wr = weighing_result(
         w,
         stack_mass_kg=cfg.get("compression", "stack_mass"),
@@ -413,13 +454,22 @@ def _stage_oscillation(
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 if path.suffix.lower() == ".csv":
-                    log = read_oscillation_csv(path)
-                    t, y, unit = log.time_s, log.position_m * 1e3, "mm"
+                    log = read_oscillation_csv(path, columns=cfg.get("oscillation", "columns"))
+                    # the frequency does not depend on what the signal measures: a length is
+                    # shown in mm, anything else (an acceleration, a voltage) in its own unit
+                    if log.is_length:
+                        t, y, unit = log.time_s, log.position_m * 1e3, "mm"
+                    else:
+                        t, y = log.time_s, log.signal
+                        unit = log.signal_unit or f"{log.signal_column}, no unit"
+                    if log.table is not None:
+                        res.notes.extend(f"{path.name}: {d}" for d in log.table.describe())
                 else:
                     tr = track_tip(path, fps=cfg.get("oscillation", "fps"))
                     t, y, unit = tr.time_s, tr.position_px, "px"
                     res.tables[f"trace_{path.stem}"] = pd.DataFrame({"time_s": t, "position_px": y})
                 fit = fit_damped_sinusoid(t, y)
+                res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
                 kap = kappa_from_oscillation(
                     fit,
                     linear_density_kg_m=mu,
@@ -473,7 +523,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
             res.error(path, "[stretching] pixel_size (or dpi) is needed for the reference photo")
             continue
         try:
-            log = read_stretching_csv(path)
+            log = read_stretching_csv(path, columns=cfg.get("stretching", "columns"))
             img, _ = _read_photo(photo, cfg)
             lines, _ = extract_centerlines(
                 img, polarity=cfg.get("stretching", "polarity"), passes=q["passes"]
@@ -483,7 +533,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
                     f"expected one fiber in the reference photo, found {len(lines)}", photo
                 )
             pts = np.asarray(lines[0].points_px)
-            fm = fiber_modes(pts, lines[0].sigma_px, pixel)
+            fm = fiber_modes(pts, lines[0].sigma_px, pixel, ends="clamped")  # held by clamps
             if fm.k_max_resolved < 0:
                 raise InputError("no mode of the reference shape is above its noise floor", photo)
             # noise-floor modes would add a false length deficit and bias κ; the matrix law
@@ -554,18 +604,25 @@ def _stage_kappa(res, cfg, osc, stretch):
 
 
 def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
-    from .compression import fit_compression, read_compression_log, stack_geometry
+    from .compression import fit_compression, fit_stress, read_compression_ramps, stack_geometry
 
     logs = inv.files("compression", (".csv",))
     if not logs:
         res.skipped["compression"] = "no logs in compression/"
         return None
+    # P(D), D0 and the peer laws need neither κ nor the spectrum: only P_self/Φ_exp do
+    theory_missing = None
     if spectrum is None:
-        res.skipped["compression"] = "no measured spectrum (the shapes stage did not run)"
-        return None
-    if kappa is None:
-        res.skipped["compression"] = "no bending modulus κ"
-        return None
+        theory_missing = "no measured spectrum (the shapes stage did not run)"
+    elif res.values.get("alpha_verdict") != "ok":
+        # P_self from a spectrum without a trustworthy power-law range is fitted to noise or
+        # end leakage (it gave Φ_exp = 7e16 on free hair snippets)
+        theory_missing = (
+            "the measured spectrum has no trustworthy power-law range "
+            f"(α withheld: {res.values.get('alpha_withheld')})"
+        )
+    elif kappa is None:
+        theory_missing = "no bending modulus κ"
     if len(logs) > 1:
         res.notes.append(
             f"compression: {len(logs)} logs, fitting {logs[0].name}; others listed as not used"
@@ -591,74 +648,140 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
 
     geom = geometry(n_fib)
     path = logs[0]
+    window = {
+        "D0_m": cfg.get("compression", "D0"),
+        "fit_min_stress_Pa": cfg.get("compression", "fit_min_stress"),
+        "fit_max_D0_over_D": cfg.get("compression", "fit_max_D0_over_D"),
+    }
 
-    def fit_with(kappa_J_m, g):
+    def fit_with(log, kappa_J_m, g):
+        if theory_missing:
+            return fit_stress(log, geometry=g, **window)
         return fit_compression(
             log,
             geometry=g,
             q_per_m=spectrum["q_per_m"].to_numpy(),
             z_m2=spectrum["z_m2"].to_numpy(),
             kappa_J_m=kappa_J_m,
-            D0_m=cfg.get("compression", "D0"),
             wavelength_m=cfg.get("compression", "wavelength"),
             quality=q["theory"],
-            fit_min_stress_Pa=cfg.get("compression", "fit_min_stress"),
-            fit_max_D0_over_D=cfg.get("compression", "fit_max_D0_over_D"),
+            **window,
         )
 
+    cycle = cfg.get("compression", "cycle")
     try:
-        log = read_compression_log(
-            path, D0_m=cfg.get("compression", "D0"), gap_start_m=cfg.get("compression", "gap_start")
+        ramps = read_compression_ramps(
+            path,
+            D0_m=cfg.get("compression", "D0"),
+            gap_start_m=cfg.get("compression", "gap_start"),
+            columns=cfg.get("compression", "columns"),
         )
-        fit = fit_with(kappa.kappa_J_m, geom)
+        first = 1 if cycle == "all" else cycle
+        if first > ramps.n_cycles:
+            raise InputError(
+                f"[compression] cycle = {cycle}: the log holds {ramps.n_cycles} loading ramp(s)",
+                path,
+            )
+        log = ramps.loading[first - 1]
+        fit = fit_with(log, kappa.kappa_J_m if kappa else None, geom)
     except FiberlabError as exc:
         res.error(exc.path or path, exc.reason)
         res.skipped["compression"] = f"failed: {exc.reason}"
         return None
-    # Φ_exp's error includes κ and N (hence 𝒩, ρ and d): first-order propagation with
-    # sensitivities from refits at ±1σ of each input, added in quadrature to the fit error.
-    parts = {"fit": fit.phi_exp_stderr}
-    k_err = res.values.get("kappa_stderr_J_m")  # as resolved by the kappa stage
-    try:
-        if k_err and np.isfinite(k_err) and k_err > 0:
-            hi = fit_with(kappa.kappa_J_m + k_err, geom).phi_exp
-            lo = fit_with(kappa.kappa_J_m - k_err, geom).phi_exp
-            parts["kappa"] = abs(hi - lo) / 2
-        if n_err and n_err > 0 and cfg.get("compression", "planes") is None:
-            hi = fit_with(kappa.kappa_J_m, geometry(n_fib + n_err)).phi_exp
-            lo = fit_with(kappa.kappa_J_m, geometry(n_fib - n_err)).phi_exp
-            parts["fiber_count"] = abs(hi - lo) / 2
-    except FiberlabError as exc:
-        res.warnings.append(f"Φ_exp error propagation incomplete: {exc.reason}")
-    phi_err = float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
+    res.notes.extend(f"compression: {d}" for d in ramps.description)
+    res.notes.extend(f"compression: {n}" for n in ramps.notes)
+    lines = f"lines {int(log.lines.min())}–{int(log.lines.max())}"
+    if ramps.n_cycles > 1:
+        res.warnings.append(
+            f"{path.name}: the log holds {ramps.n_cycles} loading ramps; "
+            + (
+                'each is fitted ([compression] cycle = "all")'
+                if cycle == "all"
+                else f"ramp {first} is used ({lines}); [compression] cycle chooses another"
+            )
+        )
+    elif ramps.unloading and ramps.unloading[0] is not None:
+        res.notes.append(f"compression: the loading ramp ({lines}) is used, not the unloading")
+    if theory_missing:
+        res.skipped["Φ_exp (P_self)"] = theory_missing
+        parts, phi_err = {}, float("nan")
+    else:
+        parts, phi_err = _phi_error(res, fit, lambda k, g: fit_with(log, k, g), kappa, geom,
+                                    geometry, n_fib, n_err, cfg)  # fmt: skip
     res.notes.extend(f"compression: {n}" for n in fit.notes)
+    res.warnings.extend(f"{path.name}: {p.warning}" for p in fit.peers if p.warning)
     res.tables["compression"] = fit.table.drop(columns="in_fit")
     res.values.update(
         {
-            "phi_exp": fit.phi_exp,
-            "phi_exp_stderr": phi_err,
-            "phi_exp_stderr_parts": parts,
             "rho_per_m": geom.rho_per_m,
             "fiber_count": geom.fiber_count,
             "planes_count": geom.planes_count,
             "d0_m": fit.d0_m,
             "D0_m": fit.D0_m,
             "D0_detected": fit.D0_detected,
-            "wavelength_m": fit.wavelength_m,
-            "p_self_k_max_per_m": fit.k_max_per_m,
-            "p_self_n_modes": fit.n_modes,
-            "compression_aic": fit.aic,
+            "compression_cycles_in_log": ramps.n_cycles,
+            "compression_rows_used": [int(log.lines.min()), int(log.lines.max())],
             "peer_laws": {
                 p.name: {"params": p.params, "stderr": p.stderr, "aic": p.aic} for p in fit.peers
             },
         }
     )
+    if not theory_missing:
+        res.values.update(
+            {
+                "phi_exp": fit.phi_exp,
+                "phi_exp_stderr": phi_err,
+                "phi_exp_stderr_parts": parts,
+                "wavelength_m": fit.wavelength_m,
+                "p_self_k_max_per_m": fit.k_max_per_m,
+                "p_self_n_modes": fit.n_modes,
+                "compression_aic": fit.aic,
+            }
+        )
+    if cycle == "all" and ramps.n_cycles > 1:
+        per = []
+        for i, ramp in enumerate(ramps.loading):
+            entry = {"cycle": i + 1, "hysteresis": ramps.hysteresis(i),
+                     "lines": [int(ramp.lines.min()), int(ramp.lines.max())]}  # fmt: skip
+            try:
+                f = (
+                    fit
+                    if i == first - 1
+                    else fit_with(ramp, kappa.kappa_J_m if kappa else None, geom)
+                )
+                entry.update(D0_m=f.D0_m)
+                if not theory_missing:
+                    entry.update(phi_exp=f.phi_exp, phi_exp_stderr=f.phi_exp_stderr)
+            except FiberlabError as exc:
+                entry["error"] = exc.reason
+                res.warnings.append(f"{path.name}: cycle {i + 1} could not be fitted: {exc.reason}")
+            per.append(entry)
+        res.values["compression_cycles"] = per
     if n_err:
         res.values["fiber_count_stderr"] = n_err
         if cfg.get("compression", "rho") is None:  # an overridden ρ carries no N error
             res.values["rho_stderr_per_m"] = weighing.rho_stderr_per_m
     res.figures["compression"] = fit
     return log, fit
+
+
+def _phi_error(res, fit, refit, kappa, geom, geometry, n_fib, n_err, cfg):
+    """Φ_exp's error: the fit ⊕ κ ⊕ N (hence 𝒩, ρ and d), first-order propagation with
+    sensitivities from refits at ±1σ of each input, added in quadrature."""
+    parts = {"fit": fit.phi_exp_stderr}
+    k_err = res.values.get("kappa_stderr_J_m")  # as resolved by the kappa stage
+    try:
+        if k_err and np.isfinite(k_err) and k_err > 0:
+            hi = refit(kappa.kappa_J_m + k_err, geom).phi_exp
+            lo = refit(kappa.kappa_J_m - k_err, geom).phi_exp
+            parts["kappa"] = abs(hi - lo) / 2
+        if n_err and n_err > 0 and cfg.get("compression", "planes") is None:
+            hi = refit(kappa.kappa_J_m, geometry(n_fib + n_err)).phi_exp
+            lo = refit(kappa.kappa_J_m, geometry(n_fib - n_err)).phi_exp
+            parts["fiber_count"] = abs(hi - lo) / 2
+    except FiberlabError as exc:
+        res.warnings.append(f"Φ_exp error propagation incomplete: {exc.reason}")
+    return parts, float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
 
 
 def _stage_relaxation(res, cfg, inv, q, compression):
@@ -672,7 +795,8 @@ def _stage_relaxation(res, cfg, inv, q, compression):
     fits = []
     for path in logs:
         try:
-            fits.append(fit_relaxation(read_relaxation_log(path), name=path.name))
+            log = read_relaxation_log(path, columns=cfg.get("relaxation", "columns"))
+            fits.append(fit_relaxation(log, name=path.name))
         except FiberlabError as exc:
             res.error(exc.path or path, exc.reason)
         except Exception as exc:

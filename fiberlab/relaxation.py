@@ -18,7 +18,7 @@ import lmfit
 import numpy as np
 
 from .errors import InputError, StageError
-from .io.tables import read_table
+from .io.tables import read_log
 
 __all__ = [
     "RelaxationLog",
@@ -43,8 +43,12 @@ class RelaxationLog:
     force_N: np.ndarray
 
 
-def read_relaxation_log(path) -> RelaxationLog:
-    """Read ``time`` and ``force`` columns (any units); time must increase row by row.
+def read_relaxation_log(path, *, columns=None) -> RelaxationLog:
+    """Read ``time`` and ``force`` columns (any export, any units); time must increase.
+
+    ``columns`` maps roles to header names (sample.toml's ``[relaxation.columns]``).  The
+    time needs a unit (from the header, a units row or the mapping); the force is normalised
+    by its first value, so a force without a unit is read as it is.
 
     Raises
     ------
@@ -52,7 +56,14 @@ def read_relaxation_log(path) -> RelaxationLog:
         Missing columns, non-numeric cells, < 10 rows, time not increasing (names the line),
         no positive force.
     """
-    cols = read_table(path, ["time", "force"], required=["time", "force"])
+    cols = read_log(
+        path,
+        ["time", "force"],
+        required=["time", "force"],
+        columns=columns,
+        default_units={"force": "N"},
+        section="relaxation",
+    )
     t, f = cols["time"], cols["force"]
     bad = np.flatnonzero(np.diff(t.values_si) <= 0)
     if bad.size:

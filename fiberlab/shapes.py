@@ -20,10 +20,17 @@ Conventions (physics.md §1):
   level; the automatic α range keeps only bins where the mean spectrum exceeds it 3× (a PLD
   with α > 4 is otherwise swamped at high q).
 * **Resolved modes (per fiber).** A mode is resolved when its wavelength 2π/q_k is at least
-  ``min_wavelength_px`` (the optical transfer limit, measured in the benchmark) and a running
-  median of a_k² stays above ``floor_factor`` × floor.  The α fit decides on the *averaged*
-  spectrum instead (bins above 10 × the mean floor and 3 × the mean leakage, see
-  :func:`auto_range`): selecting modes fiber by fiber would bias the bin means upward.
+  ``min_wavelength_px`` (the optical transfer limit, measured in the benchmark) and it lies in
+  the longest run of modes where a running mean of a_k² stands above ``floor_factor`` ×
+  (floor + leakage) — wherever the run starts, so that no single mode, ≈ 0 by chance, can
+  leave a fiber without a band.  The α fit decides on the *averaged* spectrum instead (bins
+  above 10 × the mean floor and 3 × the mean leakage, see :func:`auto_range`): selecting
+  modes fiber by fiber would bias the bin means upward.
+* **Free ends.** A snippet lying free has real end slopes of the size of its own slopes; in
+  the clamped basis they leak as q⁻⁴ and swamp the spectrum.  ``ends="free"`` projects on the
+  free–free modes (:func:`fiberlab.modes.free_modes`), into which slopes do not leak and
+  which are orthogonal to the chord tilt; only the end curvature leaks (∝ q⁻⁶).
+  ``ends="auto"`` decides per fiber from the end slopes against their errors.
   Modes beyond ``min_wavelength_px`` (``in_band = False``) are never fitted.
 """
 
@@ -41,14 +48,15 @@ from scipy.signal import savgol_filter
 
 from .centerline import extract_centerlines
 from .errors import InputError
-from .modes import clamped_modes, clamped_roots
-from .spectra import AlphaFit, average_spectrum, fit_alpha
+from .modes import clamped_modes, clamped_roots, free_modes
+from .spectra import ALPHA_CRITERIA, AlphaFit, average_spectrum, fit_alpha, withheld_fit
 
 __all__ = [
     "FiberModes",
     "chord_frame",
     "project_uniform",
     "end_slope_leakage",
+    "end_curvature_leakage",
     "reverse_amplitudes",
     "fiber_modes",
     "modes_table",
@@ -85,8 +93,16 @@ class FiberModes:
     max_slope : float
         max |dζ0/dx| (Savitzky–Golay derivative over one shortest resolved wavelength).
     end_slopes : (float, float)
-        dζ0/dx at x = 0 and x = L as seen by the modes (weighted fit of the amplitudes to the
-        slope-leakage pattern over the resolved band).
+        dζ0/dx at x = 0 and x = L as seen by the clamped modes (weighted fit of the amplitudes
+        to the slope-leakage pattern over the resolved band).
+    end_slopes_stderr : (float, float)
+        Their standard errors (inf when the band was too short to measure them).
+    ends : str
+        ``"clamped"``: amplitudes on the clamped modes Φ_k; ``"free"``: on the free–free modes
+        Ψ_k (:func:`fiberlab.modes.free_modes`), for ends that are not held.  ``leakage_m2``
+        is then the end-*curvature* leakage of that basis.
+    ends_reason : str
+        Why this basis: as set, or the end-slope test of ``ends="auto"``.
     plateau_ratio : float
         median a_k² / floor over the highest modes computed (≈ 1 when the floor estimate is
         right and those modes are noise dominated; NaN when no mode is signal-free).
@@ -114,6 +130,9 @@ class FiberModes:
     reversed: bool
     x_m: np.ndarray = field(repr=False)
     zeta_m: np.ndarray = field(repr=False)
+    end_slopes_stderr: tuple = (np.inf, np.inf)
+    ends: str = "clamped"
+    ends_reason: str = ""
 
     #: the per-mode arrays (one entry per k), sliced together by :meth:`truncated`
     PER_MODE = ("k", "q_per_m", "amplitude_m", "floor_m2", "leakage_m2", "leakage_m", "resolved",
@@ -176,8 +195,11 @@ def chord_frame(points_px, pixel_size_m, *, canonical=True):
     return x * pixel_size_m, zeta * pixel_size_m, length_px * pixel_size_m, angle, rev
 
 
-def project_uniform(x, zeta, n, *, samples_per_wavelength=8):
+def project_uniform(x, zeta, n, *, samples_per_wavelength=8, basis="clamped"):
     """Fast a_k = (1/L)∫ζΦ_k dx: cubic spline → uniform grid → composite Simpson.
+
+    ``basis`` is ``"clamped"`` (Φ_k, :func:`fiberlab.modes.clamped_modes`) or ``"free"``
+    (Ψ_k, :func:`fiberlab.modes.free_modes`).
 
     The grid has at least as many points as the input and ``samples_per_wavelength`` per
     shortest wavelength; Simpson's error is then ≈ (2π/n)⁴/180 relative (2e-3 at 8, 4e-4 at 12
@@ -198,26 +220,32 @@ def project_uniform(x, zeta, n, *, samples_per_wavelength=8):
     w = np.ones(m)
     w[1:-1:2], w[2:-1:2] = 4.0, 2.0
     w *= (su[1] - su[0]) / 3.0
-    out = _basis_project(su, zu * w, n)
+    out = _basis_project(su, zu * w, n, basis)
     return out[0] if np.ndim(zeta) == 2 and out.shape[0] == 1 else out
 
 
 _K_EXACT = 12  # below this mode index the basis is evaluated by modes.clamped_modes
 
 
-def _basis_project(s, wz, n):
-    """Σ_i wz[r, i] Φ_k(s_i) for all rows r and k < n, without forming the (n, m) basis.
+def _basis_project(s, wz, n, basis="clamped"):
+    """Σ_i wz[r, i] Φ_k(s_i) (or Ψ_k) for all rows r and k < n, without forming the basis.
+
+    Φ = A e^{−β(1−s)} + C e^{−βs} − cos βs + σ sin βs, and the free mode Ψ = Φ''/β² differs
+    only in the sign of the trigonometric part.
 
     For k ≥ 12, β_k = (k + 3/2)π to machine precision, so cos β_k s, sin β_k s, e^{−β_k s} and
     e^{−β_k (1−s)} follow from the previous mode by one rotation / multiplication through πs
     (no transcendental per element; a compiled loop).  Agrees with
     :func:`fiberlab.modes.clamped_modes` to ~1e-13 relative (tested).
     """
+    if basis not in ("clamped", "free"):
+        raise ValueError(f"basis must be 'clamped' or 'free', got {basis!r}")
     s = np.ascontiguousarray(s, dtype=float)
     wz = np.ascontiguousarray(np.atleast_2d(wz), dtype=float)
     out = np.zeros((wz.shape[0], n))
     k0 = min(n, _K_EXACT)
-    out[:, :k0] = wz @ clamped_modes(s, k0).T
+    exact = clamped_modes(s, k0) if basis == "clamped" else free_modes(s, k0)
+    out[:, :k0] = wz @ exact.T
     if n <= k0:
         return out
     beta = clamped_roots(n)
@@ -226,12 +254,13 @@ def _basis_project(s, wz, n):
     sigma = (1.0 + e1 * e1 - 2.0 * e1 * np.cos(beta)) / den
     a_coef = (np.cos(beta) - np.sin(beta) - e1) / den
     c_coef = 0.5 * (1.0 + sigma)
-    _basis_kernel(s, wz, beta[k0], k0, n, sigma, a_coef, c_coef, out)
+    trig = -1.0 if basis == "clamped" else 1.0
+    _basis_kernel(s, wz, beta[k0], k0, n, sigma, a_coef, c_coef, trig, out)
     return out
 
 
 @njit(cache=True)
-def _basis_kernel(s, wz, b0, k0, n, sigma, a_coef, c_coef, out):
+def _basis_kernel(s, wz, b0, k0, n, sigma, a_coef, c_coef, trig, out):
     nr = wz.shape[0]
     for i in range(s.size):
         si = s[i]
@@ -244,7 +273,7 @@ def _basis_kernel(s, wz, b0, k0, n, sigma, a_coef, c_coef, out):
         fl = math.exp(-math.pi * si)
         fr = math.exp(-math.pi * (1.0 - si))
         for k in range(k0, n):
-            val = a_coef[k] * er + c_coef[k] * el - cb + sigma[k] * sb
+            val = a_coef[k] * er + c_coef[k] * el + trig * (cb - sigma[k] * sb)
             for r in range(nr):
                 out[r, k] += wz[r, i] * val
             cb, sb = cb * cp - sb * sp, sb * cp + cb * sp
@@ -269,25 +298,89 @@ def reverse_amplitudes(a) -> np.ndarray:
     return -a * (-1.0) ** np.arange(a.size)
 
 
-def _end_slopes_from_modes(a, level, floor, length, use):
-    """End slopes (θ0, θ1) as the modes see them: weighted fit of a_k to the leakage pattern.
+def end_curvature_leakage(curv0, curv1, n) -> np.ndarray:
+    """Amplitudes on the free modes Ψ_k that end curvatures d²ζ/ds² (s = x/L, in units of
+    length) leak into: b_k = [ζ_ss Ψ_k']₀¹ / β_k⁴, so |b_k| ∝ 1/β_k³ (integration by parts
+    with Ψ'' = Ψ''' = 0 at the ends; the ζ_sss term, ∝ 1/β_k⁴, is left out)."""
+    beta = clamped_roots(n)
+    d1 = free_modes(np.array([0.0, 1.0]), n, derivative=1)
+    return (curv1 * d1[:, 1] - curv0 * d1[:, 0]) / beta**4
 
-    The slope leakage has a fixed, coherent pattern over k (:func:`end_slope_leakage`), while a
-    clamped shape's own amplitudes have random signs, so regressing a_k on the two patterns
-    (weights 1 / (local ⟨a_k²⟩ + floor)) measures the part of the shape that does not meet the
-    clamped end conditions.  A slope fitted to the first points instead would pick up the
-    shape's own curvature and roughness near the end, which the modes represent exactly.
+
+def _boundary_fit(a, patterns, level, floor, use):
+    """Size of boundary terms in the amplitudes (one row of ``patterns`` each), with errors.
+
+    A boundary term has a fixed, coherent pattern over k (end slopes in the clamped basis,
+    end curvature in the free one), while a shape's own amplitudes have random signs, so a
+    regression of a_k on the patterns (weights 1 / (local ⟨a_k²⟩ + floor)) measures it.  A
+    slope fitted to the first points instead would pick up the shape's own curvature and
+    roughness near the end, which the modes represent exactly.
     """
-    n = a.size
-    if use.sum() < 6:
-        return 0.0, 0.0
-    l0 = end_slope_leakage(length, 1.0, 0.0, n)
-    l1 = end_slope_leakage(length, 0.0, 1.0, n)
-    w = 1.0 / (level + floor)
+    n_par = patterns.shape[0]
     sel = np.flatnonzero(use)
-    design = np.column_stack([l0[sel], l1[sel]]) * np.sqrt(w[sel])[:, None]
-    coef, *_ = np.linalg.lstsq(design, a[sel] * np.sqrt(w[sel]), rcond=None)
-    return float(coef[0]), float(coef[1])
+    if sel.size < n_par + 4:
+        return np.zeros(n_par), np.full(n_par, np.inf)
+    w = 1.0 / (level[sel] + floor[sel])
+    design = patterns[:, sel].T * np.sqrt(w)[:, None]
+    coef, *_ = np.linalg.lstsq(design, a[sel] * np.sqrt(w), rcond=None)
+    resid = a[sel] * np.sqrt(w) - design @ coef
+    # errors scaled by the fit's own scatter when it exceeds the assumed variance
+    chi2 = max(1.0, float(resid @ resid) / (sel.size - n_par))
+    try:
+        err = np.sqrt(np.clip(np.diag(np.linalg.inv(design.T @ design)), 0.0, None) * chi2)
+    except np.linalg.LinAlgError:
+        err = np.full(n_par, np.inf)
+    return coef, err
+
+
+def _power_law_level(q, power, use):
+    """The fiber's own ⟨a_k²⟩ as a power law of q fitted (in log) to ``power`` over ``use``;
+    a running mean would misjudge the steep low modes, which weigh most in the end-slope
+    fit.  Falls back to the running mean where fewer than 4 modes are usable."""
+    sel = np.flatnonzero(use & (power > 0))
+    if sel.size < 4:
+        return ndimage.uniform_filter1d(power, size=min(9, power.size), mode="nearest")
+    slope, icpt = np.polyfit(np.log(q[sel]), np.log(power[sel]), 1)
+    return np.exp(icpt + slope * np.log(q))
+
+
+def _longest_run(mask) -> np.ndarray:
+    """The longest run of True in ``mask``, as a mask of the same size (all False if none)."""
+    out = np.zeros(mask.size, bool)
+    best, start = (0, 0), None
+    for i, m in enumerate(np.r_[mask, False]):
+        if m and start is None:
+            start = i
+        elif not m and start is not None:
+            if i - start > best[0]:
+                best = (i - start, start)
+            start = None
+    out[best[1] : best[1] + best[0]] = True
+    return out
+
+
+def _band(a, floor, in_band, floor_factor, patterns, significance=3.0):
+    """Resolved band, boundary-term amplitudes and their fit, for one basis.
+
+    The band is where the fiber's own spectrum (a running mean of a_k² over 9 modes, so that
+    no single mode, which can be ≈ 0 by chance, decides) stands ``floor_factor`` × above
+    the noise floor plus the boundary leakage: the longest such run, wherever it starts.
+    Boundary terms are taken at their noise-debiased size √(c² − σ²), which averages right
+    over many fibers (the returned leakage, used by the spectrum's fit range); for this
+    fiber's band only those measured ``significance`` standard errors from 0 count, since an
+    end term consistent with 0 would otherwise cut real modes out of a clamped fiber's band.
+    """
+    a2 = a * a
+    level = ndimage.uniform_filter1d(a2, size=min(9, a2.size), mode="nearest")
+    band0 = _longest_run((level > floor_factor * floor) & in_band)
+    coef, err = _boundary_fit(a, patterns, level, floor, band0)
+    size = np.sign(coef) * np.sqrt(np.clip(coef**2 - err**2, 0.0, None))
+    size[~np.isfinite(size)] = 0.0
+    leak_amp = size @ patterns
+    real = np.abs(coef) > significance * err
+    band_leak = np.where(real, size, 0.0) @ patterns
+    band = _longest_run((level > floor_factor * (floor + band_leak**2)) & in_band)
+    return band, leak_amp, coef, err
 
 
 def fiber_modes(
@@ -297,7 +390,9 @@ def fiber_modes(
     *,
     n_modes=None,
     min_wavelength_px=12.0,
-    floor_factor=3.0,
+    floor_factor=6.0,
+    ends="auto",
+    ends_sigma=3.0,
 ) -> FiberModes:
     """Mode amplitudes, noise floor and resolved band of one fiber.
 
@@ -316,7 +411,18 @@ def fiber_modes(
         Shortest wavelength counted as resolved (where the measured amplitude transfer is
         still ≥ 0.95).
     floor_factor : float
-        A mode is resolved while the running median of a_k² exceeds this × (floor + leakage).
+        A mode is resolved while the running mean of a_k² over 9 modes exceeds this ×
+        (floor + leakage).  6 × in the mean is about what 3 × in a running median required
+        (the median of a χ²₁ noise power is 0.455 × its mean), without a single mode ≈ 0
+        deciding.
+    ends : {"clamped", "free", "auto"}
+        How the fiber's ends are held in the scene.  ``"clamped"``: project on the clamped
+        modes; the end slopes are then leakage (∝ q⁻⁴ in a_k²).  ``"free"``: project on the
+        free–free modes, which end slopes do not leak into (a snippet lying free).
+        ``"auto"``: free when an end slope differs from 0 by more than ``ends_sigma``
+        standard errors, else clamped (the reason is recorded in ``ends_reason``).
+    ends_sigma : float
+        Significance of the end-slope test of ``ends="auto"``.
 
     Returns
     -------
@@ -330,34 +436,61 @@ def fiber_modes(
     if rev:
         sig = sig[::-1]
     if np.any(np.diff(x) <= 0):
-        raise ValueError("centerline is not single-valued along its chord")
+        raise ValueError(
+            "it folds back along its chord (not single-valued in x): far outside the "
+            "small-slope model, so it is not analysed"
+        )
     L_px = L / pixel_size_m
     if n_modes is None:
         n_modes = max(int(np.floor(2.5 * L_px / min_wavelength_px - 1.5)), 1)
         n_modes = min(n_modes, max(len(pts) // 3, 1))
+    if ends not in ("clamped", "free", "auto"):
+        raise ValueError(f"ends must be 'clamped', 'free' or 'auto', got {ends!r}")
     k = np.arange(n_modes)
     beta = clamped_roots(n_modes)
     q = beta / L
     s = x / L
+    wavelength_px = 2.0 * np.pi / beta * L_px
+    in_band = wavelength_px >= min_wavelength_px
     # the two chord-tilt ramps share the basis evaluation with the shape itself
     a, ramp0, ramp1 = project_uniform(x, np.vstack([zeta, 1.0 - s, s]), n_modes)
-    # noise floor: interior points (weights in s) plus the chord tilt from the ends' errors
+    # the free modes see neither the end slopes nor the chord tilt (a linear function)
+    b = project_uniform(x, zeta, n_modes, basis="free")
+    # noise floor: interior points (weights in s) plus, for the clamped modes, the chord tilt
+    # from the ends' lateral errors
     w = np.gradient(s)
-    sig_lat = sig
-    floor_px = np.sum((w[1:-1] * sig_lat[1:-1]) ** 2) * np.ones(n_modes)
-    floor_px += (sig_lat[0] * ramp0) ** 2 + (sig_lat[-1] * ramp1) ** 2
-    floor = floor_px * pixel_size_m**2
-    wavelength_px = 2.0 * np.pi / beta * L_px
-    a2 = a * a
-    win = 9 if n_modes >= 9 else (n_modes | 1)
-    med = ndimage.median_filter(a2, size=win, mode="nearest")
-    above = (med > floor_factor * floor) & (wavelength_px >= min_wavelength_px)
-    resolved = np.zeros(n_modes, bool)
-    first_bad = np.flatnonzero(~above)
-    resolved[: first_bad[0] if first_bad.size else n_modes] = True
-    th0, th1 = _end_slopes_from_modes(a, med, floor, L, resolved)
-    leak_amp = end_slope_leakage(L, th0, th1, n_modes)
+    interior = np.sum((w[1:-1] * sig[1:-1]) ** 2) * np.ones(n_modes) * pixel_size_m**2
+    floor = interior + ((sig[0] * ramp0) ** 2 + (sig[-1] * ramp1) ** 2) * pixel_size_m**2
+    slopes = np.vstack(
+        [end_slope_leakage(L, 1.0, 0.0, n_modes), end_slope_leakage(L, 0.0, 1.0, n_modes)]
+    )
+    # End slopes with their errors, from the clamped amplitudes: the two slope patterns and
+    # the two chord-tilt ramps fitted together, over the band where the fiber's own spectrum
+    # (seen in the free modes, which neither leaks into) beats its noise floor
+    level_free = ndimage.uniform_filter1d(b * b, size=min(9, n_modes), mode="nearest")
+    use = _longest_run((level_free > floor_factor * interior) & in_band)
+    shape_level = _power_law_level(q, b * b, use)
+    coef, err = _boundary_fit(a, np.vstack([slopes, ramp0, ramp1]), shape_level, interior, use)
+    th, th_err = coef[:2], err[:2]
+    z_score = float(np.max(np.abs(th) / th_err))
+    if ends == "auto":
+        free = z_score > ends_sigma
+        reason = (
+            f"auto: end slopes {th[0]:+.3g} ± {th_err[0]:.2g}, {th[1]:+.3g} ± {th_err[1]:.2g} "
+            f"({z_score:.1f} σ from 0, {'>' if free else '≤'} {ends_sigma:g} σ)"
+        )
+    else:
+        free, reason = ends == "free", f"{ends} (as set)"
+    if free:
+        a, floor = b, interior
+        curv = np.vstack(
+            [end_curvature_leakage(1.0, 0.0, n_modes), end_curvature_leakage(0.0, 1.0, n_modes)]
+        )
+        resolved, leak_amp, _, _ = _band(a, floor, in_band, floor_factor, curv, ends_sigma)
+    else:
+        resolved, leak_amp, _, _ = _band(a, floor, in_band, floor_factor, slopes, ends_sigma)
     leak = leak_amp**2
+    a2 = a * a
     # plateau check on the modes clearly beyond the resolved band
     hi = ~resolved & (np.arange(n_modes) >= max(resolved.sum() * 1.3, n_modes * 0.6))
     # (mean, not median: a_k² of pure noise is χ²₁-distributed, its median is 0.455 × mean)
@@ -380,15 +513,18 @@ def fiber_modes(
         leakage_m2=leak,
         leakage_m=leak_amp,
         resolved=resolved,
-        in_band=wavelength_px >= min_wavelength_px,
+        in_band=in_band,
         length_m=float(L),
         max_slope=max_slope,
-        end_slopes=(th0, th1),
+        end_slopes=(float(th[0]), float(th[1])),
         plateau_ratio=plateau,
         angle_rad=angle,
         reversed=bool(rev),
         x_m=x,
         zeta_m=zeta,
+        end_slopes_stderr=(float(th_err[0]), float(th_err[1])),
+        ends="free" if free else "clamped",
+        ends_reason=reason,
     )
 
 
@@ -404,7 +540,7 @@ def modes_table(fibers) -> pd.DataFrame:
     -------
     DataFrame
         Columns ``image, fiber, k, q_per_m, amplitude_m, floor_m2, leakage_m2, resolved,
-        in_band, length_m`` — one row per computed mode (resolved or not).
+        in_band, length_m, ends`` — one row per computed mode (resolved or not).
     """
     frames = []
     for image, fiber, fm in fibers:
@@ -422,6 +558,7 @@ def modes_table(fibers) -> pd.DataFrame:
                     "resolved": fm.resolved,
                     "in_band": fm.in_band,
                     "length_m": fm.length_m,
+                    "ends": fm.ends,
                 }
             )
         )
@@ -453,6 +590,16 @@ def floor_function(table: pd.DataFrame):
     return lambda qb: _bin_means(table, qb, "floor_m2")
 
 
+def _clean_run(spectrum, noise_m2, leakage_m2, floor_factor, leakage_factor, min_fibers):
+    """(first bin, number of bins) of the longest clean run (see :func:`auto_range`)."""
+    z = spectrum["z_m2"].to_numpy(float)
+    n = spectrum["n_fibers"].to_numpy(int)
+    good = (z > floor_factor * noise_m2) & (z > leakage_factor * leakage_m2) & (n >= min_fibers)
+    good[: int(np.argmax(z))] = False
+    run = np.flatnonzero(_longest_run(good))
+    return (int(run[0]), int(run.size)) if run.size else (0, 0)
+
+
 def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_factor=3.0,
                min_fibers=2):  # fmt: skip
     """Fit range (q_lo, q_hi): the longest run of bins, from the spectral maximum on, where
@@ -460,27 +607,27 @@ def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_fac
 
     A run, not "up to the first failure": for α < 4 the slope leakage (∝ q⁻⁴) can only matter
     at low q, for α > 4 only at high q; the longest clean run covers both cases.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 such bins.
     """
     q = spectrum["q_per_m"].to_numpy(float)
-    z = spectrum["z_m2"].to_numpy(float)
-    n = spectrum["n_fibers"].to_numpy(int)
-    good = (z > floor_factor * noise_m2) & (z > leakage_factor * leakage_m2) & (n >= min_fibers)
-    good[: int(np.argmax(z))] = False
-    best, start = (0, -1), None
-    for i, g in enumerate(np.r_[good, False]):
-        if g and start is None:
-            start = i
-        elif not g and start is not None:
-            if i - start > best[0]:
-                best = (i - start, start)
-            start = None
-    length, i0 = best
+    i0, length = _clean_run(spectrum, noise_m2, leakage_m2, floor_factor, leakage_factor,
+                            min_fibers)  # fmt: skip
     if length < 3:
         raise ValueError(
-            "fewer than 3 consecutive spectrum bins lie above the noise floor and the end-slope "
-            "leakage"
+            f"only {length} consecutive spectrum bins lie above {floor_factor:g} × the noise "
+            f"floor and {leakage_factor:g} × the end leakage (3 are needed for a fit)"
         )
     return float(q[i0]), float(q[i0 + length - 1])
+
+
+#: Lowest modes of a free-ended fiber left out of the spectrum: projected on the free modes,
+#: PLD shapes keep only 35–55 % of their power in k = 0–2 (the rigid motions and the end
+#: conditions share that content; measured in benchmarks/ends.py), against ±26 % scatter.
+FREE_LOW_MODES = 3
 
 
 def fit_spectrum(
@@ -492,13 +639,15 @@ def fit_spectrum(
     n_boot=200,
     rng=None,
     subtract_floor=False,
+    criteria=ALPHA_CRITERIA,
 ) -> AlphaFit:
     """Spectrum ⟨a_k²⟩ and power-law α with the noise floor and end-slope leakage respected.
 
-    Rows beyond each fiber's optical limit (``in_band`` False) are dropped; rows below its noise
-    floor are kept (dropping them would bias the bin means upward: only the noisy fibers would
-    vanish).  The automatic range (:func:`auto_range`) is the longest run of bins where the
-    mean z beats 10 × the mean noise floor and ``leakage_factor`` × the mean leakage.
+    Rows beyond each fiber's optical limit (``in_band`` False) and the
+    :data:`FREE_LOW_MODES` lowest modes of free-ended fibers are dropped; rows below its noise
+    floor are kept (dropping them would bias the bin means upward: only the noisy fibers
+    would vanish).  The automatic range (:func:`auto_range`) is the longest run of bins where
+    the mean z beats 10 × the mean noise floor and ``leakage_factor`` × the mean leakage.
 
     Parameters
     ----------
@@ -518,6 +667,10 @@ def fit_spectrum(
     subtract_floor : bool
         Subtract the (bin-mean) noise floor from ⟨a_k²⟩ before fitting — in the bootstrap too.
         The automatic range is chosen on the raw spectrum either way.
+    criteria : AlphaCriteria
+        When α is a result.  A fit outside them, or a spectrum with fewer than 3 clean bins,
+        gives an :class:`~fiberlab.spectra.AlphaFit` with ``verdict = "withheld"`` and the
+        reasons; the spectrum is in it either way.
 
     Returns
     -------
@@ -528,12 +681,23 @@ def fit_spectrum(
         raise ValueError(f"leakage must be 'range' or 'ignore', got {leakage!r}")
     if "in_band" in table.columns:
         table = table[table["in_band"].to_numpy(bool)]
+    if "ends" in table.columns:
+        low = (table["ends"].to_numpy() == "free") & (table["k"].to_numpy() < FREE_LOW_MODES)
+        table = table[~low]
     spec = average_spectrum(table)
     qs = spec["q_per_m"].to_numpy(float)
     noise = _bin_means(table, qs, "floor_m2")
     leak = _bin_means(table, qs, "leakage_m2") if leakage == "range" else np.zeros(qs.size)
+    spec = spec.assign(floor_m2=noise, leakage_m2=leak)
     if q_range is None:
-        q_range = auto_range(spec, noise, leak, leakage_factor=leakage_factor)
+        i0, length = _clean_run(spec, noise, leak, 10.0, leakage_factor, 2)
+        if length < 3:
+            return withheld_fit(
+                spec,
+                f"only {length} consecutive spectrum bins lie above 10 × the noise floor and "
+                f"{leakage_factor:g} × the end leakage: no power-law range to fit",
+            )
+        q_range = (float(qs[i0]), float(qs[i0 + length - 1]))
     sub = None
     if subtract_floor:
         lq = np.log(qs)
@@ -541,9 +705,10 @@ def fit_spectrum(
         def sub(q):
             return np.interp(np.log(q), lq, noise)
 
-    fit = fit_alpha(table, q_range=q_range, n_boot=n_boot, rng=rng, subtract_m2=sub)
-    spec = fit.spectrum.assign(floor_m2=noise, leakage_m2=leak)
-    return AlphaFit(**{**fit.__dict__, "spectrum": spec})
+    fit = fit_alpha(
+        table, q_range=q_range, n_boot=n_boot, rng=rng, subtract_m2=sub, criteria=criteria
+    )
+    return replace(fit, spectrum=fit.spectrum.assign(floor_m2=noise, leakage_m2=leak))
 
 
 def measure_image(

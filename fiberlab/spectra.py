@@ -10,7 +10,7 @@ Data between stages are DataFrames, trackpy-style:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import lmfit
 import numpy as np
@@ -26,6 +26,9 @@ __all__ = [
     "power_law",
     "fit_alpha",
     "AlphaFit",
+    "AlphaCriteria",
+    "ALPHA_CRITERIA",
+    "withheld_fit",
 ]
 
 MODES_COLUMNS = ("fiber", "k", "q_per_m", "amplitude_m")
@@ -208,6 +211,19 @@ class AlphaFit:
         The averaged spectrum the fit was made on, with a boolean ``in_fit`` column.
     bootstrap_alpha : ndarray
         The bootstrap replicates.
+    rms_log_residual : float
+        Goodness of fit: rms of ln z − ln(A q^−α) over the fitted bins.
+    chi2_reduced : float
+        Σ((ln z − model)/(sem/z))² / (n − 2): ≈ 1 when the power law describes the bins
+        within their errors.
+    verdict : str
+        ``"ok"`` or ``"withheld"``: α is a result only when the fit meets
+        :class:`AlphaCriteria`; otherwise ``reasons`` says why, and α must not be reported.
+    reasons : tuple of str
+        Why α was withheld (empty when ok).
+    warnings : tuple of str
+        Doubts that do not withhold α: the spectrum bends inside the fit range (α of its two
+        halves differ by more than 3 standard errors).
     """
 
     alpha: float
@@ -220,6 +236,87 @@ class AlphaFit:
     zeta_rms_m: float
     spectrum: pd.DataFrame = field(repr=False)
     bootstrap_alpha: np.ndarray = field(repr=False)
+    rms_log_residual: float = float("nan")
+    chi2_reduced: float = float("nan")
+    verdict: str = "ok"
+    reasons: tuple = ()
+    warnings: tuple = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.verdict == "ok"
+
+
+@dataclass(frozen=True)
+class AlphaCriteria:
+    """When a fitted α is a result (``[shapes]`` settings of the same names).
+
+    Attributes
+    ----------
+    min_span : float
+        The fit must span at least this factor in q (q_max / q_min).
+    min_bins : int
+        … and use at least this many spectrum bins.
+    max_stderr : float
+        The bootstrap standard error of α must be below this.
+    """
+
+    min_span: float = 3.0
+    min_bins: int = 5
+    max_stderr: float = 0.5
+
+    def judge(self, fit: AlphaFit) -> tuple[str, tuple, tuple]:
+        """(verdict, reasons, warnings) of a fit against these criteria."""
+        reasons = []
+        span = fit.q_max_per_m / fit.q_min_per_m if fit.q_min_per_m > 0 else 0.0
+        if not np.isfinite(fit.alpha):
+            reasons.append("no power-law fit could be made")
+        if not span >= self.min_span:
+            reasons.append(f"the fit spans a factor {span:.2g} in q (needs ≥ {self.min_span:g})")
+        if fit.n_points < self.min_bins:
+            reasons.append(f"it uses {fit.n_points} spectrum bins (needs ≥ {self.min_bins})")
+        if np.isfinite(fit.alpha) and not fit.alpha > 0:
+            reasons.append(f"α = {fit.alpha:.3g} is not positive")
+        err = fit.alpha_stderr if np.isfinite(fit.alpha_stderr) else fit.alpha_fit_stderr
+        if not (np.isfinite(err) and err < self.max_stderr):
+            reasons.append(f"its standard error {err:.2g} is not below {self.max_stderr:g}")
+        warnings = []
+        bend = _bend(fit)
+        if bend is not None:
+            (a_lo, e_lo), (a_hi, e_hi) = bend
+            if abs(a_hi - a_lo) > 3.0 * np.hypot(e_lo, e_hi):
+                warnings.append(
+                    f"the spectrum is not one power law over the fit range: α = {a_lo:.3g} ± "
+                    f"{e_lo:.2g} in its lower half, {a_hi:.3g} ± {e_hi:.2g} in its upper half "
+                    f"(rms of ln residuals {fit.rms_log_residual:.3g})"
+                )
+        return ("withheld" if reasons else "ok"), tuple(reasons), tuple(warnings)
+
+
+def _bend(fit):
+    """α fitted separately on the lower and upper halves (in log q) of the fit range, with
+    their errors, or None when a half has fewer than 4 bins: a power law has the same α in
+    both, a noise floor or an end leakage entering the range bends it."""
+    spec = fit.spectrum
+    if "in_fit" not in spec or fit.n_points < 8:
+        return None
+    sel = spec[spec["in_fit"].to_numpy(bool)]
+    q = sel["q_per_m"].to_numpy(float)
+    z = (sel["z_fit_m2"] if "z_fit_m2" in sel else sel["z_m2"]).to_numpy(float)
+    sem = sel["z_sem_m2"].to_numpy(float)
+    mid = np.sqrt(q.min() * q.max())
+    out = []
+    for part in (q <= mid, q > mid):
+        if part.sum() < 4:
+            return None
+        r = _fit_log(q[part], z[part], sem[part])
+        err = r.params["alpha"].stderr
+        out.append((float(r.params["alpha"].value), float(err) if err else np.inf))
+    return tuple(out)
+
+
+#: The default criteria (docs/images.md: where they come from).
+ALPHA_CRITERIA = AlphaCriteria()
 
 
 def auto_fit_range(spectrum: pd.DataFrame, floor_m2=None, *, floor_factor=10.0, min_fibers=2):
@@ -271,6 +368,7 @@ def fit_alpha(
     rng=None,
     bins=None,
     subtract_m2=None,
+    criteria: AlphaCriteria = ALPHA_CRITERIA,
 ) -> AlphaFit:
     """Fit the power-law exponent α of ⟨a_k²⟩ ∝ q^(−α), with a bootstrap error over fibers.
 
@@ -292,6 +390,8 @@ def fit_alpha(
         A floor (m², or a function of q) subtracted from every bin mean before the fit, in the
         bootstrap replicates too; bins left ≤ 0 are not fitted.  ``spectrum`` then also holds
         ``z_fit_m2``, the values fitted.
+    criteria : AlphaCriteria
+        When α is a result; the fit's ``verdict`` and ``reasons`` say whether it is.
 
     Returns
     -------
@@ -312,14 +412,19 @@ def fit_alpha(
     in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z_fit > 0)
     if in_fit.sum() < 3:
         raise ValueError(f"only {int(in_fit.sum())} spectrum bins inside q_range {q_lo, q_hi}")
-    res = _fit_log(q[in_fit], z_fit[in_fit], spec["z_sem_m2"].to_numpy()[in_fit])
+    sem = spec["z_sem_m2"].to_numpy()[in_fit]
+    res = _fit_log(q[in_fit], z_fit[in_fit], sem)
     alpha = float(res.params["alpha"].value)
+    resid = np.log(z_fit[in_fit]) - res.best_fit
+    rel = sem / z_fit[in_fit]
+    ok = np.isfinite(rel) & (rel > 0)
+    chi2 = float(np.sum((resid[ok] / rel[ok]) ** 2) / max(ok.sum() - 2, 1)) if ok.any() else np.nan
     alpha_fit_err = res.params["alpha"].stderr
     boot = _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2)
     spec = spec.assign(in_fit=in_fit)
     if subtract_m2 is not None:
         spec = spec.assign(z_fit_m2=z_fit)
-    return AlphaFit(
+    fit = AlphaFit(
         alpha=alpha,
         alpha_stderr=float(np.std(boot, ddof=1)) if boot.size > 1 else float("nan"),
         alpha_fit_stderr=float(alpha_fit_err) if alpha_fit_err is not None else float("nan"),
@@ -330,6 +435,29 @@ def fit_alpha(
         zeta_rms_m=float(np.sqrt(spec["z_m2"].sum())),
         spectrum=spec,
         bootstrap_alpha=boot,
+        rms_log_residual=float(np.sqrt(np.mean(resid**2))),
+        chi2_reduced=chi2,
+    )
+    verdict, reasons, warns = criteria.judge(fit)
+    return replace(fit, verdict=verdict, reasons=reasons, warnings=warns)
+
+
+def withheld_fit(spectrum: pd.DataFrame, reason: str, q_range=(np.nan, np.nan)) -> AlphaFit:
+    """An :class:`AlphaFit` that holds the measured spectrum but no α (and says why)."""
+    z = spectrum["z_m2"].to_numpy(float)
+    return AlphaFit(
+        alpha=float("nan"),
+        alpha_stderr=float("nan"),
+        alpha_fit_stderr=float("nan"),
+        amplitude=float("nan"),
+        q_min_per_m=float(q_range[0]),
+        q_max_per_m=float(q_range[1]),
+        n_points=0,
+        zeta_rms_m=float(np.sqrt(np.sum(z))),
+        spectrum=spectrum.assign(in_fit=np.zeros(len(spectrum), bool)),
+        bootstrap_alpha=np.array([]),
+        verdict="withheld",
+        reasons=(reason,),
     )
 
 

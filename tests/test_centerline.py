@@ -1,5 +1,7 @@
 """Detection and sub-pixel centerlines, against the exact truth of fiberlab.synth.images."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -8,6 +10,7 @@ from hypothesis import strategies as st
 
 from fiberlab import centerline as cl
 from fiberlab import shapes
+from fiberlab.errors import InputError
 from fiberlab.synth import images as si
 
 FAST = dict(shape=(400, 1300), length_px=1150.0, alpha=3.0)
@@ -213,3 +216,234 @@ def test_qc_overlay_marks_centerline_and_exclusions():
     assert r[2] > 150 and r[1] < 100  # red on the border-touching one
     small = cl.qc_overlay(s.image / 255.0, cls, det, max_side_px=500)
     assert max(small.shape[:2]) == 500
+
+
+# --------------------------------------------------------------------------------------------
+# Detection on real scans (issue 12): noise floor, elongation, artefacts, background, settings
+# --------------------------------------------------------------------------------------------
+
+REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "realdata" / "images"
+needs_real = pytest.mark.skipif(not REAL.is_dir(), reason="../shared/realdata is absent")
+
+
+@pytest.mark.parametrize("sigma_counts", [0.5, 0.8, 1.0, 2.0, 5.0])
+def test_noise_estimate_follows_the_noise_on_integer_grey_levels(sigma_counts):
+    rng = np.random.default_rng(1)
+    x = np.round(120 + rng.normal(0, sigma_counts, (300, 400))) / 255.0
+    truth = np.std(x - 120 / 255.0)  # shot/read noise plus quantisation
+    q = cl.infer_quantum(x)
+    assert q == pytest.approx(1 / 255.0, rel=1e-9)
+    est = cl.estimate_noise(x, quantum=q)
+    assert est == pytest.approx(truth, rel=0.2 if sigma_counts < 0.8 else 0.05)
+    # the plain MAD of integer differences is itself an integer number of levels
+    d = np.diff(x * 255.0, axis=1)
+    mad = 1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2)
+    assert mad in (0.0, pytest.approx(1.4826 / np.sqrt(2))) or sigma_counts > 1.5
+
+
+def test_infer_quantum():
+    rng = np.random.default_rng(2)
+    assert cl.infer_quantum(rng.integers(0, 65536, (50, 60)) / 65535.0) == pytest.approx(
+        1 / 65535.0, rel=1e-6
+    )
+    assert cl.infer_quantum(rng.integers(0, 256, (50, 60)).astype(float)) == 1.0
+    # no lattice (float data): the safe default of an 8-bit image of the same scale
+    assert cl.infer_quantum(rng.uniform(0, 1, (50, 60))) == pytest.approx(1 / 255.0, rel=1e-3)
+    assert cl.infer_quantum(np.full((10, 10), 0.5)) == pytest.approx(1 / 255.0)
+
+
+def test_clipped_white_background_has_a_noise_floor():
+    # background above full scale: 99 % of the pixels are 255 and every neighbour difference
+    # there is 0 (before: noise 0, threshold 5e-12, a 14 px wide mask for a 4 px fiber)
+    s = si.synth_image(seed=3, shape=(400, 1300), length_px=1100.0, width_px=4.0,
+                       background=1.1, gradient=0.0, vignetting=0.0)  # fmt: skip
+    assert np.mean(s.image == 255) > 0.95
+    cls, det = _run(s)
+    floor = 1 / 255.0 / np.sqrt(12.0)  # the background is ≈ 1.0 of full scale
+    assert det.noise_sigma >= 0.99 * floor
+    assert det.threshold > 1e-3
+    assert len(cls) == 1 and det.excluded == []
+    assert det.fibers[0].width_px < 10
+    assert _rms_perp(cls[0], s.fibers[0]) < 0.05
+    # the floor scales with the step of the data: given explicitly, it is used
+    det16 = cl.detect_fibers(s.image / 255.0, quantum=4 / 255.0)
+    assert det16.noise_sigma == pytest.approx(4 * det.noise_sigma, rel=0.02)
+
+
+def _wavy():
+    amps = np.zeros(8)
+    amps[[2, 4]] = [18.0, -8.0]  # chord 120 px, arc 240 px
+    return si.make_fiber(amps, 120.0, start_px=(140.0, 200.0), angle_rad=0.4, width_px=5.0,
+                         pixel_size_m=1e-6)  # fmt: skip
+
+
+def test_wavy_short_fiber_is_measured_not_a_blob():
+    f = _wavy()
+    arc = float(np.sum(np.hypot(*np.diff(f.points_px, axis=0).T)))
+    s = si.render_fiber_image((400, 400), [f], rng=3)
+    cls, det = _run(s)
+    (cand,) = [c for c in det.candidates if c.area_px > 300]
+    x0, y0, x1, y1 = cand.bbox
+    # the old bounding-box tests called this a blob: diagonal < 150 px and diagonal²/area < 12
+    assert np.hypot(x1 - x0, y1 - y0) < 150 and np.hypot(x1 - x0, y1 - y0) ** 2 / cand.area_px < 12
+    assert cand.status == "fiber", cand.reason
+    assert cand.length_px == pytest.approx(arc, rel=0.05)
+    assert len(cls) == 1
+    assert _rms_perp(cls[0], f) < 0.1
+    assert cls[0].arc_length_px == pytest.approx(arc, rel=0.03)
+    # blobs stay blobs and short things stay short
+    assert cl._elongation(40.0, 40.0 * 30) < 12
+
+
+def _clean(seed=5):
+    # a clean sensor (0.5 grey levels of noise): a 1 % step is ~5 levels, far above it
+    s = si.synth_image(seed=seed, shape=(600, 1300), length_px=1000.0, width_px=4.0,
+                       gradient=0.0, vignetting=0.0, full_well_e=200000.0,
+                       read_noise_e=2.0)  # fmt: skip
+    return s, s.image.astype(float) / 255.0
+
+
+@pytest.mark.parametrize("rows, cols", [(8, 875), (8, 1300), (40, 875)])
+def test_brightness_step_along_the_border_is_not_a_fiber(rows, cols):
+    s, im = _clean()
+    im[-rows:, :cols] *= 0.99  # the last rows of the scan 1 % darker
+    cls, det = cl.extract_centerlines(np.round(im * 255) / 255)
+    assert len(cls) == 1 and _rms_perp(cls[0], s.fibers[0]) < 0.05
+    assert det.excluded == []  # before: an 875–1300 px "fiber" excluded for the border
+    steps = [c for c in det.candidates if c.bbox[1] > 500 and c.area_px > 1000]
+    assert steps and all(c.status == "rejected" for c in steps)
+    assert any("border artefact" in c.reason for c in steps)
+
+
+@pytest.mark.parametrize("rows, cols", [(80, 1300), (120, 875)])
+def test_brightness_step_inside_the_image_is_not_a_fiber(rows, cols):
+    s, im = _clean()
+    im[-rows:, :cols] *= 0.99
+    cls, det = cl.extract_centerlines(np.round(im * 255) / 255)
+    # before: the band the step leaves in the contrast was traced as 1–3 "fibers"
+    assert len(cls) == 1 and _rms_perp(cls[0], s.fibers[0]) < 0.05
+    assert det.excluded == []
+    assert any(c.reason.startswith("illumination step") for c in det.candidates)
+    assert cl.short_reason(next(c.reason for c in det.candidates
+                                if c.reason.startswith("illumination"))) == "step"  # fmt: skip
+
+
+def _height_map():
+    f = si.make_fiber(np.zeros(5), 900.0, start_px=(150.0, 250.0), angle_rad=0.05, width_px=6.0,
+                      pixel_size_m=1e-6)  # fmt: skip
+    s = si.render_fiber_image((500, 1200), [f], rng=2, background=0.5, gradient=0.0,
+                              vignetting=0.0)  # fmt: skip
+    # a float height map: 0 on the glass, up to ~0.5 on the fiber (before: 22 % of the pixels
+    # ended up in the mask, no fiber, no error)
+    return (0.5 - s.image / 255.0) * 2 + np.random.default_rng(0).normal(0, 0.002, s.image.shape)
+
+
+@pytest.mark.parametrize("offset, match", [(0.0, "near 0"), (-0.3, "≤ 0")])
+def test_background_at_or_below_zero_is_refused(offset, match):
+    hm = _height_map() + offset
+    for polarity in ("light", "dark"):
+        with pytest.raises(InputError, match=match):
+            cl.extract_centerlines(hm, polarity=polarity)
+    # the same map on a positive base is a light-fiber image like any other
+    cls, _ = cl.extract_centerlines(hm + 1.0, polarity="light")
+    assert len(cls) == 1
+
+
+def test_black_surround_is_refused():
+    s = si.synth_image(seed=4, width_px=4.0, **FAST)
+    yy, xx = np.mgrid[: s.image.shape[0], : s.image.shape[1]]
+    field = np.hypot((xx - 650) / 650, (yy - 200) / 200) < 1.0  # a field stop
+    with pytest.raises(InputError, match="falls below 5 %"):
+        cl.extract_centerlines(s.image / 255.0 * field)
+
+
+def test_min_length_and_max_width_settings():
+    f = _straight((100.0, 150.0), 0.1, 300.0, 5.0)
+    s = si.render_fiber_image((300, 600), [f], rng=4)
+    cls, det = _run(s)
+    # the mask's mean width (area / skeleton length) is the fiber blurred and thresholded
+    length, width = det.fibers[0].length_px, det.fibers[0].width_px
+    assert 290 < length < 310 and 5 < width < 12
+    cls, det = _run(s, min_length_px=400.0)
+    (cand,) = [c for c in det.candidates if c.area_px > 300]
+    assert cls == [] and cand.reason.startswith("too short") and "400" in cand.reason
+    assert cl.short_reason(cand.reason) == f"short {length:.0f}px"
+    cls, det = _run(s, max_width_px=0.5 * width)
+    (cand,) = [c for c in det.candidates if c.area_px > 300]
+    assert cls == [] and cand.reason.startswith("too wide")
+    assert cl.short_reason(cand.reason) == f"wide {width:.1f}px"
+    assert len(_run(s, min_length_px=0.9 * length, max_width_px=1.2 * width)[0]) == 1
+
+
+def test_qc_overlay_labels_every_rejected_and_excluded_object():
+    a = si.make_fiber(np.zeros(5), 800.0, start_px=(100.0, 200.0), angle_rad=0.0, width_px=4.0,
+                      pixel_size_m=1e-6)  # fmt: skip
+    b = si.make_fiber(np.zeros(5), 300.0, start_px=(-50.0, 400.0), angle_rad=0.0, width_px=4.0,
+                      pixel_size_m=1e-6)  # fmt: skip
+    c = si.make_fiber(np.zeros(5), 100.0, start_px=(700.0, 400.0), angle_rad=0.3, width_px=4.0,
+                      pixel_size_m=1e-6)  # fmt: skip
+    s = si.render_fiber_image((500, 1000), [a, b, c], n_blobs=1, rng=2)
+    cls, det = _run(s)
+    others = [c for c in det.candidates if c.status != "fiber"]
+    reasons = {cl.short_reason(c.reason) for c in others}
+    assert {"border", "blob"} <= reasons and any(r.startswith("short ") for r in reasons), reasons
+    side = 800
+    f = side / 1000
+    on = cl.qc_overlay(s.image / 255.0, cls, det, max_side_px=side)
+    off = cl.qc_overlay(s.image / 255.0, cls, det, max_side_px=side, labels=False)
+    assert on.shape == off.shape == (400, 800, 3)
+    changed = np.any(on != off, axis=2)
+    for cand in others:
+        x0, y0 = (cand.path_px[len(cand.path_px) // 2] if cand.status == "excluded"
+                  else np.array(cand.bbox[:2], float))  # fmt: skip
+        x, y = int(x0 * f), int(y0 * f)
+        win = changed[max(0, y - 40) : y + 40, max(0, x - 10) : x + 200]
+        rows = np.flatnonzero(win.any(axis=1))
+        assert rows.size, cand.reason
+        assert rows.max() - rows.min() >= 10  # a label ≥ 12 px high: readable at 800 px
+    # the measured fiber is still drawn in green, the border one in red
+    g = on[int(200 * f), int(500 * f)]
+    assert g[1] > 150 and g[2] < 120
+
+
+@needs_real
+def test_real_straight_hairs_all_traced():
+    from fiberlab.io.images import read_image
+
+    img, _ = read_image(REAL / "027_demo_nocurv.tiff")
+    cls, det = cl.extract_centerlines(img)
+    assert len(cls) == 8 and det.excluded == []
+    assert all(c.status == "rejected" and c.area_px < 300 for c in det.candidates
+               if c.status != "fiber")  # fmt: skip
+    # over-exposed: the background clips at 255 (99 % of the pixels).  Before: noise 0,
+    # threshold 3e-7, 5–6 of the 8 hairs traced; now all 8.
+    for gain in (1.1, 1.2):
+        over = np.clip(np.round(img * gain / np.median(img) * 250), 0, 255) / 255.0
+        assert np.mean(over == 1.0) > 0.95
+        cls, det = cl.extract_centerlines(over)
+        assert det.noise_sigma > 1e-3 and det.threshold > 1e-3
+        assert len(cls) == 8 and det.excluded == []
+    # as a "height map" (the hairs high on a zero background) it is refused with the reason
+    with pytest.raises(InputError, match="background level"):
+        cl.extract_centerlines(np.median(img) - img, polarity="light")
+
+
+@needs_real
+def test_real_curved_hairs_traced_or_excluded_with_reasons():
+    from fiberlab.io.images import read_image
+
+    img, _ = read_image(REAL / "004_demo_curv.tiff")
+    cls, det = cl.extract_centerlines(img)
+    assert len(cls) == 8
+    short = sorted(cl.short_reason(c.reason) for c in det.excluded)
+    assert short == ["border", "crossing", "hook"]
+    rejected = [c for c in det.candidates if c.status == "rejected"]
+    # the hair cut by the bottom border is too short to be a fiber, not a speck
+    assert any(c.reason.startswith("too short") and c.area_px > 1000 for c in rejected)
+    out = cl.qc_overlay(img, cls, det, max_side_px=1600)
+    assert max(out.shape[:2]) == 1600
+    # every hair is a line, not a step: its two flanks agree far within the 0.15 limit
+    sm = cv2.GaussianBlur(det.signal, (0, 0), 1.0)
+    for c in det.candidates:
+        if c.status != "rejected":
+            assert abs(cl._flank_asymmetry(sm, c.path_px, c.width_px)) < 0.02

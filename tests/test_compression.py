@@ -69,7 +69,7 @@ def test_negative_forces_and_unloading_branch(tmp_path):
 @pytest.mark.parametrize(
     "content,match",
     [
-        ("time_s,speed\n" + "1,2\n" * 20, "no gap or displacement column"),
+        ("time_s,speed\n" + "1,2\n" * 20, "no gap or displacement or position column"),
         ("gap_mm,weight_N\n" + "1,2\n" * 20, "no force column"),
         ("gap_mm,force_N\n" + "1,2\n" * 3, "at least 10"),
         ("gap_mm,force_N\n" + "1,2\n" * 12 + "1,abc\n", "not a number"),

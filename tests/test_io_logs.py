@@ -76,20 +76,52 @@ def test_stretching_columns_in_either_order(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "header",
-    ["time,position", "time_s,position_m", "time_s", "time_s,position_mm,extra", "1.0,2.0"],
+    "header, why",
+    [
+        ("time,position", r"column 'time' \(time\): no unit .*\[oscillation\.columns\] time = "),
+        ("time_s", "no position or signal column"),
+        ("1.0,2.0", "no header row"),
+    ],
 )
-def test_oscillation_wrong_header(tmp_path, header):
+def test_oscillation_wrong_header(tmp_path, header, why):
     p = _write(tmp_path / "osc.csv", header, _osc_rows())
-    with pytest.raises(InputError, match=r"osc\.csv.*expected header 'time_s,position_mm'"):
+    with pytest.raises(InputError, match=rf"osc\.csv.*{why}"):
         read_oscillation_csv(p)
 
 
-@pytest.mark.parametrize("header", ["length_m,force_N", "length_mm,force_mN", "force_N", "x,y"])
+@pytest.mark.parametrize(
+    "header, scale", [("time_s,position_m", 1.0), ("time_s,position_mm,extra", 1e-3)]
+)
+def test_oscillation_units_and_extra_columns(tmp_path, header, scale):
+    rows = _osc_rows()
+    log = read_oscillation_csv(_write(tmp_path / "osc.csv", header, rows))
+    np.testing.assert_allclose(log.position_m, [y * scale for _, y in rows], rtol=1e-12)
+    assert log.signal_role == "position" and log.is_length
+
+
+@pytest.mark.parametrize("header", ["force_N", "x,y"])
 def test_stretching_wrong_header(tmp_path, header):
     p = _write(tmp_path / "str.csv", header, _stretch_rows())
-    with pytest.raises(InputError, match=r"str\.csv.*expected header"):
+    with pytest.raises(InputError, match=r"str\.csv.*no length or displacement column"):
         read_stretching_csv(p)
+
+
+@pytest.mark.parametrize(
+    "header, l_scale, f_scale", [("length_m,force_N", 1.0, 1.0), ("length_mm,force_mN", 1e-3, 1e-3)]
+)
+def test_stretching_units_from_the_header(tmp_path, header, l_scale, f_scale):
+    rows = [(L * 1e-3 if l_scale == 1.0 else L, f) for L, f in _stretch_rows()]
+    log = read_stretching_csv(_write(tmp_path / "str.csv", header, rows))
+    np.testing.assert_allclose(log.length_m(), [L * l_scale for L, _ in rows], rtol=1e-12)
+    np.testing.assert_allclose(log.force_N, [f * f_scale for _, f in rows], rtol=1e-12)
+
+
+def test_stretching_without_units_asks_for_them(tmp_path):
+    p = _write(tmp_path / "str.csv", "length,force", _stretch_rows())
+    with pytest.raises(InputError, match=r"no unit .*\[stretching\.columns\] length = "):
+        read_stretching_csv(p)
+    log = read_stretching_csv(p, columns={"length": ("length", "mm"), "force": ("force", "N")})
+    assert log.length_m()[0] == pytest.approx(0.030)
 
 
 @pytest.mark.parametrize(
@@ -100,12 +132,12 @@ def test_non_numeric_cells(tmp_path, cell, why):
     rows = _osc_rows()
     rows[5] = (rows[5][0], cell)
     p = _write(tmp_path / "osc.csv", "time_s,position_mm", rows)
-    with pytest.raises(InputError, match=rf"osc\.csv: line 7, column position_mm: .*{why}"):
+    with pytest.raises(InputError, match=rf"osc\.csv: line 7, column 'position_mm': .*{why}"):
         read_oscillation_csv(p)
     srows = _stretch_rows()
     srows[2] = (cell, srows[2][1])
     p = _write(tmp_path / "str.csv", "length_mm,force_N", srows)
-    with pytest.raises(InputError, match=rf"str\.csv: line 4, column length_mm: .*{why}"):
+    with pytest.raises(InputError, match=rf"str\.csv: line 4, column 'length_mm': .*{why}"):
         read_stretching_csv(p)
 
 
@@ -131,7 +163,7 @@ def test_non_monotonic_length(tmp_path):
     rows = _stretch_rows()
     rows[8] = (rows[6][0], rows[8][1])  # the stage went back
     p = _write(tmp_path / "str.csv", "length_mm,force_N", rows)
-    with pytest.raises(InputError, match=r"str\.csv: line 10: length_mm decreases"):
+    with pytest.raises(InputError, match=r"str\.csv: line 10, column 'length_mm': decreases"):
         read_stretching_csv(p)
     # holding the stage still (equal lengths) is monotonic
     rows = _stretch_rows()
@@ -143,7 +175,9 @@ def test_non_increasing_time(tmp_path):
     rows = _osc_rows()
     rows[4] = rows[3]
     p = _write(tmp_path / "osc.csv", "time_s,position_mm", rows)
-    with pytest.raises(InputError, match=r"osc\.csv: line 6: time_s does not increase"):
+    with pytest.raises(
+        InputError, match=r"osc\.csv: line 6, column 'time_s': time does not increase"
+    ):
         read_oscillation_csv(p)
 
 
@@ -167,7 +201,8 @@ def test_missing_empty_and_binary_files(tmp_path):
 )
 def test_round_trip_property(tmp_path, steps, values):
     n = len(steps)
-    y = np.array(values.draw(st.lists(st.floats(-1e6, 1e6), min_size=n, max_size=n)))
+    # positions within ROLE_LIMITS (|position| <= 10 m)
+    y = np.array(values.draw(st.lists(st.floats(-1e4, 1e4), min_size=n, max_size=n)))
     t = np.cumsum(steps)
     p = tmp_path / "prop.csv"
     write_oscillation_csv(p, t, y * 1e-3)

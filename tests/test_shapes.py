@@ -97,7 +97,7 @@ def test_noise_floor_matches_white_noise_plateau():
     assert not fm.resolved[5:].any()  # pure noise resolves (almost) nothing
 
 
-def _table_from_shapes(alpha, n_fib, slope, rng, sigma=0.05, L=2000.0):
+def _table_from_shapes(alpha, n_fib, slope, rng, sigma=0.05, L=2000.0, ends="clamped"):
     """Modes table of synthetic point sets: PLD shape + optional end slopes + point noise."""
     x = np.arange(0, L + 1)
     q, z = pld_spectrum(L, 1.0, alpha, 0, 299)
@@ -110,7 +110,9 @@ def _table_from_shapes(alpha, n_fib, slope, rng, sigma=0.05, L=2000.0):
         th0, th1 = rng.normal(0, slope, 2)
         zeta = a @ basis + th0 * x - (2 * th0 + th1) * x**2 / L + (th0 + th1) * x**3 / L**2
         zeta = zeta + rng.normal(0, sigma, x.size)
-        fm = shapes.fiber_modes(_points(x, zeta), np.full(x.size, sigma), PIX, n_modes=300)
+        fm = shapes.fiber_modes(
+            _points(x, zeta), np.full(x.size, sigma), PIX, n_modes=300, ends=ends
+        )
         rows.append(("synthetic", i, fm))
     return shapes.modes_table(rows)
 

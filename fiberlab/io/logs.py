@@ -1,17 +1,23 @@
-"""Readers and writers for the single-fiber mechanics logs (CSV), with clear errors.
+"""Readers and writers for the single-fiber mechanics logs, with clear errors.
 
-Formats (one header row, comma separated, ``#`` comment lines and blank lines allowed):
+Both readers go through :func:`fiberlab.io.tables.read_log`, so they read instrument
+exports as they come (any encoding, ``,``/``;``/tab, decimal commas, preambles, a units row,
+column names in the languages instrument software writes) and take a column mapping from
+sample.toml (``columns``) for what they do not recognise.
 
-* oscillation trace ``oscillation/<name>.csv``: ``time_s,position_mm`` — tip position of a
-  cantilever against time; time strictly increasing.
-* stretching log ``stretching/<name>.csv``: ``length_mm,force_N`` (distance between the
-  clamps) or ``extension_mm,force_N`` (clamp displacement measured from the first row); the
-  columns may come in either order; the length must not decrease.
+* oscillation trace ``oscillation/<name>.csv``: a time column and one signal — the tip
+  position (``time_s,position_mm``, what :func:`write_oscillation_csv` writes), or any other
+  quantity (``Time Stamp`` in µs, ``Acceleration`` in g): the frequency does not depend on
+  what the signal measures. Time strictly increasing.
+* stretching log ``stretching/<name>.csv``: force and either the clamp distance
+  (``length_mm,force_N``) or the clamp displacement (``extension_mm,force_N``, Bluehill's
+  ``Time,Extension,Load`` + ``(s),(mm),(N)``); the length must not decrease.
 
-Every problem — missing or unreadable file, wrong header, a cell that is not a finite
-number, fewer than :data:`MIN_ROWS` data rows, time or length going backwards — raises
-:class:`~fiberlab.errors.InputError` naming the file (and the line where there is one).
-Values are returned in SI units (s, m, N).
+Units come from the mapping, else the header or units row; a time, length or force without
+one is an error that says what to set (:data:`fiberlab.io.tables.NO_SILENT_UNIT`). Every
+problem raises :class:`~fiberlab.errors.InputError` naming the file (and the line and column
+where there is one). Values are returned in SI units (s, m, N); a signal that is not a
+length keeps its own unit.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .tables import check_limit, csv_rows, show_header
+from .tables import ROLE_ALIASES, Table, _factor_to, read_log, show_header
 
 __all__ = [
     "MIN_ROWS",
@@ -37,44 +43,78 @@ __all__ = [
 #: Fewest data rows a log may have (a fit of 2–3 parameters needs some redundancy).
 MIN_ROWS = 10
 
-_OSC_HEADER = ("time_s", "position_mm")
-_STRETCH_LENGTH = ("length_mm", "extension_mm")
-
 
 @dataclass(frozen=True, eq=False)
 class OscillationLog:
-    """A tip trace read from ``time_s,position_mm``.
+    """A cantilever trace: time and one signal.
 
     Attributes
     ----------
     path : Path
     time_s : ndarray
     position_m : ndarray
+        The signal in metres when it is a length (a ``position`` column, or a signal whose
+        unit is a length); otherwise the signal in its own unit, the same as :attr:`signal`
+        (only its frequency is used). :attr:`is_length` tells which.
+    signal : ndarray
+        The signal in the unit of the file (:attr:`signal_unit`).
+    signal_unit : str or None
+        That unit as the file or sample.toml gives it; None when neither gives one.
+    signal_column, time_column : str
+        The header cells the signal and the time were read from.
+    signal_role : str
+        ``"position"`` (a column named like one) or ``"signal"`` (mapped, named like a
+        signal, or the only column left).
+    table : Table or None
+        What the reader found (columns, units, encoding, delimiter), for the stage's notes.
     """
 
     path: Path
     time_s: np.ndarray
     position_m: np.ndarray
+    signal: np.ndarray | None = field(default=None, repr=False)
+    signal_unit: str | None = "m"
+    signal_column: str | None = None
+    signal_role: str = "position"
+    time_column: str | None = None
+    table: Table | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.signal is None:
+            object.__setattr__(self, "signal", self.position_m)
+
+    @property
+    def is_length(self) -> bool:
+        """True when :attr:`position_m` is in metres (the signal is a length)."""
+        return self.signal_unit is not None and _factor_to(self.signal_unit, "m") is not None
 
 
 @dataclass(frozen=True, eq=False)
 class StretchingLog:
-    """A stretching log read from ``length_mm|extension_mm,force_N``.
+    """A stretching log: force against the clamp distance or the clamp displacement.
 
     Attributes
     ----------
     path : Path
     force_N : ndarray
     length_column : str
-        ``"length_mm"`` or ``"extension_mm"``.
+        ``"length_mm"`` (clamp distance) or ``"extension_mm"`` (clamp displacement), whatever
+        the file calls the column (:attr:`length_header`).
     values_m : ndarray
         The length (or extension) column in metres.
+    length_header, force_header : str
+        The header cells they were read from.
+    table : Table or None
+        What the reader found (columns, units, encoding, delimiter).
     """
 
     path: Path
     force_N: np.ndarray
     length_column: str
     values_m: np.ndarray = field(repr=False)
+    length_header: str | None = None
+    force_header: str | None = None
+    table: Table | None = field(default=None, repr=False)
 
     @property
     def is_extension(self):
@@ -87,86 +127,94 @@ class StretchingLog:
         Parameters
         ----------
         first_length_m : float, optional
-            Clamp distance at the first row; required for an ``extension_mm`` log (the
-            extension is counted from the first row), ignored for a ``length_mm`` log.
+            Clamp distance at the first row; required for an extension log (the extension
+            is counted from the first row), ignored for a length log.
         """
         if not self.is_extension:
             return self.values_m.copy()
         if first_length_m is None:
             raise ValueError(
-                f"{self.path}: an extension_mm log needs the clamp distance of its first row"
+                f"{self.path}: an extension log needs the clamp distance of its first row"
             )
         return float(first_length_m) + (self.values_m - self.values_m[0])
 
 
-def _rows(path):
-    """(path, [(line number, cells)]) of the non-blank, non-comment lines of a CSV file."""
-    return Path(path), csv_rows(path)
+def _mapped(columns):
+    return {ROLE_ALIASES.get(k, k) for k in (columns or {})}
 
 
-def _numeric(path, rows, ncol, names):
-    data = np.empty((len(rows), ncol))
-    for i, (lineno, cells) in enumerate(rows):
-        if len(cells) != ncol:
-            raise InputError(f"line {lineno}: expected {ncol} cells, found {len(cells)}", path)
-        for j, c in enumerate(cells):
-            try:
-                v = float(c)
-            except ValueError:
-                raise InputError(f"line {lineno}, column {names[j]}: not a number", path) from None
-            if not np.isfinite(v):
-                raise InputError(f"line {lineno}, column {names[j]}: not finite", path)
-            data[i, j] = v
-    if data.shape[0] < MIN_ROWS:
-        raise InputError(f"only {data.shape[0]} data rows; at least {MIN_ROWS} are needed", path)
-    return data
-
-
-def _header(lineno, cells):
-    return tuple(c.lower() for c in cells), f"line {lineno}"
-
-
-def read_oscillation_csv(path) -> OscillationLog:
-    """Read an oscillation trace ``time_s,position_mm``.
+def read_oscillation_csv(path, *, columns=None) -> OscillationLog:
+    """Read an oscillation trace: a time column and one signal column.
 
     Parameters
     ----------
     path : str or Path
+    columns : mapping, optional
+        sample.toml's ``[oscillation.columns]``: ``time``, and ``position`` or ``signal``,
+        each a header name, ``(name, unit)`` or ``{"name": …, "unit": …}``. Without it the
+        time column is found by name, the signal is a column named like a position, else
+        like a signal (acceleration, voltage, …), else the only other column.
 
     Returns
     -------
     OscillationLog
-        Time in s, position in m.
+        Time in s; the signal in its own unit, and in m when it is a length.
 
     Raises
     ------
     InputError
-        Missing file, wrong header, non-numeric cell, < 10 rows, time not increasing.
+        Missing file, no time or signal column, a time without a unit, a non-numeric cell,
+        < 10 rows, time not increasing.
     """
-    path, rows = _rows(path)
-    (lineno, head), body = rows[0], rows[1:]
-    names, where = _header(lineno, head)
-    if names != _OSC_HEADER:
-        raise InputError(
-            f"{where}: expected header 'time_s,position_mm', found {show_header(head)}", path
-        )
-    data = _numeric(path, body, 2, _OSC_HEADER)
-    t = data[:, 0]
-    bad = np.flatnonzero(np.diff(t) <= 0)
+    table = read_log(
+        path,
+        ["time", "position", "signal"],
+        required=["time", ("position", "signal")],
+        columns=columns,
+        min_rows=MIN_ROWS,
+        section="oscillation",
+    )
+    path = table.path
+    t = table["time"]
+    bad = np.flatnonzero(np.diff(t.values_si) <= 0)
     if bad.size:
-        ln = body[bad[0] + 1][0]
-        raise InputError(f"line {ln}: time_s does not increase", path)
-    lines = np.array([ln for ln, _ in body])
-    check_limit(t, "time", lines, "time_s", path)
-    return OscillationLog(path=path, time_s=t, position_m=data[:, 1] * 1e-3)
+        raise InputError(
+            f"line {t.lines[bad[0] + 1]}, column {show_header([t.header])}: time does not increase",
+            path,
+        )
+    role = "signal" if "signal" in _mapped(columns) or "position" not in table else "position"
+    col = table[role]
+    if role == "position":
+        f = _factor_to(col.unit, "m")
+        position_m, signal = col.values_si, col.values_si / f
+    else:
+        signal = col.values_si
+        f = _factor_to(col.unit, "m") if col.unit is not None else None
+        position_m = signal * f if f is not None else signal
+    return OscillationLog(
+        path=path,
+        time_s=t.values_si,
+        position_m=position_m,
+        signal=signal,
+        signal_unit=col.unit,
+        signal_column=col.header,
+        signal_role=role,
+        time_column=t.header,
+        table=table,
+    )
 
 
-def read_stretching_csv(path) -> StretchingLog:
-    """Read a stretching log ``length_mm,force_N`` or ``extension_mm,force_N``.
+def read_stretching_csv(path, *, columns=None) -> StretchingLog:
+    """Read a stretching log: force and the clamp distance or the clamp displacement.
 
     Parameters
     ----------
     path : str or Path
+    columns : mapping, optional
+        sample.toml's ``[stretching.columns]``: ``force``, and ``length`` or ``extension``
+        (= ``displacement``), each a header name, ``(name, unit)`` or ``{name, unit}``.
+        Without it the columns are found by name; a log with both a length and an
+        extension column is read by its length.
 
     Returns
     -------
@@ -176,33 +224,40 @@ def read_stretching_csv(path) -> StretchingLog:
     Raises
     ------
     InputError
-        Missing file, wrong header, non-numeric cell, < 10 rows, length decreasing.
+        Missing file, no force or length column, a column without a unit, a non-numeric
+        cell, < 10 rows, length decreasing.
     """
-    path, rows = _rows(path)
-    (lineno, head), body = rows[0], rows[1:]
-    names, where = _header(lineno, head)
-    if len(names) != 2 or "force_n" not in names or not any(n in names for n in _STRETCH_LENGTH):
-        raise InputError(
-            f"{where}: expected header 'length_mm,force_N' or 'extension_mm,force_N', "
-            f"found {show_header(head)}",
-            path,
-        )
-    i_f = names.index("force_n")
-    i_l = 1 - i_f
-    col = names[i_l]
-    data = _numeric(path, body, 2, tuple(h for h in head))
-    length = data[:, i_l]
-    back = np.flatnonzero(np.diff(length) < 0)
+    table = read_log(
+        path,
+        ["length", "displacement", "force", "time"],
+        required=[("length", "displacement"), "force"],
+        columns=columns,
+        min_rows=MIN_ROWS,
+        section="stretching",
+    )
+    path = table.path
+    mapped = _mapped(columns)
+    use_ext = "displacement" in table and (
+        "length" not in table or ("displacement" in mapped and "length" not in mapped)
+    )
+    col = table["displacement" if use_ext else "length"]
+    force = table["force"]
+    back = np.flatnonzero(np.diff(col.values_si) < 0)
     if back.size:
-        ln = body[back[0] + 1][0]
         raise InputError(
-            f"line {ln}: {col} decreases; a stretching log must be monotonic",
+            f"line {col.lines[back[0] + 1]}, column {show_header([col.header])}: decreases; "
+            "a stretching log must be monotonic",
             path,
         )
-    lines = np.array([ln for ln, _ in body])
-    check_limit(length * 1e-3, "length", lines, col, path)
-    check_limit(data[:, i_f], "force", lines, "force_N", path)
-    return StretchingLog(path=path, force_N=data[:, i_f], length_column=col, values_m=length * 1e-3)
+    return StretchingLog(
+        path=path,
+        force_N=force.values_si,
+        length_column="extension_mm" if use_ext else "length_mm",
+        values_m=col.values_si,
+        length_header=col.header,
+        force_header=force.header,
+        table=table,
+    )
 
 
 def write_oscillation_csv(path, time_s, position_m):

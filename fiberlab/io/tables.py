@@ -1,16 +1,46 @@
-"""Unit-aware CSV tables: columns recognised by name and unit, values converted to SI.
+"""One reader for every instrument table: any locale, encoding, delimiter; values in SI units.
 
-Instrument exports name their columns in many ways; a column is matched by a *role* (a set
-of accepted names) and its unit is read from the header — ``gap_mm``, ``Position (mm)``,
-``Load [kN]``, or Instron Bluehill's two header rows (``Gap,Load`` then ``(mm),(N)``).
-Preamble lines before the header (instrument metadata) are skipped.
+Instrument exports come as the software wrote them: Instron Bluehill/WaveMatrix, ZwickRoell
+testXpert, Shimadzu Trapezium and MTS TestSuite write a preamble (results, ``key: value``
+lines), a header row in the language of the PC, often a units row (``(s),(mm),(N)`` or
+``s;mm;N``), quoted numbers, ``;`` and decimal commas in many locales, and text in the
+PC's code page. :func:`read_log` reads them all:
+
+* **encoding** — deterministic rules first: a byte-order mark (UTF-8, UTF-16 LE/BE), the
+  zero-byte pattern of UTF-16 without a mark, valid UTF-8 in the first 128 KiB (a stray
+  byte further on reads as U+FFFD: a cell that is not a number). Only the rest goes to
+  charset-normalizer, whose candidates (plus the Windows code pages instrument
+  PCs use: cp1252, GB18030, cp932 Shift-JIS, cp1251, …) are ranked by how many column names
+  each decoding makes recognisable. The codec used is in :attr:`Table.encoding`.
+* **delimiter and decimal separator** — ``,`` ``;`` or tab, with ``.`` or ``,`` decimals,
+  chosen by how many rows of the first 128 KiB become rows of numbers.
+* **header** — the row of names above the numbers (scored by recognised names, so a
+  results block in the preamble is not taken for it); a units row below it; units in the
+  names: ``Load (kN)``, ``Load [kN]``, ``Kraft in N``, ``Kraft / N``, ``load_kN``,
+  ``Load kN``, also in Cyrillic and CJK (``(мм)``, ``（秒）``).
+* **roles** — columns are found by role (:data:`ROLE_NAMES`, in English, German, French,
+  Spanish, Italian, Portuguese, Chinese, Japanese and Russian instrument vocabulary) or by an
+  explicit mapping from sample.toml (``columns``). ``position`` is a role of its own:
+  Instron's ``Position (mm)`` is an actuator displacement, not a gap, so the caller decides.
+
+Units come from the mapping, else the units row or the header, else ``default_units``;
+otherwise a required column is an error that asks for its unit: **no role has a silent SI
+default** (see :data:`NO_SILENT_UNIT`). Values are converted to SI and checked against
+:data:`ROLE_LIMITS` (refused by line and column). The numbers are parsed by pandas' C
+reader; only a failed parse goes back over the lines to name the first bad one exactly.
+Messages name the file, line and column, never a value or raw bytes of the file.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import math
 import re
-from dataclasses import dataclass
+import unicodedata
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -20,57 +50,198 @@ from ..errors import InputError
 
 __all__ = [
     "Column",
-    "read_table",
-    "csv_rows",
+    "Table",
+    "read_log",
     "show_header",
     "check_limit",
     "ROLE_NAMES",
+    "ROLE_UNITS",
     "ROLE_LIMITS",
+    "ROLE_ALIASES",
+    "NO_SILENT_UNIT",
     "MAX_LOG_BYTES",
 ]
 
-#: accepted column names per role (lower case, without unit)
+#: Accepted column names per role, most specific first (compared without case, accents,
+#: spaces/underscores and the unit). A column matching several is taken for the first role
+#: asked for; among several columns for one role, the one whose name comes first here wins.
 ROLE_NAMES = {
-    "gap": ("gap", "position", "height", "distance", "thickness", "d", "gap_distance"),
-    "displacement": ("displacement", "extension", "compression", "deformation", "travel"),
-    "force": ("force", "load", "f", "compressive_load", "compressive_force"),
-    "time": ("time", "t", "elapsed_time", "test_time"),
-    "mass": ("mass", "m", "weight"),
-    "length": ("length", "l", "fiber_length"),
-}
-#: SI unit per role, and the unit assumed when a header gives none (documented per file type)
+    "time": (
+        "time", "t", "elapsed_time", "test_time", "total_time", "running_time", "step_time",
+        "relative_time", "time_stamp", "timestamp", "time_since_start",
+        # de
+        "zeit", "prüfzeit", "testzeit", "versuchszeit", "messzeit", "gesamtzeit",
+        "zeitstempel",
+        # fr
+        "temps", "temps_d'essai", "temps_essai", "temps_écoulé", "durée", "horodatage",
+        # es
+        "tiempo", "tiempo_de_ensayo", "tiempo_de_prueba", "tiempo_transcurrido",
+        # it / pt
+        "tempo", "tempo_di_prova", "tempo_prova", "tempo_trascorso", "tempo_de_ensaio",
+        "tempo_de_teste", "tempo_decorrido",
+        # zh (simplified, traditional)
+        "时间", "试验时间", "测试时间", "时间戳", "試驗時間", "測試時間",
+        # ja
+        "時間", "経過時間", "試験時間", "測定時間", "タイム",
+        # ru
+        "время", "время_испытания", "время_теста",
+    ),
+    "displacement": (
+        "displacement", "extension", "crosshead", "crosshead_displacement",
+        "crosshead_extension", "crosshead_travel", "stroke", "travel", "compressive_extension",
+        "tensile_extension", "axial_displacement", "actuator_displacement", "deformation",
+        "compression", "elongation",
+        # de
+        "standardweg", "traversenweg", "weg", "dehnweg", "maschinenweg", "kolbenweg",
+        "verschiebung", "längenänderung", "verlängerung", "verformung",
+        # fr
+        "déplacement", "déplacement_traverse", "allongement", "course", "course_traverse",
+        "écrasement", "déformation",
+        # es
+        "desplazamiento", "extensión", "alargamiento", "elongación", "carrera", "recorrido",
+        "deformación",
+        # it
+        "spostamento", "spostamento_traversa", "estensione", "allungamento", "corsa",
+        "deformazione",
+        # pt
+        "deslocamento", "deslocamento_travessa", "extensão", "alongamento", "curso",
+        "deformação",
+        # zh
+        "位移", "横梁位移", "伸长", "伸长量", "变形", "变形量", "行程", "橫樑位移", "伸長",
+        "變形",
+        # ja
+        "変位", "ストローク", "クロスヘッド変位", "伸び", "変位量", "変形",
+        # ru
+        "перемещение", "перемещение_траверсы", "удлинение", "абсолютное_удлинение", "ход",
+        "деформация",
+    ),
+    "position": (
+        "position", "actuator_position", "crosshead_position", "piston_position",
+        "stage_position", "ram_position", "tip_position", "lvdt", "lvdt_position",
+        "traversenposition", "kolbenposition", "lage", "position_traverse", "posición",
+        "posizione", "posição", "位置", "横梁位置", "クロスヘッド位置", "положение",
+        "положение_траверсы", "позиция",
+    ),
+    "force": (
+        "force", "load", "f", "compressive_load", "compressive_force", "tensile_load",
+        "tensile_force", "axial_force", "axial_load", "standard_force", "load_cell",
+        # de
+        "standardkraft", "kraft", "prüfkraft", "druckkraft", "zugkraft", "last", "belastung",
+        # fr
+        "charge", "effort",
+        # es / pt
+        "fuerza", "carga", "força",
+        # it
+        "carico", "forza",
+        # zh
+        "负荷", "载荷", "试验力", "力", "荷载", "负载", "負荷", "載荷", "試驗力", "荷重",
+        # ja
+        "試験力",
+        # ru
+        "нагрузка", "сила", "усилие",
+    ),
+    "gap": (
+        "gap", "height", "distance", "thickness", "d", "gap_distance", "plate_gap",
+        "plate_distance", "separation", "sample_height", "specimen_height",
+        "spalt", "abstand", "höhe", "dicke", "écart", "entrefer", "hauteur", "épaisseur",
+        "distancia", "altura", "espesor", "separación", "distanza", "altezza", "spessore",
+        "distância", "espessura", "folga", "间隙", "间距", "高度", "厚度", "距离",
+        "ギャップ", "間隔", "隙間", "高さ", "厚さ", "距離", "зазор", "высота", "толщина",
+        "расстояние",
+    ),
+    "mass": (
+        "mass", "m", "weight", "masse", "gewicht", "poids", "masa", "peso", "massa", "质量",
+        "重量", "質量", "масса", "вес",
+    ),
+    "length": (
+        "length", "l", "fiber_length", "clamp_distance", "länge", "longueur", "longitud",
+        "lunghezza", "comprimento", "长度", "長さ", "длина",
+    ),
+    "signal": (
+        "signal", "acceleration", "accel", "acc", "acc_x", "acc_y", "acc_z", "accel_x",
+        "accel_y", "accel_z", "velocity", "voltage", "amplitude", "deflection",
+        "tip_deflection", "value", "y", "beschleunigung", "auslenkung", "accélération",
+        "aceleración", "accelerazione", "aceleração", "加速度", "振幅", "ускорение",
+        "амплитуда",
+    ),
+}  # fmt: skip
+
+#: Other names a caller or sample.toml may use for a role.
+ROLE_ALIASES = {"extension": "displacement", "load": "force"}
+
+#: SI unit per role (``signal`` keeps the unit of the file: only its frequency is used).
 ROLE_UNITS = {
     "gap": "m",
     "displacement": "m",
+    "position": "m",
     "force": "N",
     "time": "s",
     "mass": "kg",
     "length": "m",
+    "signal": None,
 }
+
+#: Roles that are never given a unit silently by :func:`read_log` (all that have one): a
+#: time in ms or µs read as s, a length in mm read as m, a force in kN read as N or a mass in
+#: mg read as kg is a factor 10³–10⁶ that no later check catches (a free fit factor such as
+#: Φ_exp absorbs it). Their unit comes from the mapping, the file or the caller's
+#: ``default_units`` (a documented file format), else a required column is an error asking
+#: for it, and an optional one is left out with a note.
+NO_SILENT_UNIT = frozenset(r for r, u in ROLE_UNITS.items() if u is not None)
 
 #: Largest |value| per role in SI units: beyond it a value is a unit mix-up or a corrupt
 #: export, and it would overflow the fits downstream (a 1 MN frame, a 10 m gap, 30 years).
 ROLE_LIMITS = {
     "gap": 10.0,
     "displacement": 10.0,
+    "position": 10.0,
     "force": 1e7,
     "time": 1e9,
     "mass": 1e3,
     "length": 100.0,
 }
-#: Largest log file read (a 20-cycle export of 24 000 rows is ~1 MB).
-MAX_LOG_BYTES = 256 << 20
+#: Largest log file read (was 256 MiB; raised so that a 10-million-row, 3-column export,
+#: ~330 MB, is read). Measured by benchmarks/tables.py on 2 cores: that export reads in
+#: 3.5 s with a peak RSS of 709 MiB (224 MiB of it the imports), ≈1.5× the file size for
+#: the reader; a file in another encoding than UTF-8 is transcoded in memory, ≈3× its size
+#: (95 MB of cp1251: 290 MiB). A 20-cycle export of 24 000 rows is ~1 MB.
+MAX_LOG_BYTES = 512 << 20
 
-_UNIT_RE = re.compile(r"^\s*(?P<name>.*?)\s*(?:[\(\[](?P<u1>[^\)\]]*)[\)\]])?\s*$")
+_HEAD_BYTES = 128 << 10  # what the encoding, delimiter and header are found from
+_HEAD_ROWS = 4000
+
+# unit spellings pint does not know (Cyrillic, CJK, instrument habits), exact then casefolded
+_UNIT_ALIASES = {
+    "с": "s", "сек": "s", "мс": "ms", "мкс": "us", "мин": "min", "ч": "h",
+    "мм": "mm", "см": "cm", "м": "m", "мкм": "um", "н": "N", "кн": "kN", "мн": "mN",
+    "кгс": "kgf", "г": "g", "кг": "kg", "мг": "mg",
+    "秒": "s", "毫秒": "ms", "微秒": "us", "分": "min", "分钟": "min", "小时": "h",
+    "毫米": "mm", "厘米": "cm", "米": "m", "微米": "um", "牛": "N", "牛顿": "N",
+    "千牛": "kN", "克": "g", "毫克": "mg", "千克": "kg", "公斤": "kg", "ミリ秒": "ms",
+    "sec": "s", "secs": "s", "msec": "ms", "usec": "us", "µsec": "us", "μsec": "us",
+    "kn": "kN", "mm": "mm", "n": "N", "kgf": "kgf", "lbf": "lbf", "s": "s", "ms": "ms",
+    "us": "us", "µs": "us", "μs": "us", "min": "min", "um": "um", "µm": "um", "μm": "um",
+    "cm": "cm", "kg": "kg", "mg": "mg", "g": "g",
+}  # fmt: skip
+_UNIT_SAFE = re.compile(r"^[^\W\d_][^\W_]*(?:\s?[/·.]\s?[^\W\d_][^\W_]*)?$")
 
 
-@dataclass(frozen=True)
-class Column:
-    role: str
-    header: str
-    unit: str
-    values_si: np.ndarray
-    lines: np.ndarray  # file line number of each value (for error messages)
+# ------------------------------------------------------------------------------- names
+def _fold(text: str) -> str:
+    """Name for comparison: no case, accents, width forms, separators."""
+    t = unicodedata.normalize("NFKC", str(text)).casefold()
+    t = "".join(c for c in unicodedata.normalize("NFKD", t) if not unicodedata.combining(c))
+    return re.sub(r"[\s_\-.,:/'’\"*#]+", "_", t).strip("_")
+
+
+@lru_cache(maxsize=1)
+def _vocabulary():
+    """folded name → ((role, rank), …)."""
+    vocab: dict[str, list] = {}
+    for role, names in ROLE_NAMES.items():
+        for rank, n in enumerate(names):
+            vocab.setdefault(_fold(n), []).append((role, rank))
+    return {k: tuple(v) for k, v in vocab.items()}
 
 
 @lru_cache(maxsize=1)
@@ -80,40 +251,83 @@ def _ureg():
     return pint.UnitRegistry()
 
 
+@lru_cache(maxsize=1024)
+def _resolve_unit(text):
+    """A unit spelling → the pint expression for it, or None if it is not a unit."""
+    if text is None:
+        return None
+    t = unicodedata.normalize("NFKC", str(text)).strip().strip(".")
+    if not t or len(t) > 16:
+        return None
+    if t in _UNIT_ALIASES:
+        return _UNIT_ALIASES[t]
+    if t != "%" and not _UNIT_SAFE.match(t):  # never let pint evaluate arithmetic
+        return None
+    if _pint_ok(t):
+        return t
+    alias = _UNIT_ALIASES.get(t.casefold())
+    return alias if alias and _pint_ok(alias) else None
+
+
+def _pint_ok(t):
+    import pint
+
+    try:
+        _ureg().Quantity(1.0, t)
+    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError,
+            SyntaxError, AssertionError):  # fmt: skip
+        return False
+    return True
+
+
+@lru_cache(maxsize=1024)
+def _factor_to(unit, si):
+    """Factor from ``unit`` to the SI unit ``si``, or None when the dimensions differ."""
+    import pint
+
+    u = _resolve_unit(unit)
+    if u is None:
+        return None
+    try:
+        return float(_ureg().Quantity(1.0, u).to(si).magnitude)
+    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
+        return None
+
+
+def _role_unit_ok(unit, role):
+    si = ROLE_UNITS.get(role)
+    return si is None or unit is None or _factor_to(unit, si) is not None
+
+
+def _is_role_dim_unit(text):
+    u = _resolve_unit(text)
+    return u is not None and any(_factor_to(u, si) is not None for si in ("m", "s", "N", "kg"))
+
+
 def _split_name_unit(cell: str):
-    """'Load (kN)' → ('load', 'kN'); 'gap_mm' → ('gap', 'mm'); 'Force' → ('force', None)."""
-    m = _UNIT_RE.match(cell)
-    name, unit = m.group("name").strip(), m.group("u1")
-    if unit is None and "_" in name:
-        base, _, tail = name.rpartition("_")  # the unit keeps its case: N, not n
-        if _is_unit(tail):
-            name, unit = base, tail
-    name = name.lower().replace(" ", "_").replace("-", "_")
-    return name, (unit.strip() if unit else None)
-
-
-@lru_cache(maxsize=256)
-def _is_unit(text: str) -> bool:
-    import pint
-
-    if not text or text.isdigit():
-        return False
-    try:
-        q = _ureg().Quantity(1, text)
-    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
-        return False
-    return not q.dimensionless
-
-
-def _factor(unit: str, si: str, path, header) -> float:
-    import pint
-
-    try:
-        return float(_ureg().Quantity(1.0, unit).to(si).magnitude)
-    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
-        raise InputError(
-            f"column {show_header([header])}: its unit is not convertible to {si}", path
-        ) from None
+    """'Load (kN)' → ('load', 'kN'); 'Kraft in N', 'Kraft / N', 'Нагрузка, кН', 'load_kN',
+    'Load kN' too;
+    'Force' → ('force', None). The name is folded (:func:`_fold`)."""
+    c = unicodedata.normalize("NFKC", str(cell)).strip().strip('"').strip()
+    m = re.match(r"^(?P<n>.*?)\s*[\(\[\{<](?P<u>[^\)\]\}>]*)[\)\]\}>]\s*$", c)
+    if m:
+        u = m.group("u").strip()
+        return _fold(m.group("n")), (u if _resolve_unit(u) else None)
+    m = re.match(r"^(?P<n>.+?)\s+in\s+(?P<u>\S+)$", c, flags=re.IGNORECASE)
+    if m and _resolve_unit(m.group("u")):
+        return _fold(m.group("n")), m.group("u")
+    m = re.match(r"^(?P<n>.+?),\s*(?P<u>[^,\s]+)$", c)  # Russian style: 'Нагрузка, кН'
+    if m and _resolve_unit(m.group("u")):
+        return _fold(m.group("n")), m.group("u")
+    m = re.match(r"^(?P<n>.+?)\s*/\s*(?P<u>[^/\s]+)$", c)
+    if m and _resolve_unit(m.group("u")):
+        return _fold(m.group("n")), m.group("u")
+    for sep in ("_", " "):
+        if sep in c:
+            base, _, tail = c.rpartition(sep)  # the unit keeps its case: N, not n
+            if base.strip() and tail and tail.lower() != "in" and _is_role_dim_unit(tail):
+                return _fold(base), tail
+    return _fold(c), None
 
 
 def show_header(cells, *, max_cells=12, max_chars=30) -> str:
@@ -122,8 +336,9 @@ def show_header(cells, *, max_cells=12, max_chars=30) -> str:
     Messages never echo data values or raw bytes of a file; the column names are shown
     because they are what the user has to rename or map.
     """
+    cells = list(cells)
     shown = []
-    for c in list(cells)[:max_cells]:
+    for c in cells[:max_cells]:
         c = "".join(ch if ch.isprintable() else "?" for ch in str(c))
         shown.append(c if len(c) <= max_chars else c[: max_chars - 1] + "…")
     more = f",… ({len(cells)} cells)" if len(cells) > max_cells else ""
@@ -144,13 +359,248 @@ def check_limit(values_si, role, lines, header, path):
         )
 
 
-def csv_rows(path):
-    """(line number, stripped cells) of the non-blank, non-``#`` lines of a CSV file.
+# ---------------------------------------------------------------------------- numbers
+_NUM = {
+    d: re.compile(
+        r"^[+-]?(?:(?:\d+(?:" + re.escape(d) + r"\d*)?|" + re.escape(d) + r"\d+)"
+        r"(?:[eE][+-]?\d+)?|inf|infinity|nan)$",
+        re.IGNORECASE,
+    )
+    for d in ".,"
+}
 
-    The delimiter is sniffed (``,``, ``;`` or tab); quotes are removed.  Shared by every
-    log reader so that all of them fail the same way on unreadable or empty files.
+
+def _is_num(cell: str, dec: str) -> bool:
+    return bool(_NUM[dec].match(cell))
+
+
+def _to_float(cell: str, dec: str):
+    """A cell as float, or None when it is not a number (same rules as the fast path)."""
+    c = cell.strip().strip('"').strip()
+    if dec == ",":
+        if "." in c:
+            return None
+        c = c.replace(",", ".")
+    if "_" in c:
+        return None
+    try:
+        return float(c)
+    except ValueError:
+        return None
+
+
+# ---------------------------------------------------------------------------- results
+_UNIT_SOURCES = {
+    "mapping": "from sample.toml",
+    "units row": "from the units row",
+    "header": "from the header",
+    "default": "by default",
+}
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a table, for one role.
+
+    Attributes
+    ----------
+    role, header : str
+        The role and the header cell it was found under, as written in the file.
+    unit : str or None
+        The unit the file's numbers are in (None: a ``signal`` without one).
+    values_si : ndarray
+        The values in SI units (:data:`ROLE_UNITS`); a ``signal`` keeps its own unit.
+    lines : ndarray
+        File line (1-based) of each value, for error messages.
+    index : int
+        Position of the column in the file (0-based).
+    unit_source : str
+        Where the unit came from: ``"mapping"``, ``"header"``, ``"units row"``,
+        ``"default"`` or ``"none"``.
     """
-    path = Path(path)
+
+    role: str
+    header: str
+    unit: str | None
+    values_si: np.ndarray
+    lines: np.ndarray
+    index: int = -1
+    unit_source: str = "header"
+
+    @property
+    def si_unit(self):
+        """Unit of :attr:`values_si` (None: the file's own unit, for a ``signal``)."""
+        return ROLE_UNITS.get(self.role)
+
+    def describe(self) -> str:
+        """``force ← 'Load' (kN, from the units row)`` — what a stage prints."""
+        unit = self.unit or "unit not given"
+        src = _UNIT_SOURCES.get(self.unit_source)
+        return f"{self.role} ← {show_header([self.header])} ({unit}{', ' + src if src else ''})"
+
+
+@dataclass(frozen=True, eq=False)
+class Table(Mapping):
+    """What :func:`read_log` found: a mapping role → :class:`Column`, and how it read the file.
+
+    Attributes
+    ----------
+    path : Path
+    columns : dict
+        role → :class:`Column` (also reached as ``table[role]``, ``role in table``).
+    lines : ndarray
+        File line of each data row (the same array as every column's ``lines``).
+    header : tuple of str
+        The header row's cells; ``header_line`` its line, ``units_line`` the units row's
+        line (None: no units row), ``data_line`` the first data line.
+    encoding, encoding_source : str
+        Codec used (``utf-8``, ``utf-8-sig``, ``utf-16-le``, ``gb18030``, ``cp932``,
+        ``cp1251``, ``cp1252``, …) and how it was chosen (``BOM``, ``UTF-16 byte pattern``,
+        ``valid UTF-8``, ``charset-normalizer + column names``, ``charset-normalizer``).
+    delimiter, decimal : str
+        Cell delimiter (``,`` ``;`` or tab) and decimal separator (``.`` or ``,``).
+    notes : tuple of str
+        What was left out or guessed (a column without a unit, a column taken as the only
+        one left, …), one line each.
+    """
+
+    path: Path
+    columns: dict
+    lines: np.ndarray = field(repr=False)
+    header: tuple
+    header_line: int
+    units_line: int | None
+    data_line: int
+    encoding: str
+    encoding_source: str
+    delimiter: str
+    decimal: str
+    notes: tuple = ()
+
+    def __getitem__(self, role):
+        return self.columns[ROLE_ALIASES.get(role, role)]
+
+    def __contains__(self, role):
+        return ROLE_ALIASES.get(role, role) in self.columns
+
+    def __iter__(self):
+        return iter(self.columns)
+
+    def __len__(self):
+        return len(self.columns)
+
+    __eq__ = object.__eq__
+    __hash__ = object.__hash__
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.lines.size)
+
+    def describe(self) -> tuple:
+        """One line per column taken (``force ← 'Load' (kN, from the units row)``) and one
+        for the file (encoding, delimiter, decimal, header line)."""
+        delim = {"\t": "tab", ",": "','", ";": "';'"}[self.delimiter]
+        where = f"header on line {self.header_line}" + (
+            f", units on line {self.units_line}" if self.units_line else ""
+        )
+        return tuple(c.describe() for c in self.columns.values()) + (
+            f"{self.n_rows} rows; {self.encoding} ({self.encoding_source}), {delim}-delimited, "
+            f"decimal '{self.decimal}', {where}",
+        )
+
+
+# --------------------------------------------------------------------------- decoding
+_PREFERRED = ("cp1252", "gb18030", "cp932", "cp1251", "cp1250", "big5", "cp949", "cp1253",
+              "cp1254", "cp1257", "cp1255", "cp1256", "cp874", "cp1258")  # fmt: skip
+_CODEC_ALIASES = {"gb2312": "gb18030", "gbk": "gb18030", "hz": "gb18030",
+                  "shift_jis": "cp932", "shift_jis_2004": "cp932", "shift_jisx0213": "cp932",
+                  "latin_1": "cp1252", "iso8859_1": "cp1252", "ascii": "cp1252"}  # fmt: skip
+
+
+def _utf16_pattern(head: bytes):
+    """'utf-16-le'/'utf-16-be' when the zero bytes say so (ASCII text in UTF-16)."""
+    sample = head[:4096]
+    if len(sample) < 8:
+        return None
+    even, odd = sample[0::2], sample[1::2]
+    z_even, z_odd = even.count(0) / len(even), odd.count(0) / len(odd)
+    if z_odd > 0.4 and z_even < 0.05:
+        return "utf-16-le"
+    if z_even > 0.4 and z_odd < 0.05:
+        return "utf-16-be"
+    return None
+
+
+def _cut_at_line(head: bytes, complete: bool) -> bytes:
+    """The head up to its last line break (the whole of it when the file ends there)."""
+    if complete:
+        return head
+    for nl in (b"\n", b"\r"):
+        k = head.rfind(nl)
+        if k >= 0:
+            return head[: k + 1]
+    return head
+
+
+def _recognised(text: str, extra=()) -> int:
+    """How many cells of ``text`` are known column names or units (encoding score)."""
+    vocab = _vocabulary()
+    extra = {_fold(e) for e in extra}
+    n = 0
+    for line in text.splitlines()[:200]:
+        for cell in re.split(r"[,;\t]", line):
+            name, unit = _split_name_unit(cell)
+            if name in vocab or name in extra:
+                n += 1 + (not name.isascii())
+            if unit is not None and not unit.isascii():
+                n += 1
+    return n
+
+
+def _guess_encoding(head: bytes, extra_names=()):
+    """(codec, how) for text that is neither UTF-8 nor marked: detector + column names."""
+    nonascii = b"\n".join(ln for ln in head.splitlines() if not ln.isascii())[:32768]
+    ranked = []
+    try:
+        from charset_normalizer import from_bytes
+
+        for m in from_bytes(nonascii or head):
+            enc = _CODEC_ALIASES.get(m.encoding, m.encoding)
+            if enc not in ranked:
+                ranked.append(enc)
+    except ImportError:  # pragma: no cover - a declared dependency
+        pass
+    plausible = set(ranked)
+    decoded = []
+    for rank, enc in enumerate(ranked + [e for e in _PREFERRED if e not in plausible]):
+        try:
+            decoded.append((rank, enc, head.decode(enc)))
+        except (UnicodeDecodeError, LookupError):
+            continue
+    # a code page that reads the text exactly as a plausible one does is as plausible
+    plausible_texts = {text for _, enc, text in decoded if enc in plausible}
+    best = None
+    for rank, enc, text in decoded:
+        score = (
+            _recognised(text, extra_names),
+            text in plausible_texts,
+            -(_PREFERRED.index(enc) if enc in _PREFERRED else len(_PREFERRED)),
+            -rank,
+        )
+        if best is None or score > best[0]:
+            best = (score, enc)
+    if best is None:
+        return None, None
+    how = "charset-normalizer + column names" if best[0][0] else "charset-normalizer"
+    return best[1], how
+
+
+def _open_source(path: Path, extra_names=()):
+    """(binary UTF-8 source positioned anywhere, codec, how, size).
+
+    UTF-8 files are read in place; any other encoding is decoded once and re-encoded as
+    UTF-8 in memory, so the rest of the reader sees one encoding.
+    """
     try:
         size = path.stat().st_size
         if size > MAX_LOG_BYTES:
@@ -159,120 +609,593 @@ def csv_rows(path):
                 f"({MAX_LOG_BYTES / 2**20:.0f} MiB)",
                 path,
             )
-        text = path.read_text(encoding="utf-8-sig")
+        fh = open(path, "rb")  # closed by the caller
     except FileNotFoundError:
         raise InputError("file not found", path) from None
-    except UnicodeDecodeError:
-        raise InputError("cannot read as UTF-8 text", path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a file", path) from None
     except OSError as exc:
         raise InputError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
-    sample = text[:4096]
-    if sample.count(";") > sample.count(","):
-        delim = ";"
-    elif "\t" in sample and "," not in sample:
-        delim = "\t"
-    else:
-        delim = ","
-    rows = []
-    for lineno, cells in enumerate(csv.reader(text.splitlines(), delimiter=delim), start=1):
-        cells = [c.strip().strip('"') for c in cells]
-        if not cells or all(not c for c in cells) or cells[0].startswith("#"):
-            continue
-        rows.append((lineno, cells))
-    if not rows:
-        raise InputError("file is empty (no header, no data)", path)
-    return rows
-
-
-def _is_number(cell: str) -> bool:
     try:
-        float(cell)
-    except ValueError:
+        raw = fh.read(_HEAD_BYTES)
+    except OSError as exc:
+        fh.close()
+        raise InputError(f"cannot read ({exc.strerror or exc.__class__.__name__})", path) from None
+    if not raw:
+        fh.close()
+        raise InputError("file is empty (no header, no data)", path)
+    complete = len(raw) < _HEAD_BYTES
+    if raw.startswith(b"\xef\xbb\xbf"):
+        enc, how = "utf-8-sig", "BOM"
+    elif raw.startswith((b"\xff\xfe\x00\x00", b"\x00\x00\xfe\xff")):
+        enc, how = ("utf-32-le" if raw[0] == 0xFF else "utf-32-be"), "BOM"
+    elif raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        enc, how = ("utf-16-le" if raw[0] == 0xFF else "utf-16-be"), "BOM"
+    elif (pattern := _utf16_pattern(raw)) is not None:
+        enc, how = pattern, "UTF-16 byte pattern"
+    else:
+        head = _cut_at_line(raw, complete)
+        try:
+            head.decode("utf-8")
+            enc, how = "utf-8", "valid UTF-8"
+        except UnicodeDecodeError:
+            enc, how = _guess_encoding(head, extra_names)
+            if enc is None:
+                fh.close()
+                raise InputError(
+                    "cannot read as text (binary data, or an encoding that was not recognised)",
+                    path,
+                ) from None
+    if enc in ("utf-8", "utf-8-sig"):
+        return fh, enc, how, size
+    try:
+        data = raw + fh.read()
+    finally:
+        fh.close()
+    if how == "BOM":
+        data = data[4:] if enc.startswith("utf-32") else data[2:]
+    text = data.decode(enc, errors="replace")
+    del data
+    return io.BytesIO(text.encode("utf-8")), enc, how, size
+
+
+_NEWLINE = re.compile(rb"\r\n|\r|\n")
+
+
+def _head_lines(src):
+    """[(line number, start offset, text)] of the first 128 KiB, and the offset after them."""
+    src.seek(0)
+    raw = src.read(_HEAD_BYTES)
+    complete = len(raw) < _HEAD_BYTES
+    head = _cut_at_line(raw, complete)
+    out, pos, lineno = [], 0, 1
+    for m in _NEWLINE.finditer(head):
+        out.append((lineno, pos, head[pos : m.start()]))
+        pos, lineno = m.end(), lineno + 1
+        if len(out) >= _HEAD_ROWS:
+            return _decode_lines(out), pos
+    if pos < len(head):  # last line without a line break
+        out.append((lineno, pos, head[pos:]))
+        pos = len(head)
+    return _decode_lines(out), pos
+
+
+def _decode_lines(lines):
+    res = []
+    for lineno, off, b in lines:
+        t = b.decode("utf-8", errors="replace")
+        if lineno == 1:
+            t = t.lstrip("\ufeff")
+        res.append((lineno, off, t))
+    return res
+
+
+def _looks_binary(lines) -> bool:
+    text = "".join(t for _, _, t in lines[:500])
+    if not text:
         return False
+    bad = sum(1 for ch in text if (not ch.isprintable() and ch not in "\t") or ch == "\ufffd")
+    return "\x00" in text or bad > 0.05 * len(text)
+
+
+def _cells(text: str, delim: str):
+    row = text.split(delim) if '"' not in text else next(csv.reader([text], delimiter=delim), [])
+    return [c.strip().strip('"').strip() for c in row]
+
+
+def _significant(text: str) -> bool:
+    s = text.strip()
+    return bool(s) and not s.startswith("#")
+
+
+# ------------------------------------------------------------------------ the sniffer
+_LAYOUTS = ((",", "."), (";", "."), ("\t", "."), (";", ","), ("\t", ","), (",", ","))
+
+
+def _sniff(lines):
+    """(delimiter, decimal): the layout that turns the most rows into rows of numbers."""
+    sample = [t for _, _, t in lines if _significant(t)][:_HEAD_ROWS]
+    best = None
+    for k, (delim, dec) in enumerate(_LAYOUTS):
+        if delim not in "".join(sample[:50]) and delim != ",":
+            continue
+        strict = lenient = 0
+        for t in sample:
+            cells = [c for c in _cells(t, delim) if c]
+            num = sum(_is_num(c, dec) for c in cells)
+            if num >= 2 and num == len(cells):
+                strict += 1
+            lenient += num - 2 * (len(cells) - num)
+        score = (strict, lenient, -k)
+        if best is None or score > best[0]:
+            best = (score, delim, dec)
+    return best[1], best[2]
+
+
+def _is_units_row(cells, vocab) -> bool:
+    filled = [c for c in cells if c]
+    if not filled:
+        return False
+    for c in filled:
+        if _fold(c) in vocab:
+            return False
+        if re.fullmatch(r"[\(\[\{].*[\)\]\}]", c):
+            continue
+        if _resolve_unit(c) is None:
+            return False
     return True
 
 
-def read_table(path, roles, *, required=(), min_rows=10, default_units=None):
-    """Read a CSV and return the columns that play the given roles, in SI units.
+def _find_header(rows, dec, mapped_names, roles):
+    """(header index, units-row index or None, first data index) in ``rows``, or None.
+
+    Candidates are rows that are not rows of numbers with numbers below them (a units row
+    between them allowed). The best names the most columns (mapped names, then the role
+    names asked for), then does not follow a row of numbers directly, then has no number in
+    it, then has the most rows of numbers below, then is the last (a results block above the
+    data has a header too).
+    """
+    vocab = _vocabulary()
+    wanted = set(roles)
+    mapped = {_fold(n) for n in mapped_names}
+    numeric = []
+    for _, cells in rows:
+        filled = [c for c in cells if c]
+        num = sum(_is_num(c, dec) for c in filled)
+        numeric.append((num >= 1 and num >= len(filled) - num, num))
+    best = None
+    for i, (_, cells) in enumerate(rows):
+        if numeric[i][0] or (i and _is_units_row(cells, vocab)):
+            continue
+        units = None
+        j = i + 1
+        if j < len(rows) and not numeric[j][0] and _is_units_row(rows[j][1], vocab):
+            units, j = j, j + 1
+        following = sum(1 for k in range(j, min(j + 10, len(rows))) if numeric[k][0])
+        if not following:
+            continue
+        names = [_split_name_unit(c)[0] for c in cells if c]
+        n_mapped = sum(
+            1 for c in cells if c and (_fold(c) in mapped or _split_name_unit(c)[0] in mapped)
+        )
+        n_known = sum(1 for n in names if n in vocab) + sum(
+            1 for n in names if any(r in wanted for r, _ in vocab.get(n, ()))
+        )
+        # a row of text right below a row of numbers is a bad data row, not a header
+        inside = i > 0 and numeric[i - 1][0] and rows[i - 1][0] == rows[i][0] - 1
+        score = (n_mapped, n_known, not inside, numeric[i][1] == 0, following, i)
+        if best is None or score > best[0]:
+            best = (score, i, units, j)
+    return None if best is None else best[1:]
+
+
+# ------------------------------------------------------------------------ the reader
+def _canonical(role):
+    role = ROLE_ALIASES.get(role, role)
+    if role not in ROLE_NAMES:
+        raise ValueError(f"unknown column role {role!r} (roles: {', '.join(ROLE_NAMES)})")
+    return role
+
+
+def _mapping_entry(spec):
+    """A mapping value → (name, unit or None)."""
+    if isinstance(spec, str):
+        return spec, None
+    if isinstance(spec, Mapping):
+        return spec.get("name"), spec.get("unit")
+    if isinstance(spec, (tuple, list)) and len(spec) == 2:
+        return spec[0], spec[1]
+    raise ValueError("a column mapping is a name, (name, unit) or {name, unit}")
+
+
+def _columns_hint(section, role, name="…", unit=None):
+    where = f"[{section}.columns]" if section else "[<stage>.columns]"
+    value = f'{{ name = "{name}", unit = "…" }}' if unit else f'"{name}"'
+    return f"{where} {role} = {value}"
+
+
+def read_log(
+    path,
+    roles,
+    *,
+    required=(),
+    columns=None,
+    min_rows=10,
+    default_units=None,
+    section=None,
+) -> Table:
+    """Read an instrument table and return the columns that play the given roles, in SI.
 
     Parameters
     ----------
     path : path-like
     roles : sequence of str
-        Roles to look for (keys of :data:`ROLE_NAMES`).
+        Roles to look for: ``time``, ``displacement`` (alias ``extension``), ``position``,
+        ``force`` (alias ``load``), ``gap``, ``mass``, ``length``, ``signal``.
     required : sequence of str or of tuples
-        Roles that must be present; a tuple means "one of these".
+        Roles that must be present; a tuple means "one of these". A required alternative
+        containing ``signal`` that is otherwise unmet takes the only column left.
+    columns : mapping, optional
+        role → header name, ``(name, unit)`` or ``{"name": …, "unit": …}`` (sample.toml's
+        ``[<stage>.columns]``). A mapped column must exist; its unit overrides the file's.
     min_rows : int
-        Fewest numeric data rows accepted.
+        Fewest data rows accepted.
     default_units : dict, optional
-        Unit assumed per role when the header names none (else the SI unit).
+        role → unit used when neither the mapping nor the file gives one.
+    section : str, optional
+        sample.toml table named in messages (``"compression"`` → ``[compression.columns]``).
 
     Returns
     -------
-    dict role → :class:`Column`
+    Table
+        A mapping role → :class:`Column` that also says which column was taken for which
+        role, its unit, the encoding, delimiter, decimal separator and each row's file line.
 
     Raises
     ------
     InputError
-        Unreadable file, no recognisable header, missing required column, non-numeric cell,
-        too few rows, unknown unit.
+        Unreadable or oversized file, no header, a missing or unmapped column, a column
+        without a unit, a cell that is not a finite number (line and column named), too few
+        rows, a unit that does not fit the role, a value beyond :data:`ROLE_LIMITS`.
     """
     path = Path(path)
-    rows = csv_rows(path)
-    default_units = default_units or {}
-    # header: the last non-numeric row before the first all-numeric row
-    first_data = next(
-        (i for i, (_, c) in enumerate(rows) if all(_is_number(x) for x in c if x)), None
-    )
-    if first_data is None or first_data == 0:
-        raise InputError("no header row naming the columns was found", path)
-    head_idx = first_data - 1
-    head_line, header = rows[head_idx]
-    unit_row = None
-    if head_idx >= 1 and all(re.fullmatch(r"\(.*\)|\[.*\]", c) or not c for c in header):
-        # Bluehill: names on one row, "(mm),(N)" on the next
-        unit_row = [c.strip("()[] ") or None for c in header]
-        head_line, header = rows[head_idx - 1]
-    found = {}
-    for j, cell in enumerate(header):
-        name, unit = _split_name_unit(cell)
-        if unit_row is not None and j < len(unit_row) and unit_row[j]:
-            unit = unit_row[j]
-        for role in roles:
-            if role not in found and name in ROLE_NAMES[role]:
-                found[role] = (j, cell, unit)
-    for req in required:
-        options = (req,) if isinstance(req, str) else tuple(req)
-        if not any(o in found for o in options):
-            want = " or ".join(options)
-            accepted = ", ".join(sorted({n for o in options for n in ROLE_NAMES[o]}))
+    roles = list(dict.fromkeys(_canonical(r) for r in roles))
+    req = [tuple(_canonical(o) for o in ((r,) if isinstance(r, str) else r)) for r in required]
+    mapping = {}
+    for role, spec in (columns or {}).items():
+        try:
+            key = _canonical(role)
+            name, unit = _mapping_entry(spec)
+        except ValueError as exc:
             raise InputError(
-                f"line {head_line}: no {want} column in header {show_header(header)} "
-                f"(accepted names: {accepted})",
+                f"{_columns_hint(section, show_header([role]))}: {exc}", path
+            ) from None
+        mapping[key] = (str(name), None if unit in (None, "") else str(unit))
+    roles += [r for r in mapping if r not in roles]
+    defaults = {_canonical(r): u for r, u in (default_units or {}).items()}
+    mapped_names = [n for n, _ in mapping.values()]
+
+    src, encoding, how, _ = _open_source(path, mapped_names)
+    try:
+        return _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding,
+                     how)  # fmt: skip
+    finally:
+        src.close()
+
+
+def _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding, how):
+    lines, end_of_head = _head_lines(src)
+    if _looks_binary(lines):
+        raise InputError(
+            "cannot read as text (binary data, or an encoding that was not recognised)", path
+        )
+    sig = [(n, off, t) for n, off, t in lines if _significant(t)]
+    if not sig:
+        raise InputError("file is empty (no header, no data)", path)
+    delim, dec = _sniff(lines)
+    rows = [(n, _cells(t, delim)) for n, _, t in sig]
+    found = _find_header(rows, dec, [n for n, _ in mapping.values()], roles)
+    if found is None:
+        if not any(_is_num(c, dec) for _, cells in rows for c in cells):
+            raise InputError("no data: no row of numbers below a header row", path)
+        raise InputError("no header row naming the columns was found", path)
+    h, u, first = found
+    head_line, header = rows[h]
+    units_line = rows[u][0] if u is not None else None
+    unit_row = [c.strip("()[]{} ") or None for c in rows[u][1]] if u is not None else None
+    last_head_line = units_line or head_line
+    data_line = last_head_line + 1
+    # the byte offset of the data: the start of the line after the header (or units row)
+    data_off = next((off for n, off, _ in lines if n == data_line), end_of_head)
+    # rows may end in empty cells (a trailing delimiter); a longer row is an error
+    width = max(
+        [len(header)] + [len(c) for _, c in rows[first : first + 50] if not any(c[len(header) :])]
+    )
+    notes = []
+
+    # ---- columns for roles
+    parsed = [_split_name_unit(c) if c else ("", None) for c in header]
+    file_unit = {}
+    for j, (_, unit) in enumerate(parsed):
+        if unit_row is not None and j < len(unit_row) and unit_row[j]:
+            file_unit[j] = (unit_row[j], "units row")
+        elif unit is not None:
+            file_unit[j] = (unit, "header")
+    taken: dict[str, tuple[int, str | None, str]] = {}  # role → (index, unit, source)
+    used = set()
+    for role, (name, unit) in mapping.items():
+        j = _match_mapped(header, parsed, name)
+        if j is None:
+            raise InputError(
+                f"{_columns_hint(section, role, name)}: no such column; the columns are "
+                f"{show_header(header)} (line {head_line})",
                 path,
             )
-    body = rows[first_data:]
-    if len(body) < min_rows:
-        raise InputError(f"only {len(body)} data rows; at least {min_rows} are needed", path)
-    out = {}
-    for role, (j, cell, unit) in found.items():
-        vals = np.empty(len(body))
-        for i, (lineno, cells) in enumerate(body):
-            col = show_header([cell])
-            if j >= len(cells):
-                raise InputError(f"line {lineno}: missing a value for column {col}", path)
-            try:
-                v = float(cells[j])
-            except ValueError:
-                raise InputError(f"line {lineno}, column {col}: not a number", path) from None
-            if not np.isfinite(v):
-                raise InputError(f"line {lineno}, column {col}: not finite", path)
-            vals[i] = v
+        if unit is not None:
+            taken[role] = (j, unit, "mapping")
+        else:
+            taken[role] = (j, *file_unit.get(j, (None, "none")))
+        used.add(j)
+    skipped = {}
+    for role in roles:
+        if role in taken:
+            continue
+        names = ROLE_NAMES[role]
+        ranks = {_fold(n): k for k, n in enumerate(names)}
+        best = None
+        for j, (name, _) in enumerate(parsed):
+            if j in used or name not in ranks:
+                continue
+            unit = file_unit.get(j, (None,))[0]
+            if not _role_unit_ok(unit, role):
+                skipped.setdefault(role, j)
+                continue
+            if best is None or ranks[name] < best[0]:
+                best = (ranks[name], j)
+        if best is not None:
+            j = best[1]
+            taken[role] = (j, *file_unit.get(j, (None, "none")))
+            used.add(j)
+    for opts in req:  # the one column left as the signal
+        if "signal" in opts and "signal" in roles and not any(o in taken for o in opts):
+            left = [j for j, c in enumerate(header) if c and j not in used]
+            if len(left) == 1:
+                j = left[0]
+                taken["signal"] = (j, *file_unit.get(j, (None, "none")))
+                used.add(j)
+                notes.append(f"signal ← {show_header([header[j]])}: the only column left")
+
+    # ---- units: mapping, file, default; else ask (required) or leave out (optional)
+    needed = {o for opts in req for o in opts}
+    resolved = {}
+    for role, (j, unit, source) in taken.items():
+        if unit is None and role in defaults:
+            unit, source = defaults[role], "default"
         si = ROLE_UNITS[role]
-        unit = unit or default_units.get(role, si)
-        lines = np.array([ln for ln, _ in body])
-        with np.errstate(over="ignore"):
-            values_si = vals * _factor(unit, si, path, cell)
-        check_limit(values_si, role, lines, cell, path)
-        out[role] = Column(role, cell, unit, values_si, lines)
-    return out
+        if si is not None and unit is None:
+            resolved[role] = None
+            continue
+        if si is not None and _factor_to(unit, si) is None:
+            raise InputError(
+                f"column {show_header([header[j]])}: its unit is not convertible to {si}", path
+            )
+        resolved[role] = (j, unit, source)
+    for role in list(resolved):
+        if resolved[role] is not None:
+            continue
+        j = taken[role][0]
+        alternatives = [o for opts in req if role in opts for o in opts]
+        others_ok = any(resolved.get(o) for o in alternatives if o != role)
+        if (role in needed and not others_ok) or role in mapping:
+            raise InputError(
+                f"column {show_header([header[j]])} ({role}): no unit in the header or a units "
+                f"row; give it: {_columns_hint(section, role, header[j], unit=True)}",
+                path,
+            )
+        notes.append(
+            f"column {show_header([header[j]])} ({role}) has no unit and was not used; give "
+            f"it: {_columns_hint(section, role, header[j], unit=True)}"
+        )
+        del resolved[role]
+    for opts in req:
+        if not any(o in resolved for o in opts):
+            role = next((o for o in opts if o in skipped), None)
+            if role is not None:
+                j = skipped[role]
+                raise InputError(
+                    f"column {show_header([header[j]])}: its unit is not convertible to "
+                    f"{ROLE_UNITS[role]}",
+                    path,
+                )
+            want = " or ".join(opts)
+            known = ", ".join(n for o in opts for n in ROLE_NAMES[o][:4])
+            raise InputError(
+                f"line {head_line}: no {want} column in header {show_header(header)} "
+                f"(recognised names include {known}, and their German, French, Spanish, "
+                f"Italian, Portuguese, Chinese, Japanese and Russian forms; or name it: "
+                f"{_columns_hint(section, opts[0])})",
+                path,
+            )
+
+    # ---- the numbers
+    order = sorted(resolved, key=lambda r: resolved[r][0])
+    idx = [resolved[r][0] for r in order]
+    names = [header[j] for j in idx]
+    values, row_lines = _parse(src, path, data_off, data_line, width, idx, names, delim, dec)
+    if row_lines.size < min_rows:
+        raise InputError(f"only {row_lines.size} data rows; at least {min_rows} are needed", path)
+    out = {}
+    for k, role in enumerate(order):
+        j, unit, source = resolved[role]
+        vals = values[:, k]
+        si = ROLE_UNITS[role]
+        if si is not None:
+            f = _factor_to(unit, si)
+            if f != 1.0:
+                with np.errstate(over="ignore"):
+                    vals = vals * f
+            check_limit(vals, role, row_lines, header[j], path)
+        out[role] = Column(role, header[j], unit, np.ascontiguousarray(vals), row_lines, j, source)
+    out = {r: out[r] for r in roles if r in out}
+    return Table(
+        path=path,
+        columns=out,
+        lines=row_lines,
+        header=tuple(header),
+        header_line=head_line,
+        units_line=units_line,
+        data_line=data_line,
+        encoding=encoding,
+        encoding_source=how,
+        delimiter=delim,
+        decimal=dec,
+        notes=tuple(notes),
+    )
+
+
+def _match_mapped(header, parsed, name):
+    """Index of the header cell a mapping names: exactly, then without case, then by name."""
+    want = unicodedata.normalize("NFKC", name).strip()
+    cells = [unicodedata.normalize("NFKC", c).strip() for c in header]
+    for test in (
+        lambda c, j: c == want,
+        lambda c, j: c.casefold() == want.casefold(),
+        lambda c, j: _fold(c) == _fold(want),
+        lambda c, j: parsed[j][0] == _split_name_unit(want)[0],
+    ):
+        for j, c in enumerate(cells):
+            if c and test(c, j):
+                return j
+    return None
+
+
+# ------------------------------------------------------------------------ the parser
+_CHUNK_ROWS = 20_000  # the error path re-reads in chunks this long, then goes line by line
+
+
+def _read_csv(src, width, idx, delim, dec, **kw):
+    import pandas as pd
+
+    return pd.read_csv(
+        src,
+        sep=delim,
+        decimal=dec,
+        header=None,
+        names=list(range(width)),
+        index_col=False,
+        dtype={j: "float64" for j in idx},
+        skip_blank_lines=False,
+        keep_default_na=False,
+        na_values=[""],
+        skipinitialspace=True,
+        quotechar='"',
+        engine="c",
+        encoding="utf-8",
+        encoding_errors="replace",
+        **kw,
+    )
+
+
+def _parse(src, path, data_off, data_line, width, idx, names, delim, dec):
+    """(values (rows × columns), file lines) of the columns ``idx``, with pandas' C reader.
+
+    Blank lines (every cell empty) are skipped; each pandas row is one file line, so the
+    lines are known without scanning the file. Anything else that is not a finite number
+    sends the reader to the error path, which finds the first bad line exactly.
+    """
+    import pandas as pd
+
+    args = (src, path, data_off, data_line, width, idx, names, delim, dec)
+    src.seek(data_off)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # a row longer than the header
+            warnings.simplefilter("ignore", pd.errors.DtypeWarning)
+            df = _read_csv(src, width, idx, delim, dec)
+    except pd.errors.EmptyDataError:
+        return np.empty((0, len(idx))), np.empty(0, dtype=np.int64)
+    except (ValueError, pd.errors.ParserWarning, UnicodeDecodeError, OverflowError):
+        return _error_path(*args)
+    blank = df.isna().to_numpy().all(axis=1)
+    values = df[idx].to_numpy(dtype=np.float64)
+    del df
+    bad = np.flatnonzero(~blank & ~np.isfinite(values).all(axis=1))
+    if bad.size:  # a missing, empty or infinite cell: its line is known, say what it is
+        _parse_lines(*args, from_line=data_line + int(bad[0]), stop_after=1)
+        return _parse_lines(*args)  # (not reached unless that line was a blank one)
+    lines = np.arange(data_line, data_line + values.shape[0], dtype=np.int64)
+    if blank.any():
+        keep = ~blank
+        values, lines = values[keep], lines[keep]
+    return values, lines
+
+
+def _error_path(src, path, data_off, data_line, width, idx, names, delim, dec):
+    """pandas refused the parse: find the chunk it refused, then the line in it."""
+    import pandas as pd
+
+    args = (src, path, data_off, data_line, width, idx, names, delim, dec)
+    src.seek(data_off)
+    done = 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            warnings.simplefilter("ignore", pd.errors.DtypeWarning)
+            with _read_csv(src, width, idx, delim, dec, chunksize=_CHUNK_ROWS) as reader:
+                for chunk in reader:
+                    done += len(chunk)
+    except (ValueError, pd.errors.ParserWarning, UnicodeDecodeError, OverflowError):
+        pass
+    # lines before the refused chunk parsed; the first error is in it (or, with comment
+    # lines and quoted line breaks shifting the rows, anywhere: then read every line)
+    start = data_line + max(0, done - _CHUNK_ROWS)
+    _parse_lines(*args, from_line=start, stop_after=2 * _CHUNK_ROWS + 1)
+    return _parse_lines(*args)
+
+
+def _parse_lines(src, path, data_off, data_line, width, idx, names, delim, dec, *,
+                 from_line=None, stop_after=None):  # fmt: skip
+    """The same as pandas, line by line: exact line numbers for the first bad cell.
+
+    With ``from_line`` the lines before it are skipped unread, and only ``stop_after``
+    lines are checked (the error path); the values are then not returned.
+    """
+    src.seek(data_off)
+    text = io.TextIOWrapper(src, encoding="utf-8", errors="replace", newline=None)
+    vals: list[list[float]] = [[] for _ in idx]
+    lines = []
+    first = data_line if from_line is None else from_line
+    try:
+        for lineno, raw in enumerate(text, start=data_line):
+            if lineno < first:
+                continue
+            if stop_after is not None and lineno >= first + stop_after:
+                break
+            line = raw.rstrip("\n")
+            if not _significant(line):
+                continue
+            cells = _cells(line, delim)
+            if all(not c for c in cells):
+                continue
+            if len(cells) > width and any(cells[width:]):
+                raise InputError(f"line {lineno}: expected {width} cells, found {len(cells)}", path)
+            for k, j in enumerate(idx):
+                col = show_header([names[k]])
+                if j >= len(cells):
+                    raise InputError(f"line {lineno}: missing a value for column {col}", path)
+                v = _to_float(cells[j], dec)
+                if v is None:
+                    raise InputError(f"line {lineno}, column {col}: not a number", path)
+                if not math.isfinite(v):
+                    raise InputError(f"line {lineno}, column {col}: not finite", path)
+                vals[k].append(v)
+            lines.append(lineno)
+    finally:
+        text.detach()
+    if stop_after is not None:
+        return None
+    values = np.array(vals, dtype=np.float64).T.reshape(len(lines), len(idx))
+    return values, np.array(lines, dtype=np.int64)
+
+
+# ------------------------------------------------------------------------- old API

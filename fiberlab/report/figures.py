@@ -31,7 +31,8 @@ def spectrum_figure(spectrum, fit, *, title=""):
     spectrum : DataFrame
         ``q_per_m, z_m2, z_sem_m2, n_fibers`` (+ ``floor_m2``, ``in_fit`` when present).
     fit : dict
-        ``alpha``, ``amplitude`` (z = A q^−α, SI) and ``q_range``.
+        ``alpha``, ``amplitude`` (z = A q^−α, SI) and ``q_range``; ``alpha`` None (with the
+        reason in ``withheld``) when α was withheld: the spectrum is drawn without a law.
     """
     fig, ax = plt.subplots(figsize=(5.2, 3.8))
     q = spectrum["q_per_m"].to_numpy() * 1e-3  # 1/mm for display
@@ -59,13 +60,16 @@ def spectrum_figure(spectrum, fit, *, title=""):
         lw=0.8,
     )
     lo, hi = fit["q_range"]
-    qq = np.geomspace(lo, hi, 50)
-    ax.plot(
-        qq * 1e-3,
-        fit["amplitude"] * qq ** (-fit["alpha"]) * 1e6,
-        "C3-",
-        label=f"q^−α, α = {fit['alpha']:.2f}",
-    )
+    if fit.get("alpha") is not None:
+        qq = np.geomspace(lo, hi, 50)
+        ax.plot(
+            qq * 1e-3,
+            fit["amplitude"] * qq ** (-fit["alpha"]) * 1e6,
+            "C3-",
+            label=f"q^−α, α = {fit['alpha']:.2f}",
+        )
+    else:
+        title = f"{title} (α withheld)" if title else "α withheld"
     if "z_fit_m2" in spectrum:
         zf = spectrum["z_fit_m2"].to_numpy() * 1e6
         ok = zf > 0
@@ -87,21 +91,26 @@ def compression_figure(fit, *, title=""):
     ax.plot(x[m], t["P_Pa"].to_numpy()[m], "o", ms=2.5, color="0.35", label="data")
     c = x > 1
     phi = fit.phi_exp
-    ax.plot(x[c], t["P_ref_Pa"][c], ":", color="C2", label="ρ P_ref")
-    ax.plot(x[c], t["P_self_Pa"][c], "-.", color="C1", label="ρ P_self")
-    ax.plot(
-        x[c],
-        phi * t["P_self_Pa"][c],
-        "--",
-        color="C1",
-        label=f"ρ Φ P_self, Φ = {phi:.3g} ± {fit.phi_exp_stderr:.2g}",
-    )
-    ax.plot(x[c], t["P_tot_Pa"][c], "-", color="C3", lw=1.5, label="P_tot")
+    theory = np.isfinite(phi)
+    if theory:
+        ax.plot(x[c], t["P_ref_Pa"][c], ":", color="C2", label="ρ P_ref")
+        ax.plot(x[c], t["P_self_Pa"][c], "-.", color="C1", label="ρ P_self")
+        ax.plot(
+            x[c],
+            phi * t["P_self_Pa"][c],
+            "--",
+            color="C1",
+            label=f"ρ Φ P_self, Φ = {phi:.3g} ± {fit.phi_exp_stderr:.2g}",
+        )
+        ax.plot(x[c], t["P_tot_Pa"][c], "-", color="C3", lw=1.5, label="P_tot")
+    ref = fit.aic if theory else min(p.aic for p in fit.peers)
     for p, style in zip(fit.peers, ("C4--", "C5:"), strict=False):
-        ax.plot(x[c], p.P_Pa[c], style, lw=1, label=f"{p.name} (ΔAIC {p.aic - fit.aic:+.0f})")
+        ax.plot(x[c], p.P_Pa[c], style, lw=1, label=f"{p.name} (ΔAIC {p.aic - ref:+.0f})")
+    if not theory:
+        title = f"{title} (no P_self: see the report)" if title else "no P_self"
     pos = t["P_Pa"].to_numpy()[m]
     if pos.size:
-        ax.set_ylim(max(pos.min() * 0.3, fit.noise_Pa), pos.max() * 3)
+        ax.set_ylim(max(pos.min() * 0.3, float(np.min(fit.noise_Pa))), pos.max() * 3)
     ax.set(xscale="log", yscale="log", xlabel="D0/D", ylabel="P (Pa)", title=title)
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -52,7 +52,9 @@ def table1_row(res):
         v.get("kappa_source", "–"),
         format_pm(v.get("mu0_N"), v.get("mu0_stderr_N")),
         format_pm(v.get("rho_per_m"), scale=1e-3),
-        format_pm(v.get("alpha"), v.get("alpha_stderr")),
+        format_pm(v.get("alpha"), v.get("alpha_stderr"))
+        if v.get("alpha_verdict", "ok") == "ok"
+        else "withheld",
         format_pm(v.get("zeta_rms_m"), scale=1e6),
         format_pm(v.get("phi_exp"), v.get("phi_exp_stderr")),
         res.status,
@@ -97,8 +99,18 @@ def _facts(res):
         lo, hi = v["alpha_fit_range_per_m"]
         sub = res.settings.get("shapes", {}).get("subtract_floor")
         subtracted = " (noise floor subtracted)" if sub else ""
+        alpha = (
+            format_pm(v["alpha"], v.get("alpha_stderr"))
+            if v["alpha"] is not None
+            else f"withheld: {v.get('alpha_withheld', '')}"
+        )
         f += [
-            ("α (bootstrap error)", format_pm(v["alpha"], v.get("alpha_stderr"))),
+            ("α (bootstrap error)", alpha),
+            (
+                "fit quality",
+                f"rms of ln residuals {v.get('alpha_rms_log_residual', float('nan')):.3g}, "
+                f"χ²/dof {v.get('alpha_chi2_reduced', float('nan')):.3g}",
+            ),
             ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}" + subtracted),
             ("fibers measured", str(v["n_fibers"])),
             ("⟨ζ0²⟩^½ (µm)", format_pm(v["zeta_rms_m"], scale=1e6)),
@@ -128,32 +140,53 @@ def _facts(res):
         f.append(
             ("N from stack mass", format_pm(v["fiber_count_from_mass"], v["fiber_count_stderr"]))
         )
-    if "phi_exp" in v:
-        parts = v.get("phi_exp_stderr_parts", {})
+    if "D0_m" in v:
+        theory = v.get("phi_exp") is not None
+        if theory:
+            parts = v.get("phi_exp_stderr_parts", {})
+            f.append(
+                (
+                    "Φ_exp",
+                    format_pm(v["phi_exp"], v.get("phi_exp_stderr"))
+                    + (
+                        " (error: fit ⊕ "
+                        + " ⊕ ".join(k for k in parts if k != "fit")
+                        + ", first-order propagation)"
+                        if len(parts) > 1
+                        else " (fit error)"
+                    ),
+                )
+            )
         f += [
-            (
-                "Φ_exp",
-                format_pm(v["phi_exp"], v.get("phi_exp_stderr"))
-                + (
-                    " (error: fit ⊕ "
-                    + " ⊕ ".join(k for k in parts if k != "fit")
-                    + ", first-order propagation)"
-                    if len(parts) > 1
-                    else " (fit error)"
-                ),
-            ),
             ("D0 (mm)", f"{v['D0_m'] * 1e3:.4g} ({'fitted' if v['D0_detected'] else 'given'})"),
             ("d0 (mm)", f"{v['d0_m'] * 1e3:.4g}"),
             (
                 "N, fibers per plane, ρ (1/mm)",
                 f"{v['fiber_count']:.4g}, {v['planes_count']:.4g}, {v['rho_per_m'] * 1e-3:.4g}",
             ),
-            (
-                "P_self UV cutoff",
-                f"k_max q = {v['p_self_k_max_per_m'] * 1e-3:.4g} 1/mm "
-                f"({v['p_self_n_modes']} modes)",
-            ),
         ]
+        if "compression_rows_used" in v:
+            lo, hi = v["compression_rows_used"]
+            n = v.get("compression_cycles_in_log", 1)
+            f.append(("log rows fitted", f"lines {lo}–{hi} ({n} loading ramp(s) in the log)"))
+        if theory:
+            f.append(
+                (
+                    "P_self UV cutoff",
+                    f"k_max q = {v['p_self_k_max_per_m'] * 1e-3:.4g} 1/mm "
+                    f"({v['p_self_n_modes']} modes)",
+                )
+            )
+        for c in v.get("compression_cycles", []):
+            phi = format_pm(c.get("phi_exp"), c.get("phi_exp_stderr"))
+            f.append(
+                (
+                    f"cycle {c['cycle']}",
+                    f"Φ_exp {phi}, D0 {c.get('D0_m', float('nan')) * 1e3:.4g} mm, hysteresis "
+                    f"{_pct(c['hysteresis'])} (lines {c['lines'][0]}–{c['lines'][1]})"
+                    + (f"; {c['error']}" if "error" in c else ""),
+                )
+            )
         if "compression_duration_s" in v:
             f.append(
                 (
@@ -163,13 +196,19 @@ def _facts(res):
                     f"{100 * v['relaxation_over_compression']:.1f} %",
                 )
             )
+        best = min(
+            [p["aic"] for p in v.get("peer_laws", {}).values()]
+            + ([v["compression_aic"]] if theory else [])
+        )
         for name, p in v.get("peer_laws", {}).items():
+            vs = "ours" if theory else "the best"
+            ref = v["compression_aic"] if theory else best
             f.append(
                 (
                     f"{name} law",
                     f"A = {format_pm(p['params']['A_Pa'])} Pa, "
                     f"n = {p['params']['n']:.3g}, "
-                    f"ΔAIC vs ours = {p['aic'] - v['compression_aic']:+.1f}",
+                    f"ΔAIC vs {vs} = {p['aic'] - ref:+.1f}",
                 )
             )
     for name, r in v.get("relaxation", {}).items():
@@ -214,7 +253,11 @@ def _pct(x):
 
 def build_report(results, *, title, provenance, experiment_notes=()):
     """Assemble the report content (figures rendered to PNG once, kept for the PDF)."""
-    rows = [r for r in results if "phi_exp" in r.values and "alpha" in r.values]
+    rows = [
+        r
+        for r in results
+        if r.values.get("phi_exp") is not None and r.values.get("alpha") is not None
+    ]
     summary = None
     notes = list(experiment_notes)
     if rows:
