@@ -375,6 +375,30 @@ class CompressionFit:
     aic: float
     peers: tuple[PeerFit, ...]
     notes: tuple[str, ...] = ()
+    #: goodness of fit: rms of ln P − ln P_tot over the fitted points
+    rms_log_residual: float = float("nan")
+    #: when P_tot does not follow the data across the fit window (see :func:`_drift`)
+    warnings: tuple[str, ...] = ()
+
+
+def _drift(gap_m, log_res) -> tuple:
+    """A warning when the model's log residuals differ between the low- and high-stress halves
+    of the fit window by more than 3 standard errors: the law does not describe the data
+    across it (e.g. the window reaches where mean field fails, or a stiff wall takes over)."""
+    if gap_m.size < 8:
+        return ()
+    mid = np.median(gap_m)
+    lo, hi = log_res[gap_m >= mid], log_res[gap_m < mid]  # low stress at large gaps
+    err = np.hypot(lo.std(ddof=1) / np.sqrt(lo.size), hi.std(ddof=1) / np.sqrt(hi.size))
+    diff = hi.mean() - lo.mean()
+    if err > 0 and abs(diff) > 3 * err and abs(diff) > 0.05:
+        return (
+            f"P_tot does not follow the data across the fit window: ln(P_tot/P) is "
+            f"{lo.mean():+.2f} in its low-stress half and {hi.mean():+.2f} in its high-stress "
+            "half (a spectrum or κ that is not this stack's, or a window reaching where mean "
+            "field fails: [compression] fit_min_stress, fit_max_D0_over_D)",
+        )
+    return ()
 
 
 def _aic(resid, k):
@@ -519,7 +543,10 @@ def fit_compression(
         notes.append(
             f"D0 fitted with Φ_exp: {D0:.4g} ± {D0_err:.2g} m (threshold detector: {D0_det:.4g} m)"
         )
+    log_res = np.log(np.maximum(P_tot[window], 1e-300)) - np.log(P[window])
     return CompressionFit(
+        rms_log_residual=float(np.sqrt(np.mean(log_res**2))),
+        warnings=_drift(gap[window], log_res),
         table=table,
         phi_exp=phi,
         phi_exp_stderr=phi_err,

@@ -449,11 +449,18 @@ def _trace_warnings(y, res, rate, rate_err):
             "the fitted oscillation grows instead of decaying: the trace is not a free decay"
         )
     lo, hi = float(np.min(y)), float(np.max(y))
-    clipped = np.mean((y <= lo) | (y >= hi))
+    # clipped: flat tops, i.e. runs of ≥ 3 samples at the extreme (a quantised but free signal
+    # touches its extremes one sample at a time)
+    at = (y <= lo) | (y >= hi)
+    run = at & (np.r_[False, at[:-1]] & np.r_[False, False, at[:-2]])
+    flat = np.zeros(y.size, bool)
+    for shift in range(3):
+        flat |= np.r_[run[shift:], np.zeros(shift, bool)]
+    clipped = float(np.mean(flat))
     if clipped > 0.01 and hi > lo:
         out.append(
-            f"{100 * clipped:.1f} % of the samples sit at the trace's extremes: the sensor "
-            "clipped (saturated)"
+            f"{100 * clipped:.1f} % of the samples sit in flat runs at the trace's extremes: the "
+            "sensor clipped (saturated)"
         )
     return tuple(out)
 

@@ -27,10 +27,20 @@ __all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_exp
 
 #: Speed–accuracy presets of every stage (measured by benchmarks/pipeline.py).
 QUALITY = {
-    "fast": {"passes": 1, "n_boot": 50, "theory": "fast"},
-    "standard": {"passes": 2, "n_boot": 200, "theory": "standard"},
-    "precise": {"passes": 3, "n_boot": 1000, "theory": "precise"},
+    "fast": {"passes": 1, "n_boot": 50, "theory": "fast", "n_spectrum_boot": 10},
+    "standard": {"passes": 2, "n_boot": 200, "theory": "standard", "n_spectrum_boot": 30},
+    "precise": {"passes": 3, "n_boot": 1000, "theory": "precise", "n_spectrum_boot": 100},
 }
+
+
+@dataclass(frozen=True)
+class ShapesOutput:
+    """What the shapes stage hands on: the spectrum, and the modes table it was made from
+    (whose fiber bootstrap carries the spectrum's uncertainty into Φ_exp)."""
+
+    spectrum: pd.DataFrame
+    modes: pd.DataFrame
+
 
 STAGES = ("weighing", "shapes", "oscillation", "stretching", "kappa", "compression", "relaxation")
 IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
@@ -361,7 +371,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         "q_range": [fit.q_min_per_m, fit.q_max_per_m],
         "withheld": None if fit.ok else "; ".join(fit.reasons),
     }
-    return spec
+    return ShapesOutput(spec, table)
 
 
 def _overlay_png(img, centerlines, detection, excluded=(), max_px=1600):
@@ -459,14 +469,16 @@ def _stage_oscillation(
                     # shown in mm, anything else (an acceleration, a voltage) in its own unit
                     if log.is_length:
                         t, y, unit = log.time_s, log.position_m * 1e3, "mm"
+                        label = "tip position (mm)"
                     else:
-                        t, y = log.time_s, log.signal
-                        unit = log.signal_unit or f"{log.signal_column}, no unit"
+                        t, y, unit = log.time_s, log.signal, log.signal_unit or "no unit"
+                        label = f"{log.signal_column} ({unit})"
                     if log.table is not None:
                         res.notes.extend(f"{path.name}: {d}" for d in log.table.describe())
                 else:
                     tr = track_tip(path, fps=cfg.get("oscillation", "fps"))
                     t, y, unit = tr.time_s, tr.position_px, "px"
+                    label = "tip position (px)"
                     res.tables[f"trace_{path.stem}"] = pd.DataFrame({"time_s": t, "position_px": y})
                 fit = fit_damped_sinusoid(t, y)
                 res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
@@ -490,7 +502,15 @@ def _stage_oscillation(
             continue
         results.append(kap)
         f, psd = spectral_density(t, y)
-        traces[path.name] = {"t": t, "y": y, "unit": unit, "fit": fit, "f": f, "psd": psd}
+        traces[path.name] = {
+            "t": t,
+            "y": y,
+            "unit": unit,
+            "label": label,
+            "fit": fit,
+            "f": f,
+            "psd": psd,
+        }
     if not results:
         raise StageError("no oscillation recording could be analysed", folder / "oscillation")
     est = combine_kappa(results)
@@ -605,6 +625,7 @@ def _stage_kappa(res, cfg, osc, stretch):
 
 def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
     from .compression import fit_compression, fit_stress, read_compression_ramps, stack_geometry
+    from .shapes import spectrum_replicates
 
     logs = inv.files("compression", (".csv",))
     if not logs:
@@ -654,18 +675,19 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
         "fit_max_D0_over_D": cfg.get("compression", "fit_max_D0_over_D"),
     }
 
-    def fit_with(log, kappa_J_m, g):
+    def fit_with(log, kappa_J_m, g, spec=None, D0_m=None):
         if theory_missing:
             return fit_stress(log, geometry=g, **window)
+        spec = spectrum.spectrum if spec is None else spec
         return fit_compression(
             log,
             geometry=g,
-            q_per_m=spectrum["q_per_m"].to_numpy(),
-            z_m2=spectrum["z_m2"].to_numpy(),
+            q_per_m=spec["q_per_m"].to_numpy(),
+            z_m2=spec["z_m2"].to_numpy(),
             kappa_J_m=kappa_J_m,
             wavelength_m=cfg.get("compression", "wavelength"),
             quality=q["theory"],
-            **window,
+            **{**window, **({"D0_m": D0_m} if D0_m is not None else {})},
         )
 
     cycle = cfg.get("compression", "cycle")
@@ -708,8 +730,24 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
     else:
         parts, phi_err = _phi_error(res, fit, lambda k, g: fit_with(log, k, g), kappa, geom,
                                     geometry, n_fib, n_err, cfg)  # fmt: skip
+        # the spectrum is measured on a few tens of fibers: refit Φ_exp on bootstrap
+        # resamples of them (D0 held at its fit), the spread is the spectrum's share
+        reps = []
+        for spec_b in spectrum_replicates(spectrum.modes, q["n_spectrum_boot"], rng=1):
+            try:
+                reps.append(fit_with(log, kappa.kappa_J_m, geom, spec_b, fit.D0_m).phi_exp)
+            except FiberlabError:
+                continue
+        if len(reps) >= 5:
+            parts["spectrum"] = float(np.std(reps, ddof=1))
+            phi_err = float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
+            res.notes.append(
+                f"compression: Φ_exp over {len(reps)} bootstrap resamples of the fibers: "
+                f"{np.mean(reps):.4g} ± {parts['spectrum']:.2g}"
+            )
     res.notes.extend(f"compression: {n}" for n in fit.notes)
     res.warnings.extend(f"{path.name}: {p.warning}" for p in fit.peers if p.warning)
+    res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
     res.tables["compression"] = fit.table.drop(columns="in_fit")
     res.values.update(
         {
@@ -736,6 +774,7 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
                 "p_self_k_max_per_m": fit.k_max_per_m,
                 "p_self_n_modes": fit.n_modes,
                 "compression_aic": fit.aic,
+                "compression_rms_log_residual": fit.rms_log_residual,
             }
         )
     if cycle == "all" and ramps.n_cycles > 1:

@@ -49,7 +49,15 @@ from scipy.signal import savgol_filter
 from .centerline import extract_centerlines
 from .errors import InputError
 from .modes import clamped_modes, clamped_roots, free_modes
-from .spectra import ALPHA_CRITERIA, AlphaFit, average_spectrum, fit_alpha, withheld_fit
+from .spectra import (
+    ALPHA_CRITERIA,
+    AlphaFit,
+    average_spectrum,
+    fit_alpha,
+    resample_fibers,
+    spectrum_bins,
+    withheld_fit,
+)
 
 __all__ = [
     "FiberModes",
@@ -63,6 +71,8 @@ __all__ = [
     "floor_function",
     "auto_range",
     "fit_spectrum",
+    "spectrum_rows",
+    "spectrum_replicates",
     "measure_image",
 ]
 
@@ -624,6 +634,25 @@ def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_fac
     return float(q[i0]), float(q[i0 + length - 1])
 
 
+def spectrum_rows(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of a modes table that enter the spectrum: within each fiber's optical band,
+    and not among the :data:`FREE_LOW_MODES` lowest modes of a free-ended fiber."""
+    if "in_band" in table.columns:
+        table = table[table["in_band"].to_numpy(bool)]
+    if "ends" in table.columns:
+        low = (table["ends"].to_numpy() == "free") & (table["k"].to_numpy() < FREE_LOW_MODES)
+        table = table[~low]
+    return table
+
+
+def spectrum_replicates(table: pd.DataFrame, n: int, rng=None) -> list:
+    """``n`` spectra of bootstrap resamples of the fibers, made like :func:`fit_spectrum`'s
+    (same rows, same bins): the spectrum's own uncertainty, to carry through P_self."""
+    rows = spectrum_rows(table)
+    bins = spectrum_bins(rows)
+    return [average_spectrum(s, bins=bins) for s in resample_fibers(rows, n, rng)]
+
+
 #: Lowest modes of a free-ended fiber left out of the spectrum: projected on the free modes,
 #: PLD shapes keep only 35–55 % of their power in k = 0–2 (the rigid motions and the end
 #: conditions share that content; measured in benchmarks/ends.py), against ±26 % scatter.
@@ -679,11 +708,7 @@ def fit_spectrum(
     """
     if leakage not in ("range", "ignore"):
         raise ValueError(f"leakage must be 'range' or 'ignore', got {leakage!r}")
-    if "in_band" in table.columns:
-        table = table[table["in_band"].to_numpy(bool)]
-    if "ends" in table.columns:
-        low = (table["ends"].to_numpy() == "free") & (table["k"].to_numpy() < FREE_LOW_MODES)
-        table = table[~low]
+    table = spectrum_rows(table)
     spec = average_spectrum(table)
     qs = spec["q_per_m"].to_numpy(float)
     noise = _bin_means(table, qs, "floor_m2")

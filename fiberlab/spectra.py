@@ -29,6 +29,8 @@ __all__ = [
     "AlphaCriteria",
     "ALPHA_CRITERIA",
     "withheld_fit",
+    "resample_fibers",
+    "spectrum_bins",
 ]
 
 MODES_COLUMNS = ("fiber", "k", "q_per_m", "amplitude_m")
@@ -126,7 +128,7 @@ def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
     if np.any(~np.isfinite(q)) or np.any(q <= 0):
         raise ValueError("q_per_m must be positive and finite")
     if bins is None:
-        bins = _bins_from_reference(modes)
+        bins = spectrum_bins(modes)
     edges = np.asarray(bins, dtype=float)
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
         raise ValueError("bins must be at least two increasing edges")
@@ -160,7 +162,9 @@ def _fiber_key(modes: pd.DataFrame) -> np.ndarray:
     return modes["fiber"].astype(str).to_numpy()
 
 
-def _bins_from_reference(modes: pd.DataFrame) -> np.ndarray:
+def spectrum_bins(modes: pd.DataFrame) -> np.ndarray:
+    """Bin edges in q centred on the q grid of the median-length fiber (geometric midpoints):
+    the bins of :func:`average_spectrum` when none are given."""
     keys = _fiber_key(modes)
     df = pd.DataFrame({"fiber": keys, "k": modes["k"].to_numpy(), "q": modes["q_per_m"]})
     # q_k L = β_k, so the fiber's length follows from any of its rows.
@@ -398,7 +402,7 @@ def fit_alpha(
     AlphaFit
     """
     if bins is None:
-        bins = _bins_from_reference(modes)  # once: the bootstrap reuses the same bins
+        bins = spectrum_bins(modes)  # once: the bootstrap reuses the same bins
     spec = average_spectrum(modes, bins=bins)
     floor = floor_m2(spec["q_per_m"].to_numpy()) if callable(floor_m2) else floor_m2
     if q_range is None:
@@ -467,24 +471,28 @@ def _subtracted(subtract_m2, q):
     return np.broadcast_to(subtract_m2(q) if callable(subtract_m2) else subtract_m2, q.shape)
 
 
-def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2=None):
-    if n_boot <= 0:
-        return np.array([])
+def resample_fibers(modes: pd.DataFrame, n: int, rng=None):
+    """Bootstrap resamples of a modes table: ``n`` tables of whole fibers drawn with
+    replacement (copies of one fiber count as distinct fibers).  Nothing when fewer than 2
+    fibers."""
     rng = np.random.default_rng(rng)
     keys = _fiber_key(modes)
     uniq, inverse = np.unique(keys, return_inverse=True)
-    if uniq.size < 2:
-        return np.array([])
+    if uniq.size < 2 or n <= 0:
+        return
     rows_of = [np.flatnonzero(inverse == i) for i in range(uniq.size)]
-    out = []
-    for _ in range(int(n_boot)):
+    for _ in range(int(n)):
         pick = rng.integers(0, uniq.size, uniq.size)
-        idx = np.concatenate([rows_of[i] for i in pick])
-        sample = modes.iloc[idx].copy()
-        # resampled copies of one fiber are distinct samples of the bootstrap population
+        sample = modes.iloc[np.concatenate([rows_of[i] for i in pick])].copy()
         sample["fiber"] = np.repeat(np.arange(uniq.size), [rows_of[i].size for i in pick])
         if "image" in sample.columns:
             sample = sample.drop(columns="image")
+        yield sample
+
+
+def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2=None):
+    out = []
+    for sample in resample_fibers(modes, n_boot, rng):
         spec = average_spectrum(sample, bins=bins)
         q = spec["q_per_m"].to_numpy()
         z = spec["z_m2"].to_numpy() - _subtracted(subtract_m2, q)

@@ -109,6 +109,10 @@ def test_demo_run_reports_good_samples_and_names_bad_files(demo_run):
     assert samples["PP1"]["kappa_source"] == "stretching" and "mu0_N" in samples["PP1"]
     assert samples["SW1"]["kappa_source"] == "oscillation" and len(samples["SW1"]["f0_Hz"]) == 3
     assert samples["DEN (DEN)"]["kappa_source"] == "config"
+    # Φ_exp's error carries the spectrum's own uncertainty (a bootstrap over the fibers)
+    for name in ("PP1", "SW1", "DEN (DEN)"):
+        parts = samples[name]["phi_exp_stderr_parts"]
+        assert parts["spectrum"] > 0 and samples[name]["phi_exp_stderr"] >= parts["spectrum"]
     assert "oscillation" in samples["PP1"]["skipped"]
     # the broken ones
     typo = samples["typo"]

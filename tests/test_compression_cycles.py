@@ -173,3 +173,18 @@ def test_a_mapped_column_that_is_missing_names_the_columns(tmp_path, capsys):
     code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
     assert code == 1
     assert "Spalt (mm)" in text and "Position (mm)" in text and "Load (N)" in text
+
+
+def test_a_law_that_does_not_follow_the_data_is_flagged():
+    from fiberlab.compression import CompressionLog
+
+    g, f, _, _ = synth_compression_log(
+        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=0, force_noise_N=1e-4, **STACK
+    )
+    log = CompressionLog("x", g[np.argsort(-g)], f[np.argsort(-g)])
+    right = fit_compression(log, geometry=GEO, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9)
+    assert right.warnings == () and right.rms_log_residual < 0.1
+    q5, z5 = pld_spectrum(0.05, 3e-4, 5.0, 0, 149, exact_q=True)  # not this stack's spectrum
+    wrong = fit_compression(log, geometry=GEO, q_per_m=q5, z_m2=z5, kappa_J_m=3e-9)
+    assert wrong.rms_log_residual > 0.3
+    assert any("does not follow the data" in w for w in wrong.warnings)

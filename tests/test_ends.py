@@ -155,3 +155,24 @@ def test_real_hair_scans_end_with_a_verdict_or_the_slope(tmp_path, capsys):
     msg = " ".join(curved["errors"].values())
     assert "small-slope" in msg and "above the bound 0.5" in msg and "|ζ0'| up to" in msg
     assert (tmp_path / "out" / "CURVED" / "qc" / "004_demo_curv.png").is_file()
+
+
+def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
+    from fiberlab.synth.images import synth_image
+
+    shapes_dir = tmp_path / "exp" / "S" / "shapes"
+    shapes_dir.mkdir(parents=True)
+    for name, slope in (("gentle.png", 0.05), ("steep.png", 0.3)):
+        synth_image(shape=(500, 1400), n_fibers=2, length_px=1100, width_px=5, seed=3,
+                    pixel_size_m=2e-5, slope_rms=slope).save(shapes_dir / name)  # fmt: skip
+    (tmp_path / "exp" / "S" / "sample.toml").write_text('[shapes]\npixel_size = "0.02 mm"\n')
+    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    s = doc["samples"]["S"]
+    assert s["n_fibers"] == 2 and s["max_slope"] <= 0.5  # the gentle photo's two fibers
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert html.count("above the small-slope bound 0.5") == 2  # each steep fiber, by name
+    # all steep: the sample fails with the slopes and the bound in one line
+    (shapes_dir / "gentle.png").unlink()
+    shutil.rmtree(tmp_path / "out")
+    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    assert code == 1 and "no fiber is within the small-slope model: 2 fiber(s)" in text

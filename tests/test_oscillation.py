@@ -451,3 +451,21 @@ def test_video_without_fiber_names_the_file(tmp_path):
     w.release()
     with pytest.raises(InputError, match="empty.avi.*fiber"):
         track_tip(path)
+
+
+def test_a_trace_that_is_not_one_free_decay_is_flagged():
+    # several plucks, clipped at ±16 (the accelerometer's range): f0 is still the
+    # periodogram's, but the model does not describe the trace, and the fit says so
+    t = np.arange(0, 6, 1 / 500)
+    y = np.zeros_like(t)
+    for start in (0.5, 2.0, 3.5, 5.0):
+        on = t >= start
+        y[on] += 60 * np.sin(2 * np.pi * 21.6 * (t[on] - start)) * np.exp(-(t[on] - start) / 0.3)
+    y = np.clip(y + np.random.default_rng(0).normal(0, 0.2, t.size), -16, 16)
+    fit = fit_damped_sinusoid(t, y)
+    assert fit.f0_Hz == pytest.approx(21.6, rel=0.02)
+    text = " ".join(fit.warnings)
+    assert "not one decaying oscillation" in text and "clipped" in text
+    # a clean, quantised free decay is not flagged
+    clean = np.round(40 * np.sin(2 * np.pi * 20 * t) * np.exp(-t / 5))
+    assert fit_damped_sinusoid(t, clean).warnings == ()

@@ -181,7 +181,7 @@ def _sample_figure_makers(res):
                     tr["t"],
                     tr["y"],
                     tr["fit"],
-                    y_label=f"tip position ({tr['unit']})",
+                    y_label=plain(tr.get("label", f"tip position ({tr['unit']})")),
                     y_scale=1.0,
                     title=f"{label}: {plain(name)}",
                 ),
