@@ -28,7 +28,7 @@ __all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_exp
 #: Speed–accuracy presets of every stage (measured by benchmarks/pipeline.py).
 QUALITY = {
     "fast": {"passes": 1, "n_boot": 50, "theory": "fast", "n_spectrum_boot": 10},
-    "standard": {"passes": 2, "n_boot": 200, "theory": "standard", "n_spectrum_boot": 30},
+    "standard": {"passes": 2, "n_boot": 200, "theory": "standard", "n_spectrum_boot": 20},
     "precise": {"passes": 3, "n_boot": 1000, "theory": "precise", "n_spectrum_boot": 100},
 }
 

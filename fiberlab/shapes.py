@@ -402,7 +402,7 @@ def fiber_modes(
     min_wavelength_px=12.0,
     floor_factor=6.0,
     ends="auto",
-    ends_sigma=3.0,
+    ends_sigma=4.0,
 ) -> FiberModes:
     """Mode amplitudes, noise floor and resolved band of one fiber.
 
@@ -432,7 +432,9 @@ def fiber_modes(
         ``"auto"``: free when an end slope differs from 0 by more than ``ends_sigma``
         standard errors, else clamped (the reason is recorded in ``ends_reason``).
     ends_sigma : float
-        Significance of the end-slope test of ``ends="auto"``.
+        Significance of the end-slope test of ``ends="auto"``: 4, because on clamped PLD
+        fibers the test statistic spreads 1.1–1.25× wider than its nominal unit (the slope
+        errors are ~20 % optimistic; measured on 360 fibers, α = 2.5–3.5, 1000–2600 px).
 
     Returns
     -------
