@@ -56,6 +56,9 @@ class CompressionLog:
     lines: np.ndarray | None = field(default=None, repr=False)
     cycle: int = 1
     n_cycles: int = 1
+    #: (force at rest, its noise) in N from an earlier ramp of the same log, for a ramp that
+    #: starts in contact; None: measured on this ramp's own pre-contact rows
+    baseline: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,9 +86,11 @@ class CompressionRamps:
         if not b > a:
             return float("nan")
         grid = np.linspace(a, b, 200)
-        f_l = np.interp(grid, lo.gap_m[::-1], lo.force_N[::-1])
+        # forces from rest: the first ramp's baseline, which later ramps carry
+        base = next((r.baseline[0] for r in self.loading if r.baseline is not None), 0.0)
+        f_l = np.interp(grid, lo.gap_m[::-1], lo.force_N[::-1]) - base
         order = np.argsort(g_u)
-        f_un = np.interp(grid, g_u[order], f_u[order])
+        f_un = np.interp(grid, g_u[order], f_u[order]) - base
         w_l = float(np.trapezoid(f_l, grid))
         return float((w_l - np.trapezoid(f_un, grid)) / w_l) if w_l > 0 else float("nan")
 
@@ -93,15 +98,20 @@ class CompressionRamps:
 def split_ramps(gap_m, *, min_travel_fraction=0.02):
     """Monotone ramps of a gap signal: ``[(start, stop, direction), ...]``.
 
-    A reversal counts once the gap has moved back by more than ``min_travel_fraction`` of its
-    whole range from the last extremum, so that noise on a ramp is not taken for cycles.
+    A reversal counts once the gap has moved back from the last extremum by more than
+    ``min_travel_fraction`` of its whole range, and by more than 8 standard deviations of its
+    row-to-row noise, so that noise on a ramp is not taken for cycles.
     ``direction`` is −1 for a loading ramp (gap decreasing) and +1 for an unloading one;
     ``stop`` is exclusive and each ramp ends at its extremum.
     """
     g = np.asarray(gap_m, float)
     if g.size < 2:
         return [(0, g.size, -1)]
-    travel = min_travel_fraction * float(np.ptp(g))
+    # never less than 8 standard deviations of the gap's own noise (from its row-to-row
+    # steps), so that a noisy ramp is not taken for many cycles
+    dg = np.diff(g)
+    noise = 1.4826 * float(np.median(np.abs(dg - np.median(dg)))) / np.sqrt(2.0)
+    travel = max(min_travel_fraction * float(np.ptp(g)), 8.0 * noise)
     ramps, start, ext, direction = [], 0, 0, 0
     for i in range(1, g.size):
         if direction == 0:
@@ -151,11 +161,14 @@ def read_compression_ramps(path, *, D0_m=None, gap_start_m=None, columns=None):
     elif "displacement" in table:
         gap_col, kind = table["displacement"], "displacement"
     else:
-        gap_col = table["position"]
-        kind = "gap" if np.all(gap_col.values_si > 0) else "displacement"
-        notes.append(
-            f"column {gap_col.header!r} taken as the {kind} ([compression.columns] "
-            f"{'displacement' if kind == 'gap' else 'gap'} = … says otherwise)"
+        # an instrument's "Position" is the plate gap on some machines and the actuator's
+        # travel on others (Instron WaveMatrix): read the wrong way it gives a D0 off by the
+        # actuator's offset with no error, so the user says which
+        name = table["position"].header
+        raise InputError(
+            f"column {name!r} could be the gap or the actuator's displacement; say which in "
+            f'sample.toml: [compression.columns] gap = "{name}" or displacement = "{name}"',
+            path,
         )
     if kind == "gap":
         gap = gap_col.values_si
@@ -187,10 +200,23 @@ def read_compression_ramps(path, *, D0_m=None, gap_start_m=None, columns=None):
             )
     loading, unloading = [], []
     ramps = split_ramps(gap)
+    baseline = None
     for j, (a, b, direction) in enumerate(ramps):
         if direction > 0:
             continue
-        sl = slice(a, b)
+        sl = np.arange(a, b)
+        # a hold at one gap (relaxation) is not part of the loading curve: keep the first row
+        # of each run of rows that do not move the gap by more than a tenth of a typical step
+        steps = np.abs(np.diff(gap[sl]))
+        typical = float(np.ptp(gap[sl])) / max(sl.size - 1, 1)  # a hold's rows lower it
+        if typical > 0:
+            still = np.r_[False, steps <= 0.1 * typical]
+            if still.sum() > 0.05 * sl.size:
+                notes.append(
+                    f"{int(still.sum())} rows at a constant gap (a hold) left out of ramp "
+                    f"{len(loading) + 1}"
+                )
+            sl = sl[~still]
         g, f = gap[sl], force[sl]
         if np.any(g <= 0):
             raise InputError(
@@ -201,17 +227,20 @@ def read_compression_ramps(path, *, D0_m=None, gap_start_m=None, columns=None):
         if g.size < 10:
             continue
         order = np.argsort(-g, kind="stable")
-        loading.append(
-            CompressionLog(
-                path,
-                g[order],
-                f[order],
-                None if t is None else t[sl][order],
-                (),
-                lines[sl][order],
-                len(loading) + 1,
-            )  # fmt: skip
+        ramp = CompressionLog(
+            path,
+            g[order],
+            f[order],
+            None if t is None else t[sl][order],
+            (),
+            lines[sl][order],
+            len(loading) + 1,
+            baseline=baseline,
         )
+        if baseline is None:
+            # later ramps may start in contact: the force at rest is the first ramp's
+            baseline = rest_force(ramp.force_N)
+        loading.append(ramp)
         nxt = ramps[j + 1] if j + 1 < len(ramps) else None
         unloading.append(
             (gap[nxt[0] : nxt[1]], force[nxt[0] : nxt[1]]) if nxt and nxt[2] > 0 else None
@@ -300,7 +329,15 @@ def stack_geometry(
     return StackGeometry(float(fiber_count), float(n_planes), float(rho), float(Lx_m), float(Ly_m))
 
 
-def detect_contact(gap_m, force_N, *, n_sigma=5.0, baseline_fraction=0.1):
+def rest_force(force_N, fraction=0.1):
+    """(force at rest, its noise) from the first ``fraction`` of the rows of a loading ramp
+    ordered by decreasing gap: their median and 1.4826·MAD."""
+    n0 = max(5, int(fraction * np.size(force_N)))
+    base = float(np.median(force_N[:n0]))
+    return base, float(1.4826 * np.median(np.abs(force_N[:n0] - base)))
+
+
+def detect_contact(gap_m, force_N, *, n_sigma=5.0, baseline_fraction=0.1, baseline=None):
     """First contact D0 and the force noise, from the pre-contact part of the log.
 
     The baseline and noise (median and 1.4826·MAD) come from the ``baseline_fraction`` of rows
@@ -309,13 +346,14 @@ def detect_contact(gap_m, force_N, *, n_sigma=5.0, baseline_fraction=0.1):
     stress grows linearly from contact, and D0 is where that line reaches zero force.  With
     fewer than 4 rows in the rise, D0 is the threshold crossing itself.
 
+    ``baseline`` = (force at rest, noise), when known from an earlier ramp of the same log,
+    replaces the estimate from this ramp's first rows (a later ramp may start in contact).
+
     Returns
     -------
     D0_m, baseline_N, noise_N
     """
-    n0 = max(5, int(baseline_fraction * gap_m.size))
-    base = float(np.median(force_N[:n0]))
-    noise = float(1.4826 * np.median(np.abs(force_N[:n0] - base)))
+    base, noise = baseline if baseline is not None else rest_force(force_N, baseline_fraction)
     noise = max(noise, 1e-12 * max(1.0, float(np.max(np.abs(force_N)))))
     above = force_N > base + n_sigma * noise
     if not above[-1]:
@@ -544,9 +582,17 @@ def fit_compression(
             f"D0 fitted with Φ_exp: {D0:.4g} ± {D0_err:.2g} m (threshold detector: {D0_det:.4g} m)"
         )
     log_res = np.log(np.maximum(P_tot[window], 1e-300)) - np.log(P[window])
+    warnings = list(_drift(gap[window], log_res))
+    if D0_m is None and D0 >= float(gap[0]) * (1 - 1e-6):
+        warnings.append(
+            f"D0 ran to the largest gap of the log ({D0:.4g} m): contact is not resolved, "
+            "give [compression] D0"
+        )
+    if not phi > 0 or (np.isfinite(phi_err) and phi_err > phi):
+        warnings.append(f"Φ_exp = {phi:.3g} ± {phi_err:.2g} is not resolved from 0")
     return CompressionFit(
         rms_log_residual=float(np.sqrt(np.mean(log_res**2))),
-        warnings=_drift(gap[window], log_res),
+        warnings=tuple(warnings),
         table=table,
         phi_exp=phi,
         phi_exp_stderr=phi_err,
@@ -632,7 +678,7 @@ def _stress_points(log, geometry, fit_min_stress_Pa):
     notes) of a loading ramp; long ramps binned in log D (the noise of a bin mean is
     noise/√n)."""
     gap = log.gap_m
-    D0_det, base, noise_N = detect_contact(gap, log.force_N)
+    D0_det, base, noise_N = detect_contact(gap, log.force_N, baseline=log.baseline)
     area = geometry.Lx_m * geometry.Ly_m
     P = (log.force_N - base) / area
     noise_Pa = noise_N / area

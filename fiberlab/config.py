@@ -392,6 +392,8 @@ def _convert_columns(value, where, path) -> dict:
                 unit_factor(unit, si)
             except ValueError as exc:
                 raise ConfigError(f"{at}: {exc}", path) from None
+        if any(name.strip().casefold() == n.strip().casefold() for n, _ in out.values()):
+            raise ConfigError(f"{at}: the column {show_value(name)} is mapped twice", path)
         out[role] = (name, unit)
     return out
 

@@ -40,6 +40,16 @@ class ShapesOutput:
 
     spectrum: pd.DataFrame
     modes: pd.DataFrame
+    #: the clamped-end fibers' modes, for P_self (None: fewer than MIN_THEORY_FIBERS), and why
+    theory_modes: pd.DataFrame | None = None
+    theory_note: str = ""
+
+
+#: Fewest clamped-end fibers whose spectrum P_self is computed from.  The free basis cannot
+#: measure a free snippet's lowest modes (they are left out of its spectrum), and P_self,
+#: dominated by the lowest modes, would be fitted to a spectrum without them (it gave
+#: Φ_exp ≈ 1e-6 on the demo's fibers analysed as free).
+MIN_THEORY_FIBERS = 5
 
 
 STAGES = ("weighing", "shapes", "oscillation", "stretching", "kappa", "compression", "relaxation")
@@ -243,7 +253,7 @@ class Inventory:
 def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .centerline import extract_centerlines, short_reason
     from .shapes import fiber_modes, fit_spectrum, modes_table
-    from .spectra import AlphaCriteria
+    from .spectra import AlphaCriteria, average_spectrum
 
     folder = inv.folder
     images = inv.files("shapes", IMAGE_EXT)
@@ -348,7 +358,13 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
             "alpha_fit_range_per_m": [fit.q_min_per_m, fit.q_max_per_m],
             "alpha_rms_log_residual": fit.rms_log_residual,
             "alpha_chi2_reduced": fit.chi2_reduced,
-            "zeta_rms_m": fit.zeta_rms_m,
+            # over every measured mode: the free fibers' lowest modes, left out of the fit,
+            # still carry most of the amplitude (measured at 35–55 % of its power)
+            "zeta_rms_m": (
+                fit.zeta_rms_m
+                if n_free == 0
+                else float(np.sqrt(average_spectrum(table[table["in_band"]])["z_m2"].sum()))
+            ),
             "n_fibers": len(fibers),
             "n_fibers_free_ends": n_free,
             "max_slope": float(np.max(slopes)),
@@ -371,7 +387,25 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         "q_range": [fit.q_min_per_m, fit.q_max_per_m],
         "withheld": None if fit.ok else "; ".join(fit.reasons),
     }
-    return ShapesOutput(spec, table)
+    clamped = table[table["ends"] == "clamped"]
+    n_clamped = clamped.groupby(["image", "fiber"]).ngroups if len(clamped) else 0
+    if n_free == 0:
+        theory, note = table, ""
+    elif n_clamped >= MIN_THEORY_FIBERS:
+        theory = clamped
+        note = (
+            f"P_self from the {n_clamped} clamped-end fibers (the {n_free} free ones lack "
+            "their lowest modes)"
+        )
+        res.notes.append(f"compression: {note}")
+    else:
+        theory = None
+        note = (
+            f"{n_free} of {len(fibers)} fibers have free ends, whose lowest modes the free "
+            f"basis cannot measure, and fewer than {MIN_THEORY_FIBERS} are clamped: P_self "
+            "needs those modes"
+        )
+    return ShapesOutput(spec, table, theory, note)
 
 
 def _overlay_png(img, centerlines, detection, excluded=(), max_px=1600):
@@ -625,7 +659,7 @@ def _stage_kappa(res, cfg, osc, stretch):
 
 def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
     from .compression import fit_compression, fit_stress, read_compression_ramps, stack_geometry
-    from .shapes import spectrum_replicates
+    from .shapes import spectrum_replicates, theory_spectrum
 
     logs = inv.files("compression", (".csv",))
     if not logs:
@@ -642,6 +676,8 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
             "the measured spectrum has no trustworthy power-law range "
             f"(α withheld: {res.values.get('alpha_withheld')})"
         )
+    elif spectrum.theory_modes is None:
+        theory_missing = spectrum.theory_note
     elif kappa is None:
         theory_missing = "no bending modulus κ"
     if len(logs) > 1:
@@ -675,17 +711,24 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
         "fit_max_D0_over_D": cfg.get("compression", "fit_max_D0_over_D"),
     }
 
+    theory_spec = None if theory_missing else theory_spectrum(spectrum.theory_modes)
+    lam = cfg.get("compression", "wavelength")
+    if lam is None and theory_spec is not None:
+        # λ of P_ref: the first mode that at least two fibers measure
+        rows = theory_spec[theory_spec["n_fibers"] >= 2]
+        lam = 2 * np.pi / float((rows if len(rows) else theory_spec)["q_per_m"].iloc[0])
+
     def fit_with(log, kappa_J_m, g, spec=None, D0_m=None):
         if theory_missing:
             return fit_stress(log, geometry=g, **window)
-        spec = spectrum.spectrum if spec is None else spec
+        spec = theory_spec if spec is None else spec
         return fit_compression(
             log,
             geometry=g,
             q_per_m=spec["q_per_m"].to_numpy(),
             z_m2=spec["z_m2"].to_numpy(),
             kappa_J_m=kappa_J_m,
-            wavelength_m=cfg.get("compression", "wavelength"),
+            wavelength_m=lam,
             quality=q["theory"],
             **{**window, **({"D0_m": D0_m} if D0_m is not None else {})},
         )
@@ -705,25 +748,26 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
                 path,
             )
         log = ramps.loading[first - 1]
+        # what the log holds is said before the fit, which may fail on it
+        res.notes.extend(f"compression: {d}" for d in ramps.description)
+        res.notes.extend(f"compression: {n}" for n in ramps.notes)
+        lines = f"lines {int(log.lines.min())}–{int(log.lines.max())}"
+        if ramps.n_cycles > 1:
+            res.warnings.append(
+                f"{path.name}: the log holds {ramps.n_cycles} loading ramps; "
+                + (
+                    'each is fitted ([compression] cycle = "all")'
+                    if cycle == "all"
+                    else f"ramp {first} is used ({lines}); [compression] cycle chooses another"
+                )
+            )
+        elif ramps.unloading and ramps.unloading[0] is not None:
+            res.notes.append(f"compression: the loading ramp ({lines}) is used, not the unloading")
         fit = fit_with(log, kappa.kappa_J_m if kappa else None, geom)
     except FiberlabError as exc:
         res.error(exc.path or path, exc.reason)
         res.skipped["compression"] = f"failed: {exc.reason}"
         return None
-    res.notes.extend(f"compression: {d}" for d in ramps.description)
-    res.notes.extend(f"compression: {n}" for n in ramps.notes)
-    lines = f"lines {int(log.lines.min())}–{int(log.lines.max())}"
-    if ramps.n_cycles > 1:
-        res.warnings.append(
-            f"{path.name}: the log holds {ramps.n_cycles} loading ramps; "
-            + (
-                'each is fitted ([compression] cycle = "all")'
-                if cycle == "all"
-                else f"ramp {first} is used ({lines}); [compression] cycle chooses another"
-            )
-        )
-    elif ramps.unloading and ramps.unloading[0] is not None:
-        res.notes.append(f"compression: the loading ramp ({lines}) is used, not the unloading")
     if theory_missing:
         res.skipped["Φ_exp (P_self)"] = theory_missing
         parts, phi_err = {}, float("nan")
@@ -733,7 +777,7 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
         # the spectrum is measured on a few tens of fibers: refit Φ_exp on bootstrap
         # resamples of them (D0 held at its fit), the spread is the spectrum's share
         reps = []
-        for spec_b in spectrum_replicates(spectrum.modes, q["n_spectrum_boot"], rng=1):
+        for spec_b in spectrum_replicates(spectrum.theory_modes, q["n_spectrum_boot"], rng=1):
             try:
                 reps.append(fit_with(log, kappa.kappa_J_m, geom, spec_b, fit.D0_m).phi_exp)
             except FiberlabError:
@@ -789,8 +833,8 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
                     else fit_with(ramp, kappa.kappa_J_m if kappa else None, geom)
                 )
                 entry.update(D0_m=f.D0_m)
-                if not theory_missing:
-                    entry.update(phi_exp=f.phi_exp, phi_exp_stderr=f.phi_exp_stderr)
+                if not theory_missing:  # the fit's own error: the budget is cycle 1's
+                    entry.update(phi_exp=f.phi_exp, phi_exp_fit_stderr=f.phi_exp_stderr)
             except FiberlabError as exc:
                 entry["error"] = exc.reason
                 res.warnings.append(f"{path.name}: cycle {i + 1} could not be fitted: {exc.reason}")

@@ -73,6 +73,7 @@ __all__ = [
     "fit_spectrum",
     "spectrum_rows",
     "spectrum_replicates",
+    "theory_spectrum",
     "measure_image",
 ]
 
@@ -645,6 +646,12 @@ def spectrum_rows(table: pd.DataFrame) -> pd.DataFrame:
         low = (table["ends"].to_numpy() == "free") & (table["k"].to_numpy() < FREE_LOW_MODES)
         table = table[~low]
     return table
+
+
+def theory_spectrum(table: pd.DataFrame) -> pd.DataFrame:
+    """The spectrum of a modes table as :func:`fit_spectrum` makes it (same rows, bins)."""
+    rows = spectrum_rows(table)
+    return average_spectrum(rows, bins=spectrum_bins(rows))
 
 
 def spectrum_replicates(table: pd.DataFrame, n: int, rng=None) -> list:

@@ -27,7 +27,9 @@ def _log(tmp_path, style="plain", phi=8.0, seed=1, **kw):
 @pytest.mark.parametrize("style", ["plain", "bluehill", "units"])
 def test_instrument_formats_read_the_same(tmp_path, style):
     path, g, f, _ = _log(tmp_path, style)
-    log = read_compression_log(path)
+    # "Position" may be the gap or the actuator: the user says which
+    columns = {"gap": "Position (mm)"} if style == "units" else None
+    log = read_compression_log(path, columns=columns)
     np.testing.assert_allclose(log.gap_m, g, rtol=1e-8)
     np.testing.assert_allclose(log.force_N, f, rtol=1e-7, atol=1e-12)
     assert log.time_s is not None
@@ -37,7 +39,9 @@ def test_units_in_headers_are_converted(tmp_path):
     p = tmp_path / "kN.csv"
     rows = "\n".join(f"{20 - i * 0.5},{i * 1e-3}" for i in range(20))
     p.write_text("Position (cm),Force (kN)\n" + rows + "\n")
-    log = read_compression_log(p)
+    with pytest.raises(InputError, match=r'gap = "Position \(cm\)" or displacement'):
+        read_compression_log(p)  # a Position column is not guessed
+    log = read_compression_log(p, columns={"gap": "Position (cm)"})
     assert log.gap_m[0] == pytest.approx(0.20)
     assert log.force_N[-1] == pytest.approx(19.0)
 

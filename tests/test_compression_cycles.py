@@ -126,7 +126,10 @@ def test_compression_alone_gives_d0_and_peer_laws_and_says_why_no_phi(tmp_path, 
     s = tmp_path / "exp" / "S"
     s.mkdir(parents=True)
     shutil.copytree(DEMO / "DEN" / "compression", s / "compression")
-    (s / "sample.toml").write_text('[compression]\nLx = "60 mm"\nLy = "12 mm"\nfiber_count = 900\n')
+    (s / "sample.toml").write_text(
+        '[compression]\nLx = "60 mm"\nLy = "12 mm"\nfiber_count = 900\n'
+        '[compression.columns]\ngap = "Position (mm)"\n'
+    )
     code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
     v = doc["samples"]["S"]
     assert code == 0 and v["status"] == "ok"
@@ -188,3 +191,25 @@ def test_a_law_that_does_not_follow_the_data_is_flagged():
     wrong = fit_compression(log, geometry=GEO, q_per_m=q5, z_m2=z5, kappa_J_m=3e-9)
     assert wrong.rms_log_residual > 0.3
     assert any("does not follow the data" in w for w in wrong.warnings)
+
+
+def test_noise_on_the_gap_is_not_taken_for_cycles():
+    rng = np.random.default_rng(4)
+    g = np.linspace(0.023, 0.004, 5000)
+    assert len([r for r in split_ramps(g + rng.normal(0, 8e-5, g.size)) if r[2] < 0]) == 1
+
+
+def test_a_hold_is_left_out_of_the_loading_ramp(tmp_path):
+    gap, f, _, truth = synth_compression_log(
+        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=5, force_noise_N=1e-4, **STACK
+    )
+    gaps = np.r_[gap, np.full(2000, gap[-1])]
+    forces = np.r_[f, f[-1] * np.linspace(1.0, 0.75, 2000)]  # relaxation while held
+    p = tmp_path / "hold.csv"
+    p.write_text("gap_mm,force_N\n" + "\n".join(f"{a * 1e3:.7f},{b:.9g}" for a, b in
+                                                zip(gaps, forces, strict=True)) + "\n")  # fmt: skip
+    ramps = read_compression_ramps(p)
+    assert ramps.n_cycles == 1 and any("a hold" in n for n in ramps.notes)
+    fit = fit_compression(ramps.loading[0], geometry=GEO, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9,
+                          D0_m=0.02)  # fmt: skip
+    assert abs(fit.phi_exp - truth.phi_exp) < 3 * fit.phi_exp_stderr + 0.01 * truth.phi_exp

@@ -74,7 +74,8 @@ def test_clamped_basis_cannot_measure_free_snippets_at_alpha_4():
 
 def test_auto_keeps_clamped_fibers_clamped():
     rows = _fibers(3.0, 20, 0.0, np.random.default_rng(9), "auto")
-    assert sum(fm.ends == "free" for _, _, fm in rows) <= 1  # a 3σ test: ~0.3 % per end
+    # a 4 σ test on a statistic ~20 % wider than its unit: ~0.1 % per end
+    assert sum(fm.ends == "free" for _, _, fm in rows) <= 1
     assert all("auto: end slopes" in fm.ends_reason for _, _, fm in rows)
 
 
@@ -176,3 +177,17 @@ def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
     shutil.rmtree(tmp_path / "out")
     code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
     assert code == 1 and "no fiber is within the small-slope model: 2 fiber(s)" in text
+
+
+def test_free_ended_fibers_do_not_feed_p_self(tmp_path, capsys):
+    root = Path(__file__).resolve().parents[1] / "sample_images"
+    exp = tmp_path / "exp"
+    shutil.copytree(root / "DEN", exp / "DEN")
+    toml = exp / "DEN" / "sample.toml"
+    toml.write_text(toml.read_text().replace("[shapes]\n", '[shapes]\nends = "free"\n'))
+    code, text, doc = _run(tmp_path, capsys, exp)
+    s = doc["samples"]["DEN"]
+    assert s["alpha"] is not None  # α from the free modes is a result
+    assert "phi_exp" not in s  # P_self from a spectrum without its lowest modes is not
+    assert "lowest modes" in s["skipped"]["Φ_exp (P_self)"]
+    assert s["D0_m"] > 0 and s["peer_laws"]  # the stress curve is still analysed

@@ -488,6 +488,8 @@ def test_forces_beyond_any_instrument_are_refused_by_line(tmp_path, exp, capsys,
     ]
     (exp / "BAD" / "compression").mkdir()
     (exp / "BAD" / "compression" / "stack.csv").write_text("\n".join(rows) + "\n")
+    toml = exp / "BAD" / "sample.toml"  # the demo log's "Position (mm)" is the gap
+    toml.write_text(toml.read_text() + '[compression.columns]\ngap = "Position (mm)"\n')
     _, _, bad = check_run(
         tmp_path,
         exp,

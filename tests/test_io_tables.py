@@ -445,3 +445,21 @@ def test_real_arduino_accelerometer_trace():
     np.testing.assert_array_equal(log.signal[[0, -1]], ref[[0, -1], 1])
     assert log.signal_column == "Acceleration" and log.signal_unit is None
     assert log.table.encoding == "utf-8-sig" and log.table.encoding_source == "BOM"
+
+
+def test_what_could_be_read_two_ways_is_refused(tmp_path):
+    two = tmp_path / "two.csv"
+    rows = "".join(f"{i},{1000 + i},{i},{10 - i * 0.1}\n" for i in range(20))
+    two.write_text("Time (s),Standard force (N),Force (N),Gap (mm)\n" + rows)
+    with pytest.raises(InputError, match=r"2 columns could be the force.*force ="):
+        read_log(two, ["time", "force", "gap"], required=["force"], section="compression")
+    t = read_log(two, ["force"], columns={"force": "Standard force (N)"})
+    assert t["force"].values_si[0] == 1000
+    thousands = tmp_path / "k.csv"
+    thousands.write_text("Zeit (s);Kraft (N)\n" + "".join(f"{i};1.{i:03d}\n" for i in range(20)))
+    with pytest.raises(InputError, match="thousands separator or a decimal point"):
+        read_log(thousands, ["time", "force"], required=["force"])
+    conflict = tmp_path / "u.csv"
+    conflict.write_text("Time,Force (N)\n(s),(kN)\n" + "".join(f"{i},{i}\n" for i in range(20)))
+    with pytest.raises(InputError, match="the header says 'N' but the units row"):
+        read_log(conflict, ["time", "force"], required=["force"])

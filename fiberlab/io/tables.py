@@ -712,6 +712,9 @@ def _significant(text: str) -> bool:
 _LAYOUTS = ((",", "."), (";", "."), ("\t", "."), (";", ","), ("\t", ","), (",", ","))
 
 
+_THOUSANDS = re.compile(r"^[+-]?\d{1,3}(?:\.\d{3})+$")
+
+
 def _sniff(lines):
     """(delimiter, decimal): the layout that turns the most rows into rows of numbers."""
     sample = [t for _, _, t in lines if _significant(t)][:_HEAD_ROWS]
@@ -729,7 +732,13 @@ def _sniff(lines):
         score = (strict, lenient, -k)
         if best is None or score > best[0]:
             best = (score, delim, dec)
-    return best[1], best[2]
+    delim, dec = best[1], best[2]
+    if delim == ";" and dec == ".":
+        cells = [c for t in sample[:500] for c in _cells(t, ";") if "." in c and _is_num(c, ".")]
+        if cells and all(_THOUSANDS.match(c) for c in cells):
+            # "1.051;2.300" in a ';' file: European thousands (1051) or decimals (1.051)?
+            raise ValueError("ambiguous")
+    return delim, dec
 
 
 def _is_units_row(cells, vocab) -> bool:
@@ -892,7 +901,15 @@ def _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding,
     sig = [(n, off, t) for n, off, t in lines if _significant(t)]
     if not sig:
         raise InputError("file is empty (no header, no data)", path)
-    delim, dec = _sniff(lines)
+    try:
+        delim, dec = _sniff(lines)
+    except ValueError:
+        raise InputError(
+            "every number with a '.' has exactly three digits after it (\"1.051\"): a "
+            "thousands separator or a decimal point? Save the export with decimals, or "
+            "without thousands separators",
+            path,
+        ) from None
     rows = [(n, _cells(t, delim)) for n, _, t in sig]
     found = _find_header(rows, dec, [n for n, _ in mapping.values()], roles)
     if found is None:
@@ -918,6 +935,13 @@ def _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding,
     file_unit = {}
     for j, (_, unit) in enumerate(parsed):
         if unit_row is not None and j < len(unit_row) and unit_row[j]:
+            if unit is not None and _factor_to(unit, unit_row[j]) not in (None, 1.0):
+                raise InputError(
+                    f"column {show_header([header[j]])}: the header says {show_header([unit])} "
+                    f"but the units row (line {units_line}) says "
+                    f"{show_header([unit_row[j]])}; map the column with its unit",
+                    path,
+                )
             file_unit[j] = (unit_row[j], "units row")
         elif unit is not None:
             file_unit[j] = (unit, "header")
@@ -942,7 +966,7 @@ def _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding,
             continue
         names = ROLE_NAMES[role]
         ranks = {_fold(n): k for k, n in enumerate(names)}
-        best = None
+        candidates = []
         for j, (name, _) in enumerate(parsed):
             if j in used or name not in ranks:
                 continue
@@ -950,10 +974,18 @@ def _read(src, path, roles, req, mapping, defaults, min_rows, section, encoding,
             if not _role_unit_ok(unit, role):
                 skipped.setdefault(role, j)
                 continue
-            if best is None or ranks[name] < best[0]:
-                best = (ranks[name], j)
-        if best is not None:
-            j = best[1]
+            candidates.append(j)
+        if len(candidates) > 1:
+            # "Standard force" and "Force", two displacements: which one is meant is the
+            # user's to say, never a silent guess
+            raise InputError(
+                f"{len(candidates)} columns could be the {role}: "
+                f"{show_header([header[j] for j in candidates])}; say which: "
+                f"{_columns_hint(section, role, header[candidates[0]])}",
+                path,
+            )
+        if candidates:
+            j = candidates[0]
             taken[role] = (j, *file_unit.get(j, (None, "none")))
             used.add(j)
     for opts in req:  # the one column left as the signal

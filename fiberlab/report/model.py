@@ -178,12 +178,12 @@ def _facts(res):
                 )
             )
         for c in v.get("compression_cycles", []):
-            phi = format_pm(c.get("phi_exp"), c.get("phi_exp_stderr"))
+            phi = format_pm(c.get("phi_exp"), c.get("phi_exp_fit_stderr"))
             f.append(
                 (
                     f"cycle {c['cycle']}",
-                    f"Φ_exp {phi}, D0 {c.get('D0_m', float('nan')) * 1e3:.4g} mm, hysteresis "
-                    f"{_pct(c['hysteresis'])} (lines {c['lines'][0]}–{c['lines'][1]})"
+                    f"Φ_exp {phi} (fit error), D0 {c.get('D0_m', float('nan')) * 1e3:.4g} mm, "
+                    f"hysteresis {_pct(c['hysteresis'])} (lines {c['lines'][0]}–{c['lines'][1]})"
                     + (f"; {c['error']}" if "error" in c else ""),
                 )
             )

@@ -238,6 +238,9 @@ def make_demo(
             t if p["log_style"] == "plain" else None,
             style=p["log_style"],
         )
+        if p["log_style"] == "units":
+            # an instrument's "Position" may be the gap or the actuator: the sample says which
+            cfg["compression"]["columns"] = {"gap": "Position (mm)"}
         _write_toml(s / "sample.toml", cfg)
         (s / "truth.json").write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
     (out / "README.md").write_text(
