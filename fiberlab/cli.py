@@ -60,6 +60,10 @@ def _print_sample(r):
     v = r.values
     extra = f"  Φ_exp = {v['phi_exp']:.3g}" if v.get("phi_exp") is not None else ""
     extra += f"  α = {v['alpha']:.2f}" if v.get("alpha") is not None else ""
+    # a withheld α is said on the headline, not only among the warnings
+    extra += "  α withheld" if v.get("alpha_withheld") else ""
+    if v.get("kappa_J_m") is not None and v.get("kappa_source") != "config":
+        extra += f"  κ = {v['kappa_J_m']:.3g} J·m"
     _say(f"{r.name}: {r.status}{extra}")
     for path, msg in r.errors.items():
         _say(f"  error: {path}: {msg}", err=True)
