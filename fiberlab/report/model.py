@@ -3,24 +3,14 @@
 from __future__ import annotations
 
 import io
-import math
 from dataclasses import dataclass, field
 
 import matplotlib.pyplot as plt
 
 from .figures import phi_alpha_figure, sample_figures
+from .format import format_pct, format_pm
 
 __all__ = ["Report", "SampleSection", "build_report", "format_pm"]
-
-
-def format_pm(value, err=None, scale=1.0, digits=3):
-    """'3.21 ± 0.04' with the value scaled; '–' for missing values."""
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "–"
-    v = value * scale
-    if err is None or not math.isfinite(err) or err <= 0:
-        return f"{v:.{digits}g}"
-    return f"{v:.{digits}g} ± {err * scale:.2g}"
 
 
 TABLE1_COLUMNS = [
@@ -80,6 +70,7 @@ class SampleSection:
     notes: list
     exclusions: list
     tables: list = field(default_factory=list)  # (caption, header, rows)
+    status: str = ""  # ok / partial / failed
 
 
 @dataclass
@@ -183,7 +174,8 @@ def _facts(res):
                 (
                     f"cycle {c['cycle']}",
                     f"Φ_exp {phi} (fit error), D0 {c.get('D0_m', float('nan')) * 1e3:.4g} mm, "
-                    f"hysteresis {_pct(c['hysteresis'])} (lines {c['lines'][0]}–{c['lines'][1]})"
+                    f"hysteresis {format_pct(c['hysteresis'])} "
+                    f"(lines {c['lines'][0]}–{c['lines'][1]})"
                     + (f"; {c['error']}" if "error" in c else ""),
                 )
             )
@@ -219,8 +211,8 @@ def _facts(res):
             (
                 f"relaxation {name}",
                 f"{r['law']} ({ps}); relaxed "
-                f"{_pct(r['relaxed_at_20s'])} at 20 s, "
-                f"{_pct(r['relaxed_at_end'])} at {r['duration_s']:.3g} s",
+                f"{format_pct(r['relaxed_at_20s'])} at 20 s, "
+                f"{format_pct(r['relaxed_at_end'])} at {r['duration_s']:.3g} s",
             )
         )
     return f
@@ -245,10 +237,6 @@ def _tables(res):
 def _why(exc) -> str:
     text = str(exc).splitlines()[0] if str(exc) else ""
     return type(exc).__name__ + (f": {text[:100]}" if text else "")
-
-
-def _pct(x):
-    return "–" if x is None or not math.isfinite(x) else f"{100 * x:.1f} %"
 
 
 def build_report(results, *, title, provenance, experiment_notes=()):
@@ -296,6 +284,7 @@ def build_report(results, *, title, provenance, experiment_notes=()):
                 warnings=res.warnings,
                 notes=list(res.notes) + drawing,
                 exclusions=res.figures.get("exclusions", []),
+                status=res.status,
             )
         )
     return rep
