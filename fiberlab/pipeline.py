@@ -45,13 +45,6 @@ class ShapesOutput:
     theory_note: str = ""
 
 
-#: Fewest clamped-end fibers whose spectrum P_self is computed from.  The free basis cannot
-#: measure a free snippet's lowest modes (they are left out of its spectrum), and P_self,
-#: dominated by the lowest modes, would be fitted to a spectrum without them (it gave
-#: Φ_exp ≈ 1e-6 on the demo's fibers analysed as free).
-MIN_THEORY_FIBERS = 5
-
-
 STAGES = ("weighing", "shapes", "oscillation", "stretching", "kappa", "compression", "relaxation")
 IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv")
@@ -252,8 +245,8 @@ class Inventory:
 
 def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .centerline import extract_centerlines, short_reason
-    from .shapes import fiber_modes, fit_spectrum, modes_table
-    from .spectra import AlphaCriteria, average_spectrum
+    from .shapes import fiber_modes, fit_spectrum, modes_table, select_theory_modes, zeta_rms_m
+    from .spectra import AlphaCriteria
 
     folder = inv.folder
     images = inv.files("shapes", IMAGE_EXT)
@@ -358,13 +351,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
             "alpha_fit_range_per_m": [fit.q_min_per_m, fit.q_max_per_m],
             "alpha_rms_log_residual": fit.rms_log_residual,
             "alpha_chi2_reduced": fit.chi2_reduced,
-            # over every measured mode: the free fibers' lowest modes, left out of the fit,
-            # still carry most of the amplitude (measured at 35–55 % of its power)
-            "zeta_rms_m": (
-                fit.zeta_rms_m
-                if n_free == 0
-                else float(np.sqrt(average_spectrum(table[table["in_band"]])["z_m2"].sum()))
-            ),
+            "zeta_rms_m": fit.zeta_rms_m if n_free == 0 else zeta_rms_m(table),
             "n_fibers": len(fibers),
             "n_fibers_free_ends": n_free,
             "max_slope": float(np.max(slopes)),
@@ -387,24 +374,9 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         "q_range": [fit.q_min_per_m, fit.q_max_per_m],
         "withheld": None if fit.ok else "; ".join(fit.reasons),
     }
-    clamped = table[table["ends"] == "clamped"]
-    n_clamped = clamped.groupby(["image", "fiber"]).ngroups if len(clamped) else 0
-    if n_free == 0:
-        theory, note = table, ""
-    elif n_clamped >= MIN_THEORY_FIBERS:
-        theory = clamped
-        note = (
-            f"P_self from the {n_clamped} clamped-end fibers (the {n_free} free ones lack "
-            "their lowest modes)"
-        )
+    theory, note = select_theory_modes(table)
+    if theory is not None and note:
         res.notes.append(f"compression: {note}")
-    else:
-        theory = None
-        note = (
-            f"{n_free} of {len(fibers)} fibers have free ends, whose lowest modes the free "
-            f"basis cannot measure, and fewer than {MIN_THEORY_FIBERS} are clamped: P_self "
-            "needs those modes"
-        )
     return ShapesOutput(spec, table, theory, note)
 
 

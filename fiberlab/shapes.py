@@ -74,6 +74,9 @@ __all__ = [
     "spectrum_rows",
     "spectrum_replicates",
     "theory_spectrum",
+    "select_theory_modes",
+    "zeta_rms_m",
+    "MIN_THEORY_FIBERS",
     "measure_image",
 ]
 
@@ -660,6 +663,47 @@ def spectrum_replicates(table: pd.DataFrame, n: int, rng=None) -> list:
     rows = spectrum_rows(table)
     bins = spectrum_bins(rows)
     return [average_spectrum(s, bins=bins) for s in resample_fibers(rows, n, rng)]
+
+
+#: Fewest clamped-end fibers whose spectrum P_self is computed from.  The free basis cannot
+#: measure a free snippet's lowest modes (they are left out of its spectrum), and P_self,
+#: dominated by the lowest modes, would be fitted to a spectrum without them (it gave
+#: Φ_exp ≈ 1e-6 on the demo's fibers analysed as free).
+MIN_THEORY_FIBERS = 5
+
+
+def select_theory_modes(table: pd.DataFrame, *, min_fibers=MIN_THEORY_FIBERS):
+    """The modes P_self may be built from, and why.
+
+    All of them when every fiber is clamped; the clamped-end fibers' when some are free and
+    at least ``min_fibers`` are clamped; ``None`` otherwise.
+
+    Returns
+    -------
+    (DataFrame or None, str)
+        The modes and a note ("" when all fibers are used).
+    """
+    fibers = table.groupby(["image", "fiber"])["ends"].first()
+    n_free = int((fibers == "free").sum())
+    n_clamped = int(fibers.size - n_free)
+    if n_free == 0:
+        return table, ""
+    if n_clamped >= min_fibers:
+        return table[table["ends"] == "clamped"], (
+            f"P_self from the {n_clamped} clamped-end fibers (the {n_free} free ones lack "
+            "their lowest modes)"
+        )
+    return None, (
+        f"{n_free} of {fibers.size} fibers have free ends, whose lowest modes the free "
+        f"basis cannot measure, and fewer than {min_fibers} are clamped: P_self needs those modes"
+    )
+
+
+def zeta_rms_m(table: pd.DataFrame) -> float:
+    """⟨ζ0²⟩^½ over every in-band mode of a modes table, the free fibers' lowest modes
+    included: left out of the α fit, they still carry 35–55 % of the power."""
+    rows = table[table["in_band"].to_numpy(bool)] if "in_band" in table.columns else table
+    return float(np.sqrt(average_spectrum(rows)["z_m2"].sum()))
 
 
 #: Lowest modes of a free-ended fiber left out of the spectrum: projected on the free modes,
