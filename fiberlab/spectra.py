@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy.special import zeta as hurwitz_zeta
 
+from . import validate
 from .modes import clamped_roots
 
 __all__ = [
@@ -63,7 +64,8 @@ def pld_spectrum(L, zeta_rms, alpha, kmin=0, kmax=299, *, exact_q=False):
     q : ndarray (1/m)
     z : ndarray (m²)
     """
-    _positive(L=L, zeta_rms=zeta_rms)
+    L = validate.positive("L", L)
+    zeta_rms = validate.positive("zeta_rms", zeta_rms)
     if not np.isfinite(alpha) or alpha <= 1:
         raise ValueError(f"alpha must be > 1 for a normalisable spectrum, got {alpha!r}")
     if not (0 <= kmin <= kmax):
@@ -502,9 +504,3 @@ def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2=None):
         r = _fit_log(q[m], z[m], spec["z_sem_m2"].to_numpy()[m])
         out.append(r.params["alpha"].value)
     return np.asarray(out, dtype=float)
-
-
-def _positive(**values):
-    for name, v in values.items():
-        if not np.isfinite(v) or v <= 0:
-            raise ValueError(f"{name} must be positive and finite, got {v!r}")

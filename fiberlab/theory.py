@@ -19,6 +19,8 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from . import validate
+
 __all__ = [
     "p_ref_2d",
     "p_smd_normalised",
@@ -35,26 +37,6 @@ __all__ = [
     "gravity_parameter",
     "stretching_law",
 ]
-
-# ----------------------------------------------------------------------------- helpers
-
-
-def _finite_array(name, value):
-    arr = np.asarray(value, dtype=float)
-    if np.any(np.isnan(arr)):
-        raise ValueError(f"{name} contains NaN")
-    return arr
-
-
-def _positive_scalar(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return v
-
 
 # ----------------------------------------------------------------------------- ordered stack
 
@@ -82,11 +64,11 @@ def p_ref_2d(D, *, kappa, d0, wavelength, D0):
     ndarray
         P^(2d) in N/m (force per unit area of a plane times its thickness).
     """
-    D = _finite_array("D", D)
-    kappa = _positive_scalar("kappa", kappa)
-    d0 = _positive_scalar("d0", d0)
-    lam = _positive_scalar("wavelength", wavelength)
-    D0 = _positive_scalar("D0", D0)
+    D = validate.float_array("D", D)
+    kappa = validate.positive("kappa", kappa)
+    d0 = validate.positive("d0", d0)
+    lam = validate.positive("wavelength", wavelength)
+    D0 = validate.positive("D0", D0)
     if np.any(D < 0):
         raise ValueError("gap D must be >= 0")
     return 192.0 * kappa * d0 / lam**4 * np.clip((D0 - D) / D0, 0.0, None)
@@ -118,7 +100,7 @@ def p_smd_normalised(r):
     -------
     ndarray, same shape as r.
     """
-    r = _finite_array("r", r)
+    r = validate.float_array("r", r)
     if np.any(r <= 0):
         raise ValueError("r = D/D0 must be > 0 (the integral diverges at r = 0)")
     flat = r.ravel()
@@ -163,10 +145,10 @@ def p_smd_2d(D, *, kappa, wavelength, D0):
 
     See :func:`p_smd_normalised` for I(r).
     """
-    kappa = _positive_scalar("kappa", kappa)
-    lam = _positive_scalar("wavelength", wavelength)
-    D0 = _positive_scalar("D0", D0)
-    return 192.0 * kappa * D0 / lam**4 * p_smd_normalised(_finite_array("D", D) / D0)
+    kappa = validate.positive("kappa", kappa)
+    lam = validate.positive("wavelength", wavelength)
+    D0 = validate.positive("D0", D0)
+    return 192.0 * kappa * D0 / lam**4 * p_smd_normalised(validate.float_array("D", D) / D0)
 
 
 # ------------------------------------------------------------------------- self-consistent model
@@ -179,23 +161,6 @@ QUALITY_PRESETS = {
     "standard": {"nodes": 12, "panel_width": 1.5},
     "precise": {"nodes": 16, "panel_width": 1.0},
 }
-
-
-def _check_spectrum(q, z):
-    q = _finite_array("q", q).ravel()
-    z = _finite_array("z", z).ravel()
-    if q.size == 0:
-        raise ValueError("empty spectrum: q and z must hold at least one mode")
-    if q.shape != z.shape:
-        raise ValueError(f"q and z differ in length ({q.size} vs {z.size})")
-    if np.any(~np.isfinite(q)) or np.any(q <= 0):
-        raise ValueError("wavenumbers q must be positive and finite")
-    if np.any(~np.isfinite(z)) or np.any(z < 0):
-        raise ValueError("spectrum z must be finite and >= 0")
-    if not np.any(z > 0):
-        raise ValueError("spectrum z is identically zero: a flat stack has no disorder stress")
-    keep = z > 0
-    return q[keep], z[keep]
 
 
 class _Reduced:
@@ -436,7 +401,7 @@ class SelfConsistentEOS:
         return np.where(delta <= 0, 0.0, np.where(is_tail, w_tail, w_body))
 
     def _check_d(self, d):
-        d = _finite_array("d", d)
+        d = validate.float_array("d", d)
         if np.any(d <= 0):
             raise ValueError("inter-fiber distance d must be > 0")
         if np.any(d > self.d0 * (1 + 1e-12)):
@@ -509,9 +474,9 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     -------
     SelfConsistentEOS
     """
-    q, z = _check_spectrum(q, z)
-    kappa = _positive_scalar("kappa", kappa)
-    d0 = _positive_scalar("d0", d0)
+    q, z = validate.spectrum(q, z)
+    kappa = validate.positive("kappa", kappa)
+    d0 = validate.positive("d0", d0)
     if quality not in QUALITY_PRESETS:
         raise ValueError(f"quality must be one of {sorted(QUALITY_PRESETS)}, got {quality!r}")
     preset = dict(QUALITY_PRESETS[quality])
@@ -519,7 +484,7 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     d_scale = 0.5 * np.sqrt(red.Z)  # d = d_scale · d̃
     d0_red = d0 / d_scale
     b0 = float(np.exp(_solve_b0(red, d0_red, preset)))
-    d_min = 1e-4 * d0 if d_min is None else _positive_scalar("d_min", d_min)
+    d_min = 1e-4 * d0 if d_min is None else validate.positive("d_min", d_min)
     d_floor = min(d_min, d0) / d_scale
     panels = _integrand_on_panels(red, b0, preset, grade=_GRADE, d_floor=d_floor)
     # Legendre series of the integrand per panel (exact discrete transform at the GL nodes),
@@ -580,7 +545,7 @@ def p_self_2d(d, *, q, z, kappa, d0, quality="standard", return_modulus=False):
     -------
     P : ndarray, or (P, B) when ``return_modulus``.
     """
-    d_arr = _finite_array("d", d)
+    d_arr = validate.float_array("d", d)
     d_min = float(np.min(d_arr)) if d_arr.size and np.min(d_arr) > 0 else None
     eos = self_consistent_eos(q, z, kappa=kappa, d0=d0, quality=quality, d_min=d_min)
     P, B = eos.state(d_arr)
@@ -599,11 +564,13 @@ def p_tot(P_ref, P_self, *, rho, phi):
     phi : float
         The fitted factor Φ_exp (dimensionless, ≥ 0).
     """
-    rho = _positive_scalar("rho", rho)
+    rho = validate.positive("rho", rho)
     phi = float(phi)
     if not np.isfinite(phi) or phi < 0:
         raise ValueError(f"phi must be finite and >= 0, got {phi!r}")
-    return rho * (_finite_array("P_ref", P_ref) + phi * _finite_array("P_self", P_self))
+    return rho * (
+        validate.float_array("P_ref", P_ref) + phi * validate.float_array("P_self", P_self)
+    )
 
 
 # ----------------------------------------------------------------------------- cantilever
@@ -630,21 +597,21 @@ def kappa_from_frequency(f0, *, linear_density, length):
     -------
     kappa : ndarray or float, J·m.
     """
-    f0 = _finite_array("f0", f0)
+    f0 = validate.float_array("f0", f0)
     if np.any(f0 <= 0) or np.any(~np.isfinite(f0)):
         raise ValueError("frequency f0 must be positive and finite")
-    mu = _positive_scalar("linear_density", linear_density)
-    L = _positive_scalar("length", length)
+    mu = validate.positive("linear_density", linear_density)
+    L = validate.positive("length", length)
     return CANTILEVER_FACTOR * mu * L**4 * f0**2
 
 
 def frequency_from_kappa(kappa, *, linear_density, length):
     """Inverse of :func:`kappa_from_frequency`: f0 = (β₁²/2π) √(κ/(μ L⁴)) in Hz."""
-    kappa = _finite_array("kappa", kappa)
+    kappa = validate.float_array("kappa", kappa)
     if np.any(kappa <= 0) or np.any(~np.isfinite(kappa)):
         raise ValueError("kappa must be positive and finite")
-    mu = _positive_scalar("linear_density", linear_density)
-    L = _positive_scalar("length", length)
+    mu = validate.positive("linear_density", linear_density)
+    L = validate.positive("length", length)
     return np.sqrt(kappa / (CANTILEVER_FACTOR * mu * L**4))
 
 
@@ -654,9 +621,9 @@ def gravity_parameter(*, kappa, linear_density, length, g=9.80665):
     The first frequency rises by about 0.0093 γ² relative (sag correction); a warning is due
     when γ > 0.5.
     """
-    kappa = _positive_scalar("kappa", kappa)
-    mu = _positive_scalar("linear_density", linear_density)
-    L = _positive_scalar("length", length)
+    kappa = validate.positive("kappa", kappa)
+    mu = validate.positive("linear_density", linear_density)
+    L = validate.positive("length", length)
     return mu * g * L**3 / kappa
 
 
@@ -693,13 +660,13 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
     -------
     ndarray, L/L0 at each force.
     """
-    f = _finite_array("force", force)
+    f = validate.float_array("force", force)
     if np.any(f < 0):
         raise ValueError("force must be >= 0 (tension)")
-    kappa = _positive_scalar("kappa", kappa)
-    mu0 = _positive_scalar("mu0", mu0)
-    q = _finite_array("q", q).ravel()
-    a = _finite_array("a", a).ravel()
+    kappa = validate.positive("kappa", kappa)
+    mu0 = validate.positive("mu0", mu0)
+    q = validate.float_array("q", q).ravel()
+    a = validate.float_array("a", a).ravel()
     if q.size == 0 or q.shape != a.shape:
         raise ValueError("q and a must be non-empty and of equal length")
     if np.any(q <= 0):

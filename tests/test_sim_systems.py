@@ -55,16 +55,27 @@ def test_realised_spectrum_recovers_drawn_amplitudes():
     assert q[1:] == pytest.approx(st.design_q, rel=1e-12)
 
 
-def test_bad_inputs():
-    with pytest.raises(InputError, match="slope"):
+def test_bad_arguments_are_value_errors():
+    with pytest.raises(ValueError, match="slope"):
         pld_stack(2, 100, alpha=2.0, zeta_rms=5.0, kmin=1, kmax=20)
-    with pytest.raises(InputError, match="beads per"):
+    with pytest.raises(ValueError, match="beads per"):
         ref_stack(2, 40, n_waves=10, d0=1.0)
-    with pytest.raises(InputError):
+    with pytest.raises(ValueError, match="d0 must be positive"):
         ref_stack(2, 100, n_waves=2, d0=-1.0)
-    with pytest.raises(InputError, match="alpha"):
+    with pytest.raises(ValueError, match="n_fibers must be an integer"):
+        ref_stack(2.0, 100, n_waves=2, d0=1.0)
+    with pytest.raises(ValueError, match="alpha"):
         pld_stack(2, 100, alpha=0.5, zeta_rms=1.0, kmax=10)
+    with pytest.raises(ValueError, match="wavelength_spread"):
+        smd_stack(2, 100, n_waves=2, amplitude=1.0, wavelength_spread=-0.1)
+    assert not issubclass(InputError, ValueError)  # the builders' errors are not file errors
+
+
+def test_make_stack_reports_settings_as_input_errors():
+    # the sweep file and the paper settings go through make_stack: same messages, InputError
     with pytest.raises(InputError, match="unknown system"):
         make_stack("wavy", n_fibers=2)
     with pytest.raises(InputError, match="pld system"):
         make_stack("pld", n_fibers=2, n_beads=100, alpha=2.0, zeta_rms=1.0, colour="red")
+    with pytest.raises(InputError, match="slope"):
+        make_stack("pld", n_fibers=2, n_beads=100, alpha=2.0, zeta_rms=5.0, kmin=1, kmax=20)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError
 from ..modes import clamped_modes, clamped_roots, project
 from ..spectra import pld_spectrum, random_pld_amplitudes
@@ -92,22 +93,6 @@ class Stack:
         return float(np.max(np.abs(dz)) / (self.Lx / self.n_beads))
 
 
-def _check_int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_pos(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0:
-        raise InputError(f"{name} must be positive and finite, got {value!r}")
-    return v
-
-
 def _finish(kind, zeta0, kappa, params, wavelength, q=None, z=None):
     n_beads = zeta0.shape[1]
     x = np.arange(n_beads, dtype=float)
@@ -124,7 +109,7 @@ def _finish(kind, zeta0, kappa, params, wavelength, q=None, z=None):
     )
     slope = stack.max_slope
     if slope > MAX_SLOPE:
-        raise InputError(
+        raise ValueError(
             f"{kind} stack: intrinsic slope max|ζ0'| = {slope:.3f} exceeds {MAX_SLOPE}; the "
             "small-slope model does not hold and beads cannot resolve the shape (use more "
             "beads per wavelength or a smaller amplitude)"
@@ -133,10 +118,10 @@ def _finish(kind, zeta0, kappa, params, wavelength, q=None, z=None):
 
 
 def _waves(n_beads, n_waves):
-    n_beads = _check_int("n_beads", n_beads, 16)
-    n_waves = _check_int("n_waves", n_waves, 1)
+    n_beads = validate.integer("n_beads", n_beads, 16)
+    n_waves = validate.integer("n_waves", n_waves, 1)
     if n_beads / n_waves < 8:
-        raise InputError(f"need at least 8 beads per wavelength, got {n_beads / n_waves:.2f}")
+        raise ValueError(f"need at least 8 beads per wavelength, got {n_beads / n_waves:.2f}")
     return n_beads, n_waves
 
 
@@ -156,10 +141,10 @@ def ref_stack(n_fibers, n_beads, *, n_waves, d0, kappa=2000.0) -> Stack:
     kappa : float
         Bending modulus κ = k_θ σ (ε σ).
     """
-    n_fibers = _check_int("n_fibers", n_fibers, 1)
+    n_fibers = validate.integer("n_fibers", n_fibers, 1)
     n_beads, n_waves = _waves(n_beads, n_waves)
-    d0 = _check_pos("d0", d0)
-    kappa = _check_pos("kappa", kappa)
+    d0 = validate.positive("d0", d0)
+    kappa = validate.positive("kappa", kappa)
     u = np.arange(n_beads) / n_beads
     phase = np.pi * (np.arange(n_fibers) % 2)
     zeta0 = 0.5 * d0 * np.cos(2 * np.pi * n_waves * u[None, :] + phase[:, None])
@@ -187,13 +172,13 @@ def smd_stack(
         box, so the spread is realised by drawing n_waves_i = round(n_waves (1 + s g_i)),
         g_i standard normal, clipped to ≥ 1: it is quantised in steps of 1/n_waves.
     """
-    n_fibers = _check_int("n_fibers", n_fibers, 1)
+    n_fibers = validate.integer("n_fibers", n_fibers, 1)
     n_beads, n_waves = _waves(n_beads, n_waves)
-    amplitude = _check_pos("amplitude", amplitude)
-    kappa = _check_pos("kappa", kappa)
+    amplitude = validate.positive("amplitude", amplitude)
+    kappa = validate.positive("kappa", kappa)
     spread = float(wavelength_spread)
     if not np.isfinite(spread) or spread < 0:
-        raise InputError(f"wavelength_spread must be >= 0, got {wavelength_spread!r}")
+        raise ValueError(f"wavelength_spread must be >= 0, got {wavelength_spread!r}")
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0.0, 2 * np.pi, n_fibers)
     m = np.full(n_fibers, n_waves)
@@ -201,7 +186,7 @@ def smd_stack(
         # λ_i = L/m_i: a relative spread s of λ is (to first order) a spread s of m_i
         m = np.maximum(1, np.rint(n_waves * (1 + spread * rng.standard_normal(n_fibers))))
         if np.any(n_beads / m < 8):
-            raise InputError("wavelength_spread gives fewer than 8 beads per wavelength")
+            raise ValueError("wavelength_spread gives fewer than 8 beads per wavelength")
     u = np.arange(n_beads) / n_beads
     zeta0 = amplitude * np.cos(2 * np.pi * m[:, None] * u[None, :] + phase[:, None])
     params = dict(
@@ -236,20 +221,17 @@ def pld_stack(
     seed : int
         Seed of the Gaussian amplitudes.
     """
-    n_fibers = _check_int("n_fibers", n_fibers, 1)
-    n_beads = _check_int("n_beads", n_beads, 16)
-    kmin = _check_int("kmin", kmin, 0)
-    kmax = _check_int("kmax", kmax, kmin)
-    zeta_rms = _check_pos("zeta_rms", zeta_rms)
-    kappa = _check_pos("kappa", kappa)
+    n_fibers = validate.integer("n_fibers", n_fibers, 1)
+    n_beads = validate.integer("n_beads", n_beads, 16)
+    kmin = validate.integer("kmin", kmin, 0)
+    kmax = validate.integer("kmax", kmax, kmin)
+    zeta_rms = validate.positive("zeta_rms", zeta_rms)
+    kappa = validate.positive("kappa", kappa)
     Lx = float(n_beads)
     beta = clamped_roots(kmax + 1)
     if 2 * np.pi * n_beads / beta[-1] < 8:
-        raise InputError(f"kmax = {kmax} leaves fewer than 8 beads per shortest wavelength")
-    try:
-        q, z = pld_spectrum(Lx, zeta_rms, alpha, kmin, kmax, exact_q=True)
-    except ValueError as exc:
-        raise InputError(str(exc)) from exc
+        raise ValueError(f"kmax = {kmax} leaves fewer than 8 beads per shortest wavelength")
+    q, z = pld_spectrum(Lx, zeta_rms, alpha, kmin, kmax, exact_q=True)
     rng = np.random.default_rng(seed)
     a = random_pld_amplitudes(z, n_fibers, rng)
     u = np.arange(n_beads) / n_beads
@@ -270,7 +252,13 @@ def pld_stack(
 
 
 def make_stack(kind: str, **params) -> Stack:
-    """Build a stack by name: ``make_stack("pld", n_fibers=20, n_beads=500, alpha=2, …)``."""
+    """Build a stack by name: ``make_stack("pld", n_fibers=20, n_beads=500, alpha=2, …)``.
+
+    The builders raise ValueError on a bad argument.  ``make_stack`` is what the sweep file
+    and the paper pipeline's settings go through, and it reports an unknown kind, an unknown
+    or missing key and a bad value as :class:`~fiberlab.errors.InputError` (same message), so
+    that those callers name the file and carry on.
+    """
     builders = {"ref": ref_stack, "smd": smd_stack, "pld": pld_stack}
     if kind not in builders:
         raise InputError(f"unknown system kind {kind!r}; expected one of {sorted(builders)}")
@@ -278,6 +266,8 @@ def make_stack(kind: str, **params) -> Stack:
         return builders[kind](**params)
     except TypeError as exc:  # unknown or missing keyword
         raise InputError(f"{kind} system: {exc}") from exc
+    except ValueError as exc:  # a bad value
+        raise InputError(str(exc)) from exc
 
 
 def realised_spectrum(stack: Stack, n_modes: int | None = None):
