@@ -19,6 +19,7 @@ from typing import Any
 
 from .errors import ConfigError
 from .text import has_hidden_characters, one_line, show_value
+from .units import registry as _ureg
 
 __all__ = [
     "SCHEMA",
@@ -197,13 +198,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
 MAX_CONFIG_BYTES = 1 << 20
 #: Longest name or material text accepted.
 MAX_TEXT_CHARS = 200
-
-
-@lru_cache(maxsize=1)
-def _ureg():
-    import pint
-
-    return pint.UnitRegistry()
 
 
 # A quantity is a plain decimal number and a unit expression made of unit names with small
