@@ -41,8 +41,8 @@ import lmfit
 import numpy as np
 import pandas as pd
 
+from .kappa import KappaEstimate
 from .modes import clamped_modes, clamped_roots
-from .oscillation import KappaEstimate
 
 __all__ = [
     "tension_matrix",
@@ -527,7 +527,7 @@ class StretchingSummary:
     kappa_err_single_J_m: float = float("nan")
 
     def kappa_estimate(self) -> KappaEstimate:
-        """The sample κ as a :class:`~fiberlab.oscillation.KappaEstimate` (error: sd/√n)."""
+        """The sample κ as a :class:`~fiberlab.kappa.KappaEstimate` (error: sd/√n)."""
         if self.n > 1:
             err = self.kappa_sd_J_m / np.sqrt(self.n)
         else:

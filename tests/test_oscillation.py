@@ -13,9 +13,6 @@ from hypothesis import strategies as st
 from fiberlab.errors import InputError
 from fiberlab.io.video import timestamps_uneven, track_tip
 from fiberlab.oscillation import (
-    KappaEstimate,
-    choose_kappa,
-    combine_kappa,
     damped_sinusoid,
     f0_cramer_rao_bound,
     fft_peak_frequency,
@@ -310,6 +307,8 @@ def test_gravity_parameter_and_sag_warning():
 
 
 def test_combine_kappa_weighted_mean_and_spread():
+    from fiberlab.kappa import combine_kappa
+
     recs = [
         kappa_from_oscillation(
             dataclasses.replace(_fit(), f0_Hz=f, f0_err_Hz=e),
@@ -335,25 +334,11 @@ def test_combine_kappa_weighted_mean_and_spread():
     assert one.kappa_err_J_m == pytest.approx(e[0]) and np.isnan(one.kappa_sd_J_m)
 
 
-def test_choose_kappa_priority_and_disagreement():
-    osc = KappaEstimate("oscillation", 1.0e-10, 0.05e-10, 0.1e-10, 3)
-    stre = KappaEstimate("stretching", 1.05e-10, 0.1e-10, 0.2e-10, 4)
-    far = KappaEstimate("stretching", 2.0e-10, 0.1e-10, 0.2e-10, 4)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        c = choose_kappa(oscillation=osc, stretching=stre, config_kappa_J_m=1.02e-10)
-    assert (c.source, c.kappa_J_m, c.messages) == ("oscillation", 1.0e-10, ())
-    c = choose_kappa(stretching=stre, config_kappa_J_m=5e-10, n_sigma=1e9)
-    assert c.source == "stretching"
-    c = choose_kappa(config_kappa_J_m=5e-10)
-    assert c.source == "config" and c.kappa_J_m == 5e-10
-    with pytest.warns(UserWarning, match="disagree"):
-        c = choose_kappa(oscillation=osc, stretching=far)
-    assert c.source == "oscillation" and len(c.messages) == 1
-    with pytest.warns(UserWarning, match="differs"):
-        choose_kappa(oscillation=osc, config_kappa_J_m=3e-10)
-    with pytest.raises(ValueError, match="no κ"):
-        choose_kappa()
+def test_kappa_names_still_import_from_oscillation():
+    from fiberlab import kappa, oscillation
+
+    for name in ("KappaEstimate", "KappaChoice", "combine_kappa", "choose_kappa"):
+        assert getattr(oscillation, name) is getattr(kappa, name)
 
 
 def test_plot_oscillation_returns_a_figure():

@@ -1,0 +1,188 @@
+"""Which κ a sample has: the per-sample estimates of each measurement and the choice among them.
+
+* :class:`KappaEstimate` — a sample-level κ from one kind of measurement (oscillation,
+  stretching) or from the configuration;
+* :func:`combine_kappa` — the inverse-variance weighted mean of single-recording values ± its
+  error (Birge-inflated) and spread;
+* :func:`choose_kappa` — the κ the compression analysis uses: oscillation, else stretching,
+  else ``[fiber] kappa`` (with ``[fiber] kappa_stderr`` as its error), warning when the
+  sources disagree.
+
+Both measurement stages (:mod:`fiberlab.oscillation`, :mod:`fiberlab.stretching`) hand on a
+:class:`KappaEstimate`; neither imports the other.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["KappaEstimate", "KappaChoice", "combine_kappa", "choose_kappa"]
+
+
+@dataclass(frozen=True)
+class KappaEstimate:
+    """A sample-level κ from one kind of measurement.
+
+    Attributes
+    ----------
+    source : str
+        "oscillation", "stretching" or "config".
+    kappa_J_m : float
+        Central value (weighted mean for oscillation, plain mean for stretching).
+    kappa_err_J_m : float
+        1σ error of that central value (nan for a configured value).
+    kappa_sd_J_m : float
+        Spread (sample standard deviation) of the single-fiber values (nan for n < 2).
+    n : int
+        Number of recordings / fibers.
+    """
+
+    source: str
+    kappa_J_m: float
+    kappa_err_J_m: float
+    kappa_sd_J_m: float
+    n: int
+
+    def to_dict(self):
+        """Plain dictionary (JSON-ready)."""
+        return asdict(self)
+
+
+def combine_kappa(results, *, source="oscillation") -> KappaEstimate:
+    """Inverse-variance weighted mean of single-recording κ values ± error and spread.
+
+    The error of the mean is 1/√Σw, inflated by the Birge ratio √χ²_red when the values
+    scatter more than their errors allow (different fibers of a sample genuinely differ).
+
+    Parameters
+    ----------
+    results : sequence of CantileverKappa, or DataFrame with columns
+        ``kappa_J_m`` and ``kappa_err_J_m``.
+    source : str
+        Label of the estimate.
+
+    Returns
+    -------
+    KappaEstimate
+    """
+    if isinstance(results, pd.DataFrame):
+        k = results["kappa_J_m"].to_numpy(float)
+        e = results["kappa_err_J_m"].to_numpy(float)
+    else:
+        k = np.array([r.kappa_J_m for r in results], dtype=float)
+        e = np.array([r.kappa_err_J_m for r in results], dtype=float)
+    if k.size == 0:
+        raise ValueError("no κ values to combine")
+    if np.any(~np.isfinite(e)) or np.any(e <= 0):
+        # without usable errors fall back to the plain mean and its standard error
+        mean = float(k.mean())
+        sd = float(k.std(ddof=1)) if k.size > 1 else float("nan")
+        err = sd / np.sqrt(k.size) if k.size > 1 else float("nan")
+        return KappaEstimate(source, mean, float(err), sd, int(k.size))
+    w = 1.0 / e**2
+    mean = float(np.sum(w * k) / np.sum(w))
+    err = 1.0 / np.sqrt(np.sum(w))
+    if k.size > 1:
+        chi2_red = float(np.sum(w * (k - mean) ** 2) / (k.size - 1))
+        err *= np.sqrt(max(chi2_red, 1.0))
+        sd = float(k.std(ddof=1))
+    else:
+        sd = float("nan")
+    return KappaEstimate(source, mean, float(err), sd, int(k.size))
+
+
+@dataclass(frozen=True)
+class KappaChoice:
+    """The κ handed to the compression analysis and where it came from.
+
+    Attributes
+    ----------
+    kappa_J_m, kappa_err_J_m : float
+        The error is the measurement's, or ``[fiber] kappa_stderr`` (NaN when not given)
+        for a configured κ.
+    source : str
+        "oscillation", "stretching" or "config".
+    messages : tuple of str
+        Disagreements found between the available sources (also issued as warnings).
+    """
+
+    kappa_J_m: float
+    kappa_err_J_m: float
+    source: str
+    messages: tuple[str, ...]
+
+    def to_dict(self):
+        """Plain dictionary (JSON-ready)."""
+        d = asdict(self)
+        d["messages"] = list(self.messages)
+        return d
+
+
+def choose_kappa(
+    *,
+    oscillation=None,
+    stretching=None,
+    config_kappa_J_m=None,
+    config_kappa_stderr_J_m=None,
+    n_sigma=2.0,
+):
+    """Pick the κ for the compression analysis: oscillation, else stretching, else config.
+
+    Parameters
+    ----------
+    oscillation, stretching : KappaEstimate, optional
+        Sample-level estimates (None when the sample has no such data).
+    config_kappa_J_m : float, optional
+        The ``[fiber] kappa`` of sample.toml.
+    config_kappa_stderr_J_m : float, optional
+        The ``[fiber] kappa_stderr`` of sample.toml: the error of the choice when the source
+        is the configuration (NaN when not given); not used when κ is measured.
+    n_sigma : float
+        Two measured values disagree when they differ by more than n_sigma times their
+        combined error; a configured value disagrees with the chosen measurement when it
+        lies more than n_sigma of the measurement's error away.
+
+    Returns
+    -------
+    KappaChoice
+
+    Raises
+    ------
+    ValueError
+        No source at all.
+    """
+    measured = [e for e in (oscillation, stretching) if e is not None]
+    if measured:
+        chosen = measured[0]
+        kappa, err, source = chosen.kappa_J_m, chosen.kappa_err_J_m, chosen.source
+    elif config_kappa_J_m is not None:
+        err = float("nan") if config_kappa_stderr_J_m is None else float(config_kappa_stderr_J_m)
+        if err < 0:
+            raise ValueError(f"config_kappa_stderr_J_m must be >= 0, got {err!r}")
+        kappa, source = float(config_kappa_J_m), "config"
+    else:
+        raise ValueError("no κ available: no oscillation, no stretching, no [fiber] kappa")
+    msgs = []
+    if len(measured) == 2:
+        a, b = measured
+        comb = np.hypot(a.kappa_err_J_m, b.kappa_err_J_m)
+        if np.isfinite(comb) and abs(a.kappa_J_m - b.kappa_J_m) > n_sigma * comb:
+            msgs.append(
+                f"κ from {a.source} ({a.kappa_J_m:.3g} ± {a.kappa_err_J_m:.2g} J·m) and from "
+                f"{b.source} ({b.kappa_J_m:.3g} ± {b.kappa_err_J_m:.2g} J·m) disagree by "
+                f"{abs(a.kappa_J_m - b.kappa_J_m) / comb:.1f}σ; using {a.source}"
+            )
+    if measured and config_kappa_J_m is not None:
+        c = float(config_kappa_J_m)
+        if np.isfinite(err) and abs(c - kappa) > n_sigma * err:
+            msgs.append(
+                f"[fiber] kappa = {c:.3g} J·m differs from the measured {source} value "
+                f"{kappa:.3g} ± {err:.2g} J·m; using the measurement"
+            )
+    for m in msgs:
+        warnings.warn(m, UserWarning, stacklevel=2)
+    return KappaChoice(float(kappa), float(err), source, tuple(msgs))
