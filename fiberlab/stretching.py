@@ -8,7 +8,8 @@ amplitudes, c = 1/2) is
     L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) S2(f) + (κ/(2μ0)) S1(f),
     S2 = Σ w/(f/κ + q²)²,  S1 = Σ w/(f/κ + q²),  w = q⁶ a²,
 
-with L0 the rest contour length and (q, a) the reference shape.
+with L0 the rest contour length and (q, a) the reference shape.  The law itself is
+:func:`fiberlab.theory.stretching_law_modes`; this module supplies its modes.
 
 Two ways to evaluate it (``method``):
 
@@ -43,6 +44,7 @@ import pandas as pd
 
 from .kappa import KappaEstimate
 from .modes import clamped_modes, clamped_roots
+from .theory import stretching_law_modes
 
 __all__ = [
     "tension_matrix",
@@ -214,13 +216,6 @@ def _effective_modes(shape, method, extra_modes):
     return q_eff2, c**2 * q_eff2
 
 
-def _law(force, kappa, mu0, q2, w, c=0.5):
-    t = force[:, None] / kappa + q2[None, :]
-    s2 = (w / t**2).sum(-1)
-    s1 = (w / t).sum(-1)
-    return 1.0 + force / mu0 - c * (1.0 + 2.0 * force / mu0) * s2 + kappa / (2.0 * mu0) * s1
-
-
 def stretching_curve(force_N, *, kappa_J_m, mu0_N, shape, method="matrix", extra_modes=None):
     """L/L0 at tension ``force_N`` for a fiber of reference ``shape``.
 
@@ -251,7 +246,7 @@ def stretching_curve(force_N, *, kappa_J_m, mu0_N, shape, method="matrix", extra
         if not np.isfinite(v) or v <= 0:
             raise ValueError(f"{nm} must be positive and finite, got {v!r}")
     q2, w = _effective_modes(shape, method, _extra(shape, extra_modes))
-    out = _law(f.ravel(), float(kappa_J_m), float(mu0_N), q2, w)
+    out = stretching_law_modes(f.ravel(), kappa=float(kappa_J_m), mu0=float(mu0_N), q2=q2, w=w)
     return out.reshape(np.shape(force_N)) if np.ndim(force_N) else out
 
 
@@ -437,7 +432,7 @@ def fit_stretching(
     q2, wq = _effective_modes(shape, method, n_extra)
 
     def model_minus_data(lk, lm):
-        return _law(f, 10.0**lk, 10.0**lm, q2, wq) - ratio
+        return stretching_law_modes(f, kappa=10.0**lk, mu0=10.0**lm, q2=q2, w=wq) - ratio
 
     def offset_for(res):
         # the offset enters linearly: its weighted least-squares value given κ, μ0

@@ -8,7 +8,8 @@ Models (see docs/theory.md and the paper):
   from a measured spectrum ⟨ζ²_{0,q}⟩;
 * :func:`p_tot` — ρ (P_ref + Φ_exp P_self);
 * :func:`kappa_from_frequency` / :func:`frequency_from_kappa` — cantilever oscillation;
-* :func:`stretching_law` — Kabla–Mahadevan extension of a wavy fiber under tension.
+* :func:`stretching_law` / :func:`stretching_law_modes` — Kabla–Mahadevan extension of a
+  wavy fiber under tension (clamped modes; any set of independent modes).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ __all__ = [
     "CANTILEVER_FACTOR",
     "gravity_parameter",
     "stretching_law",
+    "stretching_law_modes",
 ]
 
 # ----------------------------------------------------------------------------- ordered stack
@@ -671,8 +673,51 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
         raise ValueError("q and a must be non-empty and of equal length")
     if np.any(q <= 0):
         raise ValueError("q must be positive")
-    t = f[..., None] / kappa + q**2
-    w = q**6 * a**2
+    return stretching_law_modes(f, kappa=kappa, mu0=mu0, q2=q**2, w=q**6 * a**2, c=c)
+
+
+def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5):
+    """The law of :func:`stretching_law` over any set of independent modes.
+
+    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ w/(f/κ + q²)² + (κ/(2μ0)) Σ w/(f/κ + q²)
+
+    Each mode enters only through its squared wavenumber q² and its weight w: w = q⁶ a² for
+    the clamped modes (the diagonal form, :func:`stretching_law`), or the effective
+    wavenumbers and weights of the tension eigenmodes (the exact small-slope form,
+    :func:`fiberlab.stretching.stretching_curve` with ``method="matrix"``).  This is the
+    one implementation of the law; both forms call it.
+
+    Parameters
+    ----------
+    force : array_like
+        Tension f (N), ≥ 0.
+    kappa : float
+        Bending modulus (J·m).
+    mu0 : float
+        Stretching modulus (N).
+    q2 : array_like
+        Squared mode wavenumbers (1/m²), > 0.
+    w : array_like
+        Mode weights (m⁻⁴): q⁶ a² for clamped amplitudes a (m); same length as q2.
+    c : float
+        Prefactor of the geometric term (1/2 for orthonormal amplitudes).
+
+    Returns
+    -------
+    ndarray, L/L0 at each force (the shape of ``force``).
+    """
+    f = validate.float_array("force", force)
+    if np.any(f < 0):
+        raise ValueError("force must be >= 0 (tension)")
+    kappa = validate.positive("kappa", kappa)
+    mu0 = validate.positive("mu0", mu0)
+    q2 = validate.float_array("q2", q2).ravel()
+    w = validate.float_array("w", w).ravel()
+    if q2.size == 0 or q2.shape != w.shape:
+        raise ValueError("q2 and w must be non-empty and of equal length")
+    if np.any(q2 <= 0):
+        raise ValueError("q2 must be positive")
+    t = f[..., None] / kappa + q2
     s2 = (w / t**2).sum(-1)
     s1 = (w / t).sum(-1)
     return 1.0 + f / mu0 - c * (1.0 + 2.0 * f / mu0) * s2 + kappa / (2.0 * mu0) * s1

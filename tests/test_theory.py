@@ -20,6 +20,7 @@ from fiberlab.theory import (
     p_tot,
     self_consistent_eos,
     stretching_law,
+    stretching_law_modes,
 )
 
 # ----------------------------------------------------------------------------- P_ref
@@ -274,3 +275,24 @@ def test_stretching_law_limits():
     assert np.all(np.diff(stretching_law(f, kappa=kappa, mu0=mu0, q=q, a=a)) > 0)
     with pytest.raises(ValueError):
         stretching_law(-1.0, kappa=kappa, mu0=mu0, q=q, a=a)
+
+
+def test_stretching_law_is_its_mode_form_with_clamped_weights():
+    q = np.array([300.0, 600.0, 900.0])
+    a = np.array([1e-4, -4e-5, 1e-5])
+    f = np.geomspace(1e-9, 1.0, 7)
+    law = stretching_law(f, kappa=1e-9, mu0=2.0, q=q, a=a)
+    modes = stretching_law_modes(f, kappa=1e-9, mu0=2.0, q2=q**2, w=q**6 * a**2)
+    assert np.array_equal(law, modes)
+    # one mode, f = 0: 1 − c w/q⁴ + κ w/(2 μ0 q²)
+    one = stretching_law_modes(0.0, kappa=1.0, mu0=4.0, q2=[2.0], w=[8.0], c=0.25)
+    assert one == pytest.approx(1 - 0.25 * 8 / 4 + 8 / (2 * 4 * 2), rel=1e-15)
+    for kw, msg in [
+        (dict(q2=[0.0], w=[1.0]), "q2 must be positive"),
+        (dict(q2=[1.0, 2.0], w=[1.0]), "equal length"),
+        (dict(q2=[1.0], w=[np.nan]), "w contains NaN"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            stretching_law_modes(1.0, kappa=1.0, mu0=1.0, **kw)
+    with pytest.raises(ValueError, match="force must be >= 0"):
+        stretching_law_modes(-1.0, kappa=1.0, mu0=1.0, q2=[1.0], w=[1.0])
