@@ -13,7 +13,7 @@ import lmfit
 import numpy as np
 import pandas as pd
 
-from .errors import InputError, StageError
+from .errors import FiberlabError, InputError, StageError
 from .io.tables import read_log
 from .theory import p_ref_2d, self_consistent_eos
 
@@ -31,6 +31,8 @@ __all__ = [
     "PeerFit",
     "fit_peer_laws",
     "fit_stress",
+    "default_wavelength_m",
+    "phi_error_budget",
 ]
 
 
@@ -457,7 +459,6 @@ def fit_compression(
     quality="standard",
     fit_min_stress_Pa=None,
     fit_max_D0_over_D=None,
-    _window_D0_m=None,
 ) -> CompressionFit:
     """Fit Φ_exp of P_tot = ρ (P_ref^(2d) + Φ_exp P_self^(2d)) to a compression log.
 
@@ -490,12 +491,31 @@ def fit_compression(
         quality=quality,
         fit_min_stress_Pa=fit_min_stress_Pa,
     )
-    if D0_m is None and fit_max_D0_over_D is not None and _window_D0_m is None:
+    window_D0_m = D0_m
+    if D0_m is None and fit_max_D0_over_D is not None:
         # the D0/D window needs D0: take it from a fit over all points, then refit inside it
-        first = fit_compression(log, **args)
-        return fit_compression(
-            log, **args, fit_max_D0_over_D=fit_max_D0_over_D, _window_D0_m=first.D0_m
-        )
+        window_D0_m = _fit_compression(log, **args, D0_m=None).D0_m
+    return _fit_compression(
+        log, **args, D0_m=D0_m, max_D0_over_D=fit_max_D0_over_D, window_D0_m=window_D0_m
+    )
+
+
+def _fit_compression(
+    log,
+    *,
+    geometry,
+    q_per_m,
+    z_m2,
+    kappa_J_m,
+    D0_m,
+    wavelength_m,
+    quality,
+    fit_min_stress_Pa,
+    max_D0_over_D=None,
+    window_D0_m=None,
+) -> CompressionFit:
+    """One fit of :func:`fit_compression`, inside D0/D ≤ ``max_D0_over_D`` at the D0
+    ``window_D0_m`` when given."""
     notes = list(log.notes)
     gap, P, noise, noise_Pa, D0_det, window, binned = _stress_points(
         log, geometry, fit_min_stress_Pa
@@ -506,8 +526,8 @@ def fit_compression(
     lam = float(wavelength_m) if wavelength_m is not None else 2 * np.pi / q[0]
     n_pl = geometry.planes_count
     rho = geometry.rho_per_m
-    if fit_max_D0_over_D is not None:
-        window &= (D0_m if D0_m is not None else _window_D0_m) / gap <= fit_max_D0_over_D
+    if max_D0_over_D is not None:
+        window &= window_D0_m / gap <= max_D0_over_D
     if window.sum() < 3:
         raise StageError("fewer than 3 points above the stress noise inside the fit window")
     g_fit, logP = gap[window], np.log(P[window])
@@ -757,3 +777,82 @@ def fit_peer_laws(gap_m, P_Pa, D0_m, *, gap_all_m=None, weights=None):
             )
         )
     return tuple(out)
+
+
+def default_wavelength_m(spectrum: pd.DataFrame) -> float:
+    """λ of P_ref when sample.toml gives none: 2π/q of the first spectrum bin that at least
+    two fibers measure (a bin of one fiber is that fiber's accident, not the sample's)."""
+    rows = spectrum[spectrum["n_fibers"] >= 2] if "n_fibers" in spectrum.columns else spectrum
+    return 2 * np.pi / float((rows if len(rows) else spectrum)["q_per_m"].iloc[0])
+
+
+def phi_error_budget(
+    fit: CompressionFit,
+    refit,
+    *,
+    kappa_J_m,
+    kappa_stderr_J_m=0.0,
+    geometry_for=None,
+    fiber_count=None,
+    fiber_count_stderr=0.0,
+    spectra=(),
+    min_resamples=5,
+):
+    """Φ_exp's error: the fit ⊕ κ ⊕ N ⊕ the spectrum, added in quadrature.
+
+    κ and N enter by first-order propagation, their sensitivities from refits at ±1σ; N
+    moves 𝒩, ρ and d through ``geometry_for(N)``.  The spectrum, measured on a few tens of
+    fibers, enters as the spread of Φ_exp refitted on bootstrap resamples of them
+    (``spectra``), D0 held at the fit's.
+
+    Parameters
+    ----------
+    fit : CompressionFit
+        The fit whose Φ_exp the budget is of.
+    refit : callable(kappa_J_m, geometry, spectrum=None, D0_m=None) -> CompressionFit
+        The same fit with one input changed.
+    kappa_J_m, kappa_stderr_J_m : float
+    geometry_for : callable(fiber_count) -> StackGeometry, optional
+    fiber_count, fiber_count_stderr : float, optional
+        N and its error (0: N is exact, or 𝒩 is given and N does not enter).
+    spectra : sequence of DataFrame
+        Bootstrap spectra (``q_per_m``, ``z_m2``).
+    min_resamples : int
+        Fewest successful refits for the spectrum's part to be given.
+
+    Returns
+    -------
+    fiberlab.results.PhiBudget
+    """
+    from .results import PhiBudget
+
+    parts = {"fit": fit.phi_exp_stderr}
+    warnings = []
+    try:
+        if kappa_stderr_J_m and np.isfinite(kappa_stderr_J_m) and kappa_stderr_J_m > 0:
+            hi = refit(kappa_J_m + kappa_stderr_J_m, fit.geometry).phi_exp
+            lo = refit(kappa_J_m - kappa_stderr_J_m, fit.geometry).phi_exp
+            parts["kappa"] = abs(hi - lo) / 2
+        if fiber_count_stderr and fiber_count_stderr > 0 and geometry_for is not None:
+            hi = refit(kappa_J_m, geometry_for(fiber_count + fiber_count_stderr)).phi_exp
+            lo = refit(kappa_J_m, geometry_for(fiber_count - fiber_count_stderr)).phi_exp
+            parts["fiber_count"] = abs(hi - lo) / 2
+    except FiberlabError as exc:
+        warnings.append(f"Φ_exp error propagation incomplete: {exc.reason}")
+    reps = []
+    for spec in spectra:
+        try:
+            reps.append(refit(kappa_J_m, fit.geometry, spec, fit.D0_m).phi_exp)
+        except FiberlabError:
+            continue
+    if len(reps) >= min_resamples:
+        parts["spectrum"] = float(np.std(reps, ddof=1))
+    stderr = float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
+    return PhiBudget(
+        phi_exp=fit.phi_exp,
+        stderr=stderr,
+        parts=parts,
+        n_resamples=len(reps),
+        resample_mean=float(np.mean(reps)) if reps else float("nan"),
+        warnings=tuple(warnings),
+    )

@@ -622,7 +622,7 @@ def _write_sample(folder: Path, res):
                 cdir / f"{stem}.csv",
                 float_format="%.4f",
             )
-    overlays = res.figures.get("overlays", {})
+    overlays = res.overlays
     if overlays:
         qdir = folder / "qc"
         qdir.mkdir(exist_ok=True)

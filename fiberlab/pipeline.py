@@ -20,7 +20,18 @@ import pandas as pd
 
 from .config import SampleConfig, load_sample_config
 from .errors import FiberlabError, InputError, StageError
+from .masses import WeighingResult
 from .outputs import sha256_file
+from .results import (
+    RECORDERS,
+    CompressionResult,
+    CycleFit,
+    KappaResult,
+    OscillationResult,
+    RelaxationResult,
+    ShapesResult,
+    StretchingResult,
+)
 from .text import decodable, printable, shown_path
 
 __all__ = ["QUALITY", "SampleResult", "find_samples", "analyse_sample", "run_experiment", "STAGES"]
@@ -33,18 +44,6 @@ QUALITY = {
 }
 
 
-@dataclass(frozen=True)
-class ShapesOutput:
-    """What the shapes stage hands on: the spectrum, and the modes table it was made from
-    (whose fiber bootstrap carries the spectrum's uncertainty into Φ_exp)."""
-
-    spectrum: pd.DataFrame
-    modes: pd.DataFrame
-    #: the clamped-end fibers' modes, for P_self (None: fewer than MIN_THEORY_FIBERS), and why
-    theory_modes: pd.DataFrame | None = None
-    theory_note: str = ""
-
-
 STAGES = ("weighing", "shapes", "oscillation", "stretching", "kappa", "compression", "relaxation")
 IMAGE_EXT = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv")
@@ -52,25 +51,38 @@ VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv")
 
 @dataclass
 class SampleResult:
-    """Everything one sample produced; plain data (picklable for processes and Dask)."""
+    """Everything one sample produced; plain data (picklable for processes and Dask).
+
+    Each stage's typed result (:mod:`fiberlab.results`) is an attribute named after the
+    stage (None when it did not run or failed); results.json and the report are built from
+    them.  ``tables``, ``centerlines``, ``overlays`` and ``exclusions`` are what the stages
+    measured on the way, kept even when a stage fails after them (written as files).
+    """
 
     name: str
     folder: str
     material: str = ""
     settings: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)  # relative path → sha256
-    values: dict = field(default_factory=dict)  # results.json entries (SI)
     skipped: dict = field(default_factory=dict)  # stage → reason
     errors: dict = field(default_factory=dict)  # file → message
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     tables: dict = field(default_factory=dict)  # name → DataFrame (written as CSV)
     centerlines: dict = field(default_factory=dict)  # "<stem>_<i>" → (N, 2) px
-    figures: dict = field(default_factory=dict)  # data the report's figures are drawn from
+    overlays: dict = field(default_factory=dict)  # photo name → QC picture (PNG bytes)
+    exclusions: list = field(default_factory=list)  # {"image", "reason"} per left-out object
     #: "ok" (no errors), "partial" (some files or stages failed; results from the rest) or
     #: "failed" (nothing could be measured)
     status: str = "ok"
     internal: list = field(default_factory=list)  # tracebacks of internal errors (results.json)
+    weighing: WeighingResult | None = None
+    shapes: ShapesResult | None = None
+    oscillation: OscillationResult | None = None
+    stretching: StretchingResult | None = None
+    kappa: KappaResult | None = None
+    compression: CompressionResult | None = None
+    relaxation: RelaxationResult | None = None
 
     @property
     def failed(self) -> bool:
@@ -79,8 +91,21 @@ class SampleResult:
     def error(self, path, message):
         self.errors[shown_path(path)] = printable(message)
 
+    def stage_results(self) -> dict:
+        """Stage name → its typed result, for the stages that produced one, in stage order."""
+        return {s: getattr(self, s) for s in STAGES if getattr(self, s) is not None}
+
+    @property
+    def values(self) -> dict:
+        """The measured values as in results.json (SI), built from the stage results by
+        :data:`fiberlab.results.RECORDERS`."""
+        out = {}
+        for stage, result in self.stage_results().items():
+            out.update(RECORDERS[stage](result))
+        return out
+
     def results_json(self) -> dict:
-        out = dict(self.values)
+        out = self.values
         out["status"] = self.status
         out["skipped"] = dict(self.skipped)
         out["errors"] = dict(self.errors)
@@ -312,8 +337,8 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         overlays[path.name] = _overlay_png(img, kept, det, left_out)
         del img, lines, det  # the next photo's peak must not stack on this one's (budget)
     # what was measured is kept (QC pictures, centerlines, modes) even when the fit fails
-    res.figures["overlays"] = overlays
-    res.figures["exclusions"] = exclusions
+    res.overlays.update(overlays)
+    res.exclusions.extend(exclusions)
     if not fibers:
         if steep:
             raise StageError(
@@ -339,24 +364,19 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         subtract_floor=cfg.get("shapes", "subtract_floor"),
         criteria=criteria,
     )
-    spec = fit.spectrum
-    res.tables["spectrum"] = spec
-    slopes = [fm.max_slope for _, _, fm in fibers]
+    res.tables["spectrum"] = fit.spectrum
     n_free = sum(fm.ends == "free" for _, _, fm in fibers)
-    res.values.update(
-        {
-            "alpha": fit.alpha if fit.ok else None,
-            "alpha_stderr": fit.alpha_stderr if fit.ok else None,
-            "alpha_verdict": fit.verdict,
-            "alpha_fit_range_per_m": [fit.q_min_per_m, fit.q_max_per_m],
-            "alpha_rms_log_residual": fit.rms_log_residual,
-            "alpha_chi2_reduced": fit.chi2_reduced,
-            "zeta_rms_m": fit.zeta_rms_m if n_free == 0 else zeta_rms_m(table),
-            "n_fibers": len(fibers),
-            "n_fibers_free_ends": n_free,
-            "max_slope": float(np.max(slopes)),
-            "k_max_resolved": int(max(fm.k_max_resolved for _, _, fm in fibers)),
-        }
+    theory, note = select_theory_modes(table)
+    out = ShapesResult(
+        fit=fit,
+        modes=table,
+        n_fibers=len(fibers),
+        n_free_ends=n_free,
+        max_slope=float(max(fm.max_slope for _, _, fm in fibers)),
+        k_max_resolved=int(max(fm.k_max_resolved for _, _, fm in fibers)),
+        zeta_rms_m=fit.zeta_rms_m if n_free == 0 else zeta_rms_m(table),
+        theory_modes=theory,
+        theory_note=note,
     )
     ends = cfg.get("shapes", "ends")
     res.notes.append(
@@ -364,20 +384,13 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
         f"([shapes] ends = {ends!r}; per fiber in modes.csv)"
     )
     if not fit.ok:
-        why = "; ".join(fit.reasons)
-        res.values["alpha_withheld"] = why
-        res.warnings.append(f"α withheld: {why} (the spectrum is still written and plotted)")
+        res.warnings.append(
+            f"α withheld: {out.withheld} (the spectrum is still written and plotted)"
+        )
     res.warnings.extend(fit.warnings)
-    res.figures["spectrum"] = {
-        "alpha": fit.alpha if fit.ok else None,
-        "amplitude": fit.amplitude,
-        "q_range": [fit.q_min_per_m, fit.q_max_per_m],
-        "withheld": None if fit.ok else "; ".join(fit.reasons),
-    }
-    theory, note = select_theory_modes(table)
     if theory is not None and note:
         res.notes.append(f"compression: {note}")
-    return ShapesOutput(spec, table, theory, note)
+    return out
 
 
 def _overlay_png(img, centerlines, detection, excluded=(), max_px=1600):
@@ -408,19 +421,6 @@ def _stage_weighing(res: SampleResult, cfg: SampleConfig, inv: Inventory):
         Ly_m=cfg.get("compression", "Ly"),
     )
     res.tables["masses"] = w.table.drop(columns="line")
-    res.values.update(
-        {
-            "linear_density_kg_per_m": wr.linear_density_kg_m,
-            "linear_density_stderr_kg_per_m": wr.linear_density_stderr_kg_m,
-            "linear_density_sd_kg_per_m": wr.linear_density_sd_kg_m,
-            "n_weighed": wr.n_weighed,
-        }
-    )
-    if wr.fiber_count is not None:
-        res.values.update(
-            {"fiber_count_from_mass": wr.fiber_count, "fiber_count_stderr": wr.fiber_count_stderr}
-        )
-    res.figures["weighing"] = wr
     return wr
 
 
@@ -519,11 +519,8 @@ def _stage_oscillation(
         }
     if not results:
         raise StageError("no oscillation recording could be analysed", folder / "oscillation")
-    est = combine_kappa(results)
     res.tables["oscillation"] = oscillation_table(results)
-    res.values["f0_Hz"] = [r.f0_Hz for r in results]
-    res.figures["oscillation"] = traces
-    return est
+    return OscillationResult(tuple(results), combine_kappa(results), traces)
 
 
 def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
@@ -580,19 +577,8 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
             _internal_error(res, path, exc, q)
     if not fits:
         raise StageError("no stretching log could be analysed", folder / "stretching")
-    summary = summarize_stretching(fits)
     res.tables["stretching"] = stretching_table(fits)
-    res.values.update(
-        {
-            "mu0_N": summary.mu0_mean_N,
-            "mu0_stderr_N": (
-                summary.mu0_sd_N / np.sqrt(summary.n) if summary.n > 1 else fits[0].mu0_err_N
-            ),
-        }
-    )
-    res.figures["stretching"] = fits
-    res.figures["stretching_shapes"] = shapes
-    return summary.kappa_estimate()
+    return StretchingResult(tuple(fits), summarize_stretching(fits), tuple(shapes))
 
 
 def _contour_length(chord_m, a):
@@ -618,19 +604,27 @@ def _stage_kappa(res, cfg, osc, stretch):
         return None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        choice = choose_kappa(oscillation=osc, stretching=stretch, config_kappa_J_m=cfg_kappa)
+        choice = choose_kappa(
+            oscillation=osc.kappa if osc else None,
+            stretching=stretch.kappa if stretch else None,
+            config_kappa_J_m=cfg_kappa,
+        )
     res.warnings.extend(str(w.message) for w in caught)
     err = choice.kappa_err_J_m
     if choice.source == "config":
         err = cfg.get("fiber", "kappa_stderr", float("nan"))
-    res.values.update(
-        {"kappa_J_m": choice.kappa_J_m, "kappa_stderr_J_m": err, "kappa_source": choice.source}
+    return KappaResult(choice.kappa_J_m, err, choice.source, tuple(choice.messages))
+
+
+def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
+    from .compression import (
+        default_wavelength_m,
+        fit_compression,
+        fit_stress,
+        phi_error_budget,
+        read_compression_ramps,
+        stack_geometry,
     )
-    return choice
-
-
-def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
-    from .compression import fit_compression, fit_stress, read_compression_ramps, stack_geometry
     from .shapes import spectrum_replicates, theory_spectrum
 
     logs = inv.files("compression", (".csv",))
@@ -639,17 +633,17 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
         return None
     # P(D), D0 and the peer laws need neither κ nor the spectrum: only P_self/Φ_exp do
     theory_missing = None
-    if spectrum is None:
+    if shapes is None:
         theory_missing = "no measured spectrum (the shapes stage did not run)"
-    elif res.values.get("alpha_verdict") != "ok":
+    elif not shapes.ok:
         # P_self from a spectrum without a trustworthy power-law range is fitted to noise or
         # end leakage (it gave Φ_exp = 7e16 on free hair snippets)
         theory_missing = (
-            "the measured spectrum has no trustworthy power-law range "
-            f"(α withheld: {res.values.get('alpha_withheld')})"
+            f"the measured spectrum has no trustworthy power-law range (α withheld: "
+            f"{shapes.withheld})"
         )
-    elif spectrum.theory_modes is None:
-        theory_missing = spectrum.theory_note
+    elif shapes.theory_modes is None:
+        theory_missing = shapes.theory_note
     elif kappa is None:
         theory_missing = "no bending modulus κ"
     if len(logs) > 1:
@@ -682,13 +676,11 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
         "fit_min_stress_Pa": cfg.get("compression", "fit_min_stress"),
         "fit_max_D0_over_D": cfg.get("compression", "fit_max_D0_over_D"),
     }
-
-    theory_spec = None if theory_missing else theory_spectrum(spectrum.theory_modes)
+    theory_spec = None if theory_missing else theory_spectrum(shapes.theory_modes)
     lam = cfg.get("compression", "wavelength")
     if lam is None and theory_spec is not None:
-        # λ of P_ref: the first mode that at least two fibers measure
-        rows = theory_spec[theory_spec["n_fibers"] >= 2]
-        lam = 2 * np.pi / float((rows if len(rows) else theory_spec)["q_per_m"].iloc[0])
+        lam = default_wavelength_m(theory_spec)
+    kappa_J_m = kappa.kappa_J_m if kappa else None
 
     def fit_with(log, kappa_J_m, g, spec=None, D0_m=None):
         if theory_missing:
@@ -735,108 +727,64 @@ def _stage_compression(res, cfg, inv, q, spectrum, kappa, weighing=None):
             )
         elif ramps.unloading and ramps.unloading[0] is not None:
             res.notes.append(f"compression: the loading ramp ({lines}) is used, not the unloading")
-        fit = fit_with(log, kappa.kappa_J_m if kappa else None, geom)
+        fit = fit_with(log, kappa_J_m, geom)
     except FiberlabError as exc:
         res.error(exc.path or path, exc.reason)
         res.skipped["compression"] = f"failed: {exc.reason}"
         return None
+    budget = None
     if theory_missing:
         res.skipped["Φ_exp (P_self)"] = theory_missing
-        parts, phi_err = {}, float("nan")
     else:
-        parts, phi_err = _phi_error(res, fit, lambda k, g: fit_with(log, k, g), kappa, geom,
-                                    geometry, n_fib, n_err, cfg)  # fmt: skip
-        # the spectrum is measured on a few tens of fibers: refit Φ_exp on bootstrap
-        # resamples of them (D0 held at its fit), the spread is the spectrum's share
-        reps = []
-        for spec_b in spectrum_replicates(spectrum.theory_modes, q["n_spectrum_boot"], rng=1):
-            try:
-                reps.append(fit_with(log, kappa.kappa_J_m, geom, spec_b, fit.D0_m).phi_exp)
-            except FiberlabError:
-                continue
-        if len(reps) >= 5:
-            parts["spectrum"] = float(np.std(reps, ddof=1))
-            phi_err = float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
+        budget = phi_error_budget(
+            fit,
+            lambda k, g, spec=None, D0_m=None: fit_with(log, k, g, spec, D0_m),
+            kappa_J_m=kappa_J_m,
+            kappa_stderr_J_m=kappa.kappa_stderr_J_m,
+            geometry_for=geometry,
+            fiber_count=n_fib,
+            # with 𝒩 given, N does not enter the model
+            fiber_count_stderr=n_err if cfg.get("compression", "planes") is None else 0.0,
+            spectra=spectrum_replicates(shapes.theory_modes, q["n_spectrum_boot"], rng=1),
+        )
+        res.warnings.extend(budget.warnings)
+        if "spectrum" in budget.parts:
             res.notes.append(
-                f"compression: Φ_exp over {len(reps)} bootstrap resamples of the fibers: "
-                f"{np.mean(reps):.4g} ± {parts['spectrum']:.2g}"
+                f"compression: Φ_exp over {budget.n_resamples} bootstrap resamples of the "
+                f"fibers: {budget.resample_mean:.4g} ± {budget.parts['spectrum']:.2g}"
             )
     res.notes.extend(f"compression: {n}" for n in fit.notes)
     res.warnings.extend(f"{path.name}: {p.warning}" for p in fit.peers if p.warning)
     res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
     res.tables["compression"] = fit.table.drop(columns="in_fit")
-    res.values.update(
-        {
-            "rho_per_m": geom.rho_per_m,
-            "fiber_count": geom.fiber_count,
-            "planes_count": geom.planes_count,
-            "d0_m": fit.d0_m,
-            "D0_m": fit.D0_m,
-            "D0_detected": fit.D0_detected,
-            "compression_cycles_in_log": ramps.n_cycles,
-            "compression_rows_used": [int(log.lines.min()), int(log.lines.max())],
-            "peer_laws": {
-                p.name: {"params": p.params, "stderr": p.stderr, "aic": p.aic} for p in fit.peers
-            },
-        }
-    )
-    if not theory_missing:
-        res.values.update(
-            {
-                "phi_exp": fit.phi_exp,
-                "phi_exp_stderr": phi_err,
-                "phi_exp_stderr_parts": parts,
-                "wavelength_m": fit.wavelength_m,
-                "p_self_k_max_per_m": fit.k_max_per_m,
-                "p_self_n_modes": fit.n_modes,
-                "compression_aic": fit.aic,
-                "compression_rms_log_residual": fit.rms_log_residual,
-            }
-        )
+    cycles = []
     if cycle == "all" and ramps.n_cycles > 1:
-        per = []
         for i, ramp in enumerate(ramps.loading):
-            entry = {"cycle": i + 1, "hysteresis": ramps.hysteresis(i),
-                     "lines": [int(ramp.lines.min()), int(ramp.lines.max())]}  # fmt: skip
+            where = (int(ramp.lines.min()), int(ramp.lines.max()))
             try:
-                f = (
-                    fit
-                    if i == first - 1
-                    else fit_with(ramp, kappa.kappa_J_m if kappa else None, geom)
-                )
-                entry.update(D0_m=f.D0_m)
-                if not theory_missing:  # the fit's own error: the budget is cycle 1's
-                    entry.update(phi_exp=f.phi_exp, phi_exp_fit_stderr=f.phi_exp_stderr)
+                f = fit if i == first - 1 else fit_with(ramp, kappa_J_m, geom)
             except FiberlabError as exc:
-                entry["error"] = exc.reason
                 res.warnings.append(f"{path.name}: cycle {i + 1} could not be fitted: {exc.reason}")
-            per.append(entry)
-        res.values["compression_cycles"] = per
-    if n_err:
-        res.values["fiber_count_stderr"] = n_err
-        if cfg.get("compression", "rho") is None:  # an overridden ρ carries no N error
-            res.values["rho_stderr_per_m"] = weighing.rho_stderr_per_m
-    res.figures["compression"] = fit
-    return log, fit
-
-
-def _phi_error(res, fit, refit, kappa, geom, geometry, n_fib, n_err, cfg):
-    """Φ_exp's error: the fit ⊕ κ ⊕ N (hence 𝒩, ρ and d), first-order propagation with
-    sensitivities from refits at ±1σ of each input, added in quadrature."""
-    parts = {"fit": fit.phi_exp_stderr}
-    k_err = res.values.get("kappa_stderr_J_m")  # as resolved by the kappa stage
-    try:
-        if k_err and np.isfinite(k_err) and k_err > 0:
-            hi = refit(kappa.kappa_J_m + k_err, geom).phi_exp
-            lo = refit(kappa.kappa_J_m - k_err, geom).phi_exp
-            parts["kappa"] = abs(hi - lo) / 2
-        if n_err and n_err > 0 and cfg.get("compression", "planes") is None:
-            hi = refit(kappa.kappa_J_m, geometry(n_fib + n_err)).phi_exp
-            lo = refit(kappa.kappa_J_m, geometry(n_fib - n_err)).phi_exp
-            parts["fiber_count"] = abs(hi - lo) / 2
-    except FiberlabError as exc:
-        res.warnings.append(f"Φ_exp error propagation incomplete: {exc.reason}")
-    return parts, float(np.sqrt(sum(v**2 for v in parts.values() if np.isfinite(v))))
+                cycles.append(CycleFit(i + 1, where, ramps.hysteresis(i), error=exc.reason))
+                continue
+            # the fit's own error: the whole budget is cycle 1's
+            phi = {} if theory_missing else {"phi_exp": f.phi_exp}
+            if phi:
+                phi["phi_exp_fit_stderr"] = f.phi_exp_stderr
+            cycles.append(CycleFit(i + 1, where, ramps.hysteresis(i), D0_m=f.D0_m, **phi))
+    return CompressionResult(
+        fit=fit,
+        log=log,
+        n_cycles=ramps.n_cycles,
+        theory_missing=theory_missing,
+        budget=budget,
+        cycles=tuple(cycles),
+        fiber_count_stderr=n_err,
+        # an overridden ρ carries no N error
+        rho_stderr_per_m=(
+            weighing.rho_stderr_per_m if n_err and cfg.get("compression", "rho") is None else None
+        ),
+    )
 
 
 def _stage_relaxation(res, cfg, inv, q, compression):
@@ -846,7 +794,7 @@ def _stage_relaxation(res, cfg, inv, q, compression):
     logs = inv.files("relaxation", (".csv",))
     if not logs:
         res.skipped["relaxation"] = "no logs in relaxation/"
-        return
+        return None
     fits = []
     for path in logs:
         try:
@@ -858,31 +806,17 @@ def _stage_relaxation(res, cfg, inv, q, compression):
             _internal_error(res, path, exc, q)
     if not fits:
         raise StageError("no relaxation log could be analysed", folder / "relaxation")
-    res.values["relaxation"] = {
-        f.name: {
-            "law": f.best,
-            "params": {k: v[0] for k, v in f.params[f.best].items()},
-            "params_stderr": {k: v[1] for k, v in f.params[f.best].items()},
-            "aic": f.aic,
-            "relaxed_at_20s": f.relaxed_at_20s,
-            "relaxed_at_end": f.relaxed_at_end,
-            "duration_s": f.duration_s,
-        }
-        for f in fits
-    }
-    res.figures["relaxation"] = fits
     if compression is None:
-        return
-    log, fit = compression
+        return RelaxationResult(tuple(fits))
+    log = compression.log
     if log.time_s is None:
         res.notes.append(
             "relaxation: the compression log has no time column; strain-rate check not done"
         )
-        return
-    chk = strain_rate_check(fits[0], time_s=log.time_s, gap_m=log.gap_m, D0_m=fit.D0_m)
-    res.values["compression_duration_s"] = chk.duration_s
-    res.values["compression_strain_rate_per_s"] = chk.strain_rate_per_s
-    res.values["relaxation_over_compression"] = chk.predicted_relaxation
+        return RelaxationResult(tuple(fits))
+    chk = strain_rate_check(
+        fits[0], time_s=log.time_s, gap_m=log.gap_m, D0_m=compression.fit.D0_m
+    )
     if not chk.valid:
         res.warnings.append(
             f"the compression lasted {chk.duration_s:.3g} s (strain rate "
@@ -890,6 +824,7 @@ def _stage_relaxation(res, cfg, inv, q, compression):
             f"loses {100 * chk.predicted_relaxation:.1f} % of the stress in that time "
             f"(> {100 * MAX_RELAXATION:.0f} %): compress faster"
         )
+    return RelaxationResult(tuple(fits), chk)
 
 
 def _internal_error(res: SampleResult, where, exc: BaseException, q: dict, stage=None):
@@ -983,6 +918,7 @@ def _run_stages(res: SampleResult, folder: Path, root: Path, q: dict, outputs: d
     def guarded(stage, fn, *args):
         try:
             outputs[stage] = fn(*args)
+            setattr(res, stage, outputs[stage])
         except FiberlabError as exc:
             res.error(exc.path or folder, exc.reason)
             res.skipped.setdefault(stage, f"failed: {exc.reason}")

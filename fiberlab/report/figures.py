@@ -162,18 +162,24 @@ def _sample_figure_makers(res):
 
     label = plain(res.name)
     out = []
-    if "spectrum" in res.figures and "spectrum" in res.tables:
+    if res.shapes is not None:
+        fit = res.shapes.fit
+        line = {
+            "alpha": fit.alpha if fit.ok else None,
+            "amplitude": fit.amplitude,
+            "q_range": [fit.q_min_per_m, fit.q_max_per_m],
+            "withheld": res.shapes.withheld,
+        }
         out.append(
             (
                 "Roughness spectrum with power-law fit (cf. paper Fig. 5)",
                 lambda: spectrum_figure(
-                    res.tables["spectrum"],
-                    res.figures["spectrum"],
-                    title=f"{label}: shape spectrum",
+                    res.shapes.spectrum, line, title=f"{label}: shape spectrum"
                 ),
             )
         )
-    for name, tr in res.figures.get("oscillation", {}).items():
+    traces = res.oscillation.traces if res.oscillation is not None else {}
+    for name, tr in traces.items():
         out.append(
             (
                 f"Oscillation {name}: trace, fit and spectral density (cf. Fig. 6)",
@@ -187,15 +193,15 @@ def _sample_figure_makers(res):
                 ),
             )
         )
-    if res.figures.get("stretching"):
+    if res.stretching is not None:
+        st = res.stretching
         out.append(
             (
                 "Stretching curves with fits (cf. Fig. 8)",
-                lambda: plot_stretching(res.figures["stretching"], title=f"{label}: stretching"),
+                lambda: plot_stretching(list(st.fits), title=f"{label}: stretching"),
             )
         )
-        shapes = res.figures.get("stretching_shapes", [])
-        for fit, (x_m, zeta_m) in zip(res.figures["stretching"], shapes, strict=False):
+        for fit, (x_m, zeta_m) in zip(st.fits, st.shapes, strict=True):
             out.append(
                 (
                     f"Reference shape of {fit.name}: measured centerline (chord frame) and "
@@ -208,21 +214,19 @@ def _sample_figure_makers(res):
                     ),
                 )
             )
-    if "compression" in res.figures:
+    if res.compression is not None:
         out.append(
             (
                 "Compression: data and laws (cf. Figs. 10–11)",
-                lambda: compression_figure(
-                    res.figures["compression"], title=f"{label}: compression"
-                ),
+                lambda: compression_figure(res.compression.fit, title=f"{label}: compression"),
             )
         )
-    if res.figures.get("relaxation"):
+    if res.relaxation is not None:
         out.append(
             (
                 "Stress relaxation at fixed deformation with the two fitted laws",
                 lambda: relaxation_figure(
-                    res.figures["relaxation"], title=f"{label}: stress relaxation"
+                    list(res.relaxation.fits), title=f"{label}: stress relaxation"
                 ),
             )
         )

@@ -28,25 +28,31 @@ TABLE1_COLUMNS = [
 ]
 
 
+def _linear_density(res):
+    """μ of Table 1 and its spread: sample.toml's, else the weighing's (sd over fibers)."""
+    fiber = res.settings.get("fiber", {})
+    if fiber.get("linear_density") is not None:
+        return fiber["linear_density"], fiber.get("linear_density_stderr")
+    if res.weighing is not None:
+        return res.weighing.linear_density_kg_m, res.weighing.linear_density_sd_kg_m
+    return None, None
+
+
 def table1_row(res):
-    v = res.values
-    mu = res.settings.get("fiber", {}).get("linear_density")
-    mu_err = res.settings.get("fiber", {}).get("linear_density_stderr")
-    if mu is None and "linear_density_kg_per_m" in v:
-        mu, mu_err = v["linear_density_kg_per_m"], v["linear_density_sd_kg_per_m"]
+    """One row of the paper's Table 1, from the sample's stage results."""
+    k, st, sh, c = res.kappa, res.stretching, res.shapes, res.compression
+    phi = c.phi_exp if c is not None else None
     return [
         res.name,
         res.material or "–",
-        format_pm(mu, mu_err, scale=1e7),
-        format_pm(v.get("kappa_J_m"), v.get("kappa_stderr_J_m")),
-        v.get("kappa_source", "–"),
-        format_pm(v.get("mu0_N"), v.get("mu0_stderr_N")),
-        format_pm(v.get("rho_per_m"), scale=1e-3),
-        format_pm(v.get("alpha"), v.get("alpha_stderr"))
-        if v.get("alpha_verdict", "ok") == "ok"
-        else "withheld",
-        format_pm(v.get("zeta_rms_m"), scale=1e6),
-        format_pm(v.get("phi_exp"), v.get("phi_exp_stderr")),
+        format_pm(*_linear_density(res), scale=1e7),
+        format_pm(k.kappa_J_m, k.kappa_stderr_J_m) if k else "–",
+        k.source if k else "–",
+        format_pm(*st.mu0) if st else "–",
+        format_pm(c.geometry.rho_per_m, scale=1e-3) if c else "–",
+        ("withheld" if sh.alpha is None else format_pm(*sh.alpha)) if sh else "–",
+        format_pm(sh.zeta_rms_m, scale=1e6) if sh else "–",
+        format_pm(*phi) if phi else "–",
         res.status,
     ]
 
@@ -84,135 +90,131 @@ class Report:
 
 
 def _facts(res):
-    v = res.values
+    """(label, text) of every value a sample's section shows, from its stage results."""
     f = []
-    if "alpha" in v:
-        lo, hi = v["alpha_fit_range_per_m"]
-        sub = res.settings.get("shapes", {}).get("subtract_floor")
-        subtracted = " (noise floor subtracted)" if sub else ""
-        alpha = (
-            format_pm(v["alpha"], v.get("alpha_stderr"))
-            if v["alpha"] is not None
-            else f"withheld: {v.get('alpha_withheld', '')}"
-        )
-        f += [
-            ("α (bootstrap error)", alpha),
-            (
-                "fit quality",
-                f"rms of ln residuals {v.get('alpha_rms_log_residual', float('nan')):.3g}, "
-                f"χ²/dof {v.get('alpha_chi2_reduced', float('nan')):.3g}",
-            ),
-            ("fit range q (1/mm)", f"{lo * 1e-3:.3g} – {hi * 1e-3:.3g}" + subtracted),
-            ("fibers measured", str(v["n_fibers"])),
-            ("⟨ζ0²⟩^½ (µm)", format_pm(v["zeta_rms_m"], scale=1e6)),
-            ("largest |ζ0'|", f"{v['max_slope']:.3g}"),
-        ]
-    if "f0_Hz" in v:
-        f.append(("f0 per recording (Hz)", ", ".join(f"{x:.5g}" for x in v["f0_Hz"])))
-    if "kappa_J_m" in v:
-        f.append(
-            (
-                "κ (J·m)",
-                f"{format_pm(v['kappa_J_m'], v.get('kappa_stderr_J_m'))} from {v['kappa_source']}",
-            )
-        )
-    if "mu0_N" in v:
-        f.append(("μ0 (N)", format_pm(v["mu0_N"], v.get("mu0_stderr_N"))))
-    if "linear_density_kg_per_m" in v:
+    if res.shapes is not None:
+        f += _shapes_facts(res)
+    if res.oscillation is not None:
+        f0 = ", ".join(f"{r.f0_Hz:.5g}" for r in res.oscillation.recordings)
+        f.append(("f0 per recording (Hz)", f0))
+    if res.kappa is not None:
+        k = res.kappa
+        f.append(("κ (J·m)", f"{format_pm(k.kappa_J_m, k.kappa_stderr_J_m)} from {k.source}"))
+    if res.stretching is not None:
+        f.append(("μ0 (N)", format_pm(*res.stretching.mu0)))
+    if res.weighing is not None:
+        w = res.weighing
         f.append(
             (
                 "μ from weighing (µg/cm)",
-                f"{v['linear_density_kg_per_m'] * 1e7:.4g} (sd over {v['n_weighed']} fibers "
-                f"{v['linear_density_sd_kg_per_m'] * 1e7:.2g}, error of the mean "
-                f"{v['linear_density_stderr_kg_per_m'] * 1e7:.2g})",
+                f"{w.linear_density_kg_m * 1e7:.4g} (sd over {w.n_weighed} fibers "
+                f"{w.linear_density_sd_kg_m * 1e7:.2g}, error of the mean "
+                f"{w.linear_density_stderr_kg_m * 1e7:.2g})",
             )
         )
-    if "fiber_count_from_mass" in v:
-        f.append(
-            ("N from stack mass", format_pm(v["fiber_count_from_mass"], v["fiber_count_stderr"]))
-        )
-    if "D0_m" in v:
-        theory = v.get("phi_exp") is not None
-        if theory:
-            parts = v.get("phi_exp_stderr_parts", {})
+        if w.fiber_count is not None:
+            f.append(("N from stack mass", format_pm(w.fiber_count, w.fiber_count_stderr)))
+    if res.compression is not None:
+        check = res.relaxation.check if res.relaxation is not None else None
+        f += _compression_facts(res.compression, check)
+    if res.relaxation is not None:
+        for r in res.relaxation.fits:
+            ps = ", ".join(
+                f"{name} = {format_pm(v, e)}" for name, (v, e) in r.params[r.best].items()
+            )
             f.append(
                 (
-                    "Φ_exp",
-                    format_pm(v["phi_exp"], v.get("phi_exp_stderr"))
-                    + (
-                        " (error: fit ⊕ "
-                        + " ⊕ ".join(k for k in parts if k != "fit")
-                        + ", first-order propagation)"
-                        if len(parts) > 1
-                        else " (fit error)"
-                    ),
+                    f"relaxation {r.name}",
+                    f"{r.best} ({ps}); relaxed {format_pct(r.relaxed_at_20s)} at 20 s, "
+                    f"{format_pct(r.relaxed_at_end)} at {r.duration_s:.3g} s",
                 )
             )
-        f += [
-            ("D0 (mm)", f"{v['D0_m'] * 1e3:.4g} ({'fitted' if v['D0_detected'] else 'given'})"),
-            ("d0 (mm)", f"{v['d0_m'] * 1e3:.4g}"),
-            (
-                "N, fibers per plane, ρ (1/mm)",
-                f"{v['fiber_count']:.4g}, {v['planes_count']:.4g}, {v['rho_per_m'] * 1e-3:.4g}",
-            ),
-        ]
-        if "compression_rows_used" in v:
-            lo, hi = v["compression_rows_used"]
-            n = v.get("compression_cycles_in_log", 1)
-            f.append(("log rows fitted", f"lines {lo}–{hi} ({n} loading ramp(s) in the log)"))
-        if theory:
-            f.append(
-                (
-                    "P_self UV cutoff",
-                    f"k_max q = {v['p_self_k_max_per_m'] * 1e-3:.4g} 1/mm "
-                    f"({v['p_self_n_modes']} modes)",
-                )
-            )
-        for c in v.get("compression_cycles", []):
-            phi = format_pm(c.get("phi_exp"), c.get("phi_exp_fit_stderr"))
-            f.append(
-                (
-                    f"cycle {c['cycle']}",
-                    f"Φ_exp {phi} (fit error), D0 {c.get('D0_m', float('nan')) * 1e3:.4g} mm, "
-                    f"hysteresis {format_pct(c['hysteresis'])} "
-                    f"(lines {c['lines'][0]}–{c['lines'][1]})"
-                    + (f"; {c['error']}" if "error" in c else ""),
-                )
-            )
-        if "compression_duration_s" in v:
-            f.append(
-                (
-                    "compression run",
-                    f"{v['compression_duration_s']:.3g} s, strain rate "
-                    f"{v['compression_strain_rate_per_s']:.3g}/s, relaxation over it "
-                    f"{100 * v['relaxation_over_compression']:.1f} %",
-                )
-            )
-        best = min(
-            [p["aic"] for p in v.get("peer_laws", {}).values()]
-            + ([v["compression_aic"]] if theory else [])
-        )
-        for name, p in v.get("peer_laws", {}).items():
-            vs = "ours" if theory else "the best"
-            ref = v["compression_aic"] if theory else best
-            f.append(
-                (
-                    f"{name} law",
-                    f"A = {format_pm(p['params']['A_Pa'])} Pa, "
-                    f"n = {p['params']['n']:.3g}, "
-                    f"ΔAIC vs {vs} = {p['aic'] - ref:+.1f}",
-                )
-            )
-    for name, r in v.get("relaxation", {}).items():
-        ps = ", ".join(
-            f"{k} = {format_pm(val, r['params_stderr'].get(k))}" for k, val in r["params"].items()
-        )
+    return f
+
+
+def _shapes_facts(res):
+    sh = res.shapes
+    fit = sh.fit
+    subtracted = " (noise floor subtracted)" if res.settings.get("shapes", {}).get(
+        "subtract_floor"
+    ) else ""
+    alpha = format_pm(*sh.alpha) if sh.alpha is not None else f"withheld: {sh.withheld}"
+    return [
+        ("α (bootstrap error)", alpha),
+        (
+            "fit quality",
+            f"rms of ln residuals {fit.rms_log_residual:.3g}, χ²/dof {fit.chi2_reduced:.3g}",
+        ),
+        (
+            "fit range q (1/mm)",
+            f"{fit.q_min_per_m * 1e-3:.3g} – {fit.q_max_per_m * 1e-3:.3g}" + subtracted,
+        ),
+        ("fibers measured", str(sh.n_fibers)),
+        ("⟨ζ0²⟩^½ (µm)", format_pm(sh.zeta_rms_m, scale=1e6)),
+        ("largest |ζ0'|", f"{sh.max_slope:.3g}"),
+    ]
+
+
+def _compression_facts(c, check=None):
+    fit, g, f = c.fit, c.geometry, []
+    theory = c.budget is not None
+    if theory:
+        others = [k for k in c.budget.parts if k != "fit"]
         f.append(
             (
-                f"relaxation {name}",
-                f"{r['law']} ({ps}); relaxed "
-                f"{format_pct(r['relaxed_at_20s'])} at 20 s, "
-                f"{format_pct(r['relaxed_at_end'])} at {r['duration_s']:.3g} s",
+                "Φ_exp",
+                format_pm(*c.phi_exp)
+                + (
+                    f" (error: fit ⊕ {' ⊕ '.join(others)}, first-order propagation)"
+                    if others
+                    else " (fit error)"
+                ),
+            )
+        )
+    f += [
+        ("D0 (mm)", f"{fit.D0_m * 1e3:.4g} ({'fitted' if fit.D0_detected else 'given'})"),
+        ("d0 (mm)", f"{fit.d0_m * 1e3:.4g}"),
+        (
+            "N, fibers per plane, ρ (1/mm)",
+            f"{g.fiber_count:.4g}, {g.planes_count:.4g}, {g.rho_per_m * 1e-3:.4g}",
+        ),
+    ]
+    lo, hi = c.rows_used
+    f.append(("log rows fitted", f"lines {lo}–{hi} ({c.n_cycles} loading ramp(s) in the log)"))
+    if theory:
+        f.append(
+            (
+                "P_self UV cutoff",
+                f"k_max q = {fit.k_max_per_m * 1e-3:.4g} 1/mm ({fit.n_modes} modes)",
+            )
+        )
+    for cy in c.cycles:
+        phi = format_pm(cy.phi_exp, cy.phi_exp_fit_stderr)
+        D0 = f"{cy.D0_m * 1e3:.4g}" if cy.D0_m is not None else "–"
+        f.append(
+            (
+                f"cycle {cy.cycle}",
+                f"Φ_exp {phi} (fit error), D0 {D0} mm, hysteresis "
+                f"{format_pct(cy.hysteresis)} (lines {cy.lines[0]}–{cy.lines[1]})"
+                + (f"; {cy.error}" if cy.error else ""),
+            )
+        )
+    if check is not None:
+        f.append(
+            (
+                "compression run",
+                f"{check.duration_s:.3g} s, strain rate {check.strain_rate_per_s:.3g}/s, "
+                f"relaxation over it {100 * check.predicted_relaxation:.1f} %",
+            )
+        )
+    ref = fit.aic if theory else min(p.aic for p in fit.peers)
+    vs = "ours" if theory else "the best"
+    for p in fit.peers:
+        f.append(
+            (
+                f"{p.name} law",
+                f"A = {format_pm(p.params['A_Pa'])} Pa, n = {p.params['n']:.3g}, "
+                f"ΔAIC vs {vs} = {p.aic - ref:+.1f}",
             )
         )
     return f
@@ -244,13 +246,27 @@ def build_report(results, *, title, provenance, experiment_notes=()):
     rows = [
         r
         for r in results
-        if r.values.get("phi_exp") is not None and r.values.get("alpha") is not None
+        if r.shapes is not None
+        and r.shapes.alpha is not None
+        and r.compression is not None
+        and r.compression.phi_exp is not None
     ]
     summary = None
     notes = list(experiment_notes)
     if rows:
         try:
-            fig = phi_alpha_figure([{"name": r.name, **r.values} for r in rows])
+            fig = phi_alpha_figure(
+                [
+                    {
+                        "name": r.name,
+                        "alpha": r.shapes.alpha.value,
+                        "alpha_stderr": r.shapes.alpha.stderr,
+                        "phi_exp": r.compression.phi_exp.value,
+                        "phi_exp_stderr": r.compression.phi_exp.stderr,
+                    }
+                    for r in rows
+                ]
+            )
             summary = ("Φ_exp vs α across samples (cf. paper Fig. 15)", _png(fig))
         except Exception as exc:  # the tables and the samples' sections still go out
             plt.close("all")
@@ -278,12 +294,12 @@ def build_report(results, *, title, provenance, experiment_notes=()):
                 name=res.name,
                 facts=facts,
                 figures=figs,
-                overlays=res.figures.get("overlays", {}),
+                overlays=res.overlays,
                 skipped=res.skipped,
                 errors=res.errors,
                 warnings=res.warnings,
                 notes=list(res.notes) + drawing,
-                exclusions=res.figures.get("exclusions", []),
+                exclusions=res.exclusions,
                 status=res.status,
             )
         )

@@ -1,0 +1,341 @@
+"""What each stage hands on: frozen, typed results, and the one mapping to results.json.
+
+Every stage of :mod:`fiberlab.pipeline` returns one of the classes below (or ``None`` when it
+did not run).  A :class:`~fiberlab.pipeline.SampleResult` holds them by stage; its
+``results.json`` entries and the report are built from them — never from string keys set
+across modules.  Each class's :meth:`record` is the part of ``results.json`` it owns; the
+keys are documented there and in ``docs/results.md``.
+
+Values are SI; a standard error ends in ``_stderr``, a spread over fibers in ``_sd``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "Estimate",
+    "ShapesResult",
+    "OscillationResult",
+    "StretchingResult",
+    "KappaResult",
+    "CompressionResult",
+    "PhiBudget",
+    "CycleFit",
+    "RelaxationResult",
+    "weighing_record",
+    "RECORDERS",
+]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A value with its standard error (NaN when unknown)."""
+
+    value: float
+    stderr: float = float("nan")
+
+    def __iter__(self):  # value, stderr = estimate
+        return iter((self.value, self.stderr))
+
+
+@dataclass(frozen=True)
+class ShapesResult:
+    """The shapes stage: α with its verdict, the spectrum, the modes it was made from.
+
+    ``fit`` carries α, its bootstrap error, its verdict and the spectrum table; ``modes`` is
+    every measured mode (the bootstrap of Φ_exp resamples its fibers); ``theory_modes`` are
+    the modes P_self may use (:func:`fiberlab.shapes.select_theory_modes`; None: none may),
+    with ``theory_note`` saying why.
+    """
+
+    fit: object  # fiberlab.spectra.AlphaFit
+    modes: pd.DataFrame = field(repr=False)
+    n_fibers: int
+    n_free_ends: int
+    max_slope: float
+    k_max_resolved: int
+    zeta_rms_m: float
+    theory_modes: pd.DataFrame | None = field(default=None, repr=False)
+    theory_note: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.fit.ok)
+
+    @property
+    def alpha(self) -> Estimate | None:
+        """α ± its bootstrap error, or None when withheld."""
+        return Estimate(self.fit.alpha, self.fit.alpha_stderr) if self.ok else None
+
+    @property
+    def withheld(self) -> str | None:
+        """Why α is not a result (None when it is)."""
+        return None if self.ok else "; ".join(self.fit.reasons)
+
+    @property
+    def spectrum(self) -> pd.DataFrame:
+        return self.fit.spectrum
+
+    def record(self) -> dict:
+        """``alpha``, ``alpha_stderr`` (null when withheld), ``alpha_verdict``,
+        ``alpha_fit_range_per_m``, ``alpha_rms_log_residual``, ``alpha_chi2_reduced``,
+        ``zeta_rms_m``, ``n_fibers``, ``n_fibers_free_ends``, ``max_slope``,
+        ``k_max_resolved``, and ``alpha_withheld`` (the reason) when withheld."""
+        f = self.fit
+        out = {
+            "alpha": f.alpha if self.ok else None,
+            "alpha_stderr": f.alpha_stderr if self.ok else None,
+            "alpha_verdict": f.verdict,
+            "alpha_fit_range_per_m": [f.q_min_per_m, f.q_max_per_m],
+            "alpha_rms_log_residual": f.rms_log_residual,
+            "alpha_chi2_reduced": f.chi2_reduced,
+            "zeta_rms_m": self.zeta_rms_m,
+            "n_fibers": self.n_fibers,
+            "n_fibers_free_ends": self.n_free_ends,
+            "max_slope": self.max_slope,
+            "k_max_resolved": self.k_max_resolved,
+        }
+        if not self.ok:
+            out["alpha_withheld"] = self.withheld
+        return out
+
+
+def weighing_record(w) -> dict:
+    """The weighing's part (a :class:`fiberlab.masses.WeighingResult`):
+    ``linear_density_kg_per_m`` with ``_stderr`` (of the mean) and ``_sd`` (over fibers),
+    ``n_weighed``, and ``fiber_count_from_mass``/``fiber_count_stderr`` with a stack mass."""
+    out = {
+        "linear_density_kg_per_m": w.linear_density_kg_m,
+        "linear_density_stderr_kg_per_m": w.linear_density_stderr_kg_m,
+        "linear_density_sd_kg_per_m": w.linear_density_sd_kg_m,
+        "n_weighed": w.n_weighed,
+    }
+    if w.fiber_count is not None:
+        out["fiber_count_from_mass"] = w.fiber_count
+        out["fiber_count_stderr"] = w.fiber_count_stderr
+    return out
+
+
+@dataclass(frozen=True)
+class OscillationResult:
+    """The oscillation stage: κ per recording, their combination, and each trace.
+
+    ``traces`` maps a recording's name to what its figure is drawn from: ``t``, ``y``,
+    ``unit``, ``label``, ``fit`` (the damped-sinusoid fit), ``f`` and ``psd``.
+    """
+
+    recordings: tuple  # fiberlab.oscillation.CantileverKappa, one per recording
+    kappa: object  # KappaEstimate (source "oscillation")
+    traces: dict = field(repr=False)
+
+    def record(self) -> dict:
+        """``f0_Hz``: the frequency of each recording, in file order."""
+        return {"f0_Hz": [r.f0_Hz for r in self.recordings]}
+
+
+@dataclass(frozen=True)
+class StretchingResult:
+    """The stretching stage: each log's fit, their summary, the reference shapes."""
+
+    fits: tuple  # fiberlab.stretching.StretchingFit
+    summary: object  # StretchingSummary
+    shapes: tuple = field(repr=False)  # (x_m, zeta_m) of each reference photo's centerline
+
+    @property
+    def mu0(self) -> Estimate:
+        """μ0 over fibers: mean ± sd/√n (a single fiber: its fit error)."""
+        s = self.summary
+        err = s.mu0_sd_N / np.sqrt(s.n) if s.n > 1 else self.fits[0].mu0_err_N
+        return Estimate(s.mu0_mean_N, float(err))
+
+    @property
+    def kappa(self):
+        return self.summary.kappa_estimate()
+
+    def record(self) -> dict:
+        """``mu0_N``, ``mu0_stderr_N``."""
+        mu0 = self.mu0
+        return {"mu0_N": mu0.value, "mu0_stderr_N": mu0.stderr}
+
+
+@dataclass(frozen=True)
+class KappaResult:
+    """The κ handed to the compression analysis, its error and where it came from
+    (``"oscillation"``, ``"stretching"`` or ``"config"``)."""
+
+    kappa_J_m: float
+    kappa_stderr_J_m: float
+    source: str
+    messages: tuple = ()
+
+    def record(self) -> dict:
+        """``kappa_J_m``, ``kappa_stderr_J_m``, ``kappa_source``."""
+        return {
+            "kappa_J_m": self.kappa_J_m,
+            "kappa_stderr_J_m": self.kappa_stderr_J_m,
+            "kappa_source": self.source,
+        }
+
+
+@dataclass(frozen=True)
+class PhiBudget:
+    """Φ_exp's error budget: each part (``fit``, ``kappa``, ``fiber_count``, ``spectrum``)
+    and their sum in quadrature (:func:`fiberlab.compression.phi_error_budget`)."""
+
+    phi_exp: float
+    stderr: float
+    parts: dict
+    n_resamples: int = 0
+    resample_mean: float = float("nan")
+    warnings: tuple = ()
+
+
+@dataclass(frozen=True)
+class CycleFit:
+    """One loading ramp of a cyclic log, fitted on its own (``[compression] cycle = "all"``)."""
+
+    cycle: int
+    lines: tuple  # first and last line of the ramp in the file
+    hysteresis: float
+    D0_m: float | None = None
+    phi_exp: float | None = None
+    phi_exp_fit_stderr: float | None = None
+    error: str | None = None
+
+    def record(self) -> dict:
+        out = {"cycle": self.cycle, "hysteresis": self.hysteresis, "lines": list(self.lines)}
+        if self.D0_m is not None:
+            out["D0_m"] = self.D0_m
+        if self.phi_exp is not None:
+            out["phi_exp"] = self.phi_exp
+            out["phi_exp_fit_stderr"] = self.phi_exp_fit_stderr
+        if self.error is not None:
+            out["error"] = self.error
+        return out
+
+
+@dataclass(frozen=True)
+class CompressionResult:
+    """The compression stage: the fit (P(D), D0, peer laws; P_self and Φ_exp when the
+    theory could be built), Φ_exp's error budget, the log used and its cycles.
+
+    ``theory_missing`` says why P_self/Φ_exp were not computed (None: they were).
+    """
+
+    fit: object  # fiberlab.compression.CompressionFit
+    log: object = field(repr=False)  # the CompressionLog ramp that was fitted
+    n_cycles: int
+    theory_missing: str | None = None
+    budget: PhiBudget | None = None
+    cycles: tuple = ()  # CycleFit, with cycle = "all"
+    fiber_count_stderr: float = 0.0
+    rho_stderr_per_m: float | None = None
+
+    @property
+    def geometry(self):
+        return self.fit.geometry
+
+    @property
+    def rows_used(self) -> tuple:
+        return int(self.log.lines.min()), int(self.log.lines.max())
+
+    @property
+    def phi_exp(self) -> Estimate | None:
+        """Φ_exp ± its whole error budget, or None without the theory."""
+        if self.budget is None:
+            return None
+        return Estimate(self.budget.phi_exp, self.budget.stderr)
+
+    def record(self) -> dict:
+        """``rho_per_m``, ``fiber_count``, ``planes_count``, ``d0_m``, ``D0_m``,
+        ``D0_detected``, ``compression_cycles_in_log``, ``compression_rows_used``,
+        ``peer_laws`` (name → params, stderr, aic); with the theory ``phi_exp``,
+        ``phi_exp_stderr``, ``phi_exp_stderr_parts``, ``wavelength_m``,
+        ``p_self_k_max_per_m``, ``p_self_n_modes``, ``compression_aic``,
+        ``compression_rms_log_residual``; ``compression_cycles`` with cycle = "all";
+        ``fiber_count_stderr``/``rho_stderr_per_m`` when N came from the stack mass."""
+        f, g = self.fit, self.fit.geometry
+        out = {
+            "rho_per_m": g.rho_per_m,
+            "fiber_count": g.fiber_count,
+            "planes_count": g.planes_count,
+            "d0_m": f.d0_m,
+            "D0_m": f.D0_m,
+            "D0_detected": f.D0_detected,
+            "compression_cycles_in_log": self.n_cycles,
+            "compression_rows_used": list(self.rows_used),
+            "peer_laws": {
+                p.name: {"params": p.params, "stderr": p.stderr, "aic": p.aic} for p in f.peers
+            },
+        }
+        if self.budget is not None:
+            out.update(
+                {
+                    "phi_exp": self.budget.phi_exp,
+                    "phi_exp_stderr": self.budget.stderr,
+                    "phi_exp_stderr_parts": dict(self.budget.parts),
+                    "wavelength_m": f.wavelength_m,
+                    "p_self_k_max_per_m": f.k_max_per_m,
+                    "p_self_n_modes": f.n_modes,
+                    "compression_aic": f.aic,
+                    "compression_rms_log_residual": f.rms_log_residual,
+                }
+            )
+        if self.cycles:
+            out["compression_cycles"] = [c.record() for c in self.cycles]
+        if self.fiber_count_stderr:
+            out["fiber_count_stderr"] = self.fiber_count_stderr
+            if self.rho_stderr_per_m is not None:
+                out["rho_stderr_per_m"] = self.rho_stderr_per_m
+        return out
+
+
+@dataclass(frozen=True)
+class RelaxationResult:
+    """The relaxation stage: each log's fits and, with a timed compression log, the check
+    that the compression was fast enough for the sample's relaxation."""
+
+    fits: tuple  # fiberlab.relaxation.RelaxationFit
+    check: object | None = None  # StrainRateCheck
+
+    def record(self) -> dict:
+        """``relaxation`` (log name → law, params, params_stderr, aic, relaxed_at_20s,
+        relaxed_at_end, duration_s) and, with the check, ``compression_duration_s``,
+        ``compression_strain_rate_per_s``, ``relaxation_over_compression``."""
+        out = {
+            "relaxation": {
+                f.name: {
+                    "law": f.best,
+                    "params": {k: v[0] for k, v in f.params[f.best].items()},
+                    "params_stderr": {k: v[1] for k, v in f.params[f.best].items()},
+                    "aic": f.aic,
+                    "relaxed_at_20s": f.relaxed_at_20s,
+                    "relaxed_at_end": f.relaxed_at_end,
+                    "duration_s": f.duration_s,
+                }
+                for f in self.fits
+            }
+        }
+        if self.check is not None:
+            c = self.check
+            out["compression_duration_s"] = c.duration_s
+            out["compression_strain_rate_per_s"] = c.strain_rate_per_s
+            out["relaxation_over_compression"] = c.predicted_relaxation
+        return out
+
+
+#: How each stage's result becomes its part of results.json, in stage order.
+RECORDERS = {
+    "weighing": weighing_record,
+    "shapes": lambda r: r.record(),
+    "oscillation": lambda r: r.record(),
+    "stretching": lambda r: r.record(),
+    "kappa": lambda r: r.record(),
+    "compression": lambda r: r.record(),
+    "relaxation": lambda r: r.record(),
+}
+

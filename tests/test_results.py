@@ -1,0 +1,111 @@
+"""Stage results are typed, results.json and the report are built from them (in process)."""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from fiberlab import results as R
+from fiberlab.pipeline import STAGES, SampleResult, analyse_sample
+from fiberlab.report import model
+
+DEMO = Path(__file__).resolve().parents[1] / "sample_images"
+
+
+@pytest.fixture(scope="module")
+def pp1(tmp_path_factory):
+    """The demo's PP1 (weighing, shapes, stretching, compression), analysed in process."""
+    folder = tmp_path_factory.mktemp("demo") / "PP1"
+    shutil.copytree(DEMO / "PP1", folder)
+    return analyse_sample(folder, "fast")
+
+
+def test_every_stage_that_ran_left_a_typed_result(pp1):
+    assert pp1.status == "ok", pp1.errors
+    ran = set(STAGES) - set(pp1.skipped)
+    assert ran == set(pp1.stage_results())
+    assert isinstance(pp1.shapes, R.ShapesResult)
+    assert isinstance(pp1.stretching, R.StretchingResult)
+    assert isinstance(pp1.kappa, R.KappaResult)
+    assert isinstance(pp1.compression, R.CompressionResult)
+    for result in pp1.stage_results().values():
+        if dataclasses.is_dataclass(result):
+            with pytest.raises(dataclasses.FrozenInstanceError):
+                setattr(result, dataclasses.fields(result)[0].name, None)
+
+
+def test_results_json_is_the_union_of_the_stage_records(pp1):
+    values = pp1.values
+    parts = [R.RECORDERS[s](r) for s, r in pp1.stage_results().items()]
+    assert set(values) == set().union(*parts)
+    assert values["alpha"] == pp1.shapes.alpha.value
+    assert values["phi_exp"] == pp1.compression.phi_exp.value
+    assert values["phi_exp_stderr"] == pp1.compression.budget.stderr
+    assert values["kappa_source"] == pp1.kappa.source == "stretching"
+    doc = pp1.results_json()
+    assert {"status", "skipped", "errors", "warnings"} <= set(doc)
+
+
+@pytest.mark.parametrize(
+    "cls",
+    [
+        R.ShapesResult,
+        R.StretchingResult,
+        R.KappaResult,
+        R.CompressionResult,
+        R.OscillationResult,
+        R.RelaxationResult,
+    ],
+)
+def test_each_record_documents_its_keys(cls):
+    """The docstring of ``record`` is the documentation of results.json: every key it
+    returns is named there."""
+    source = inspect.getsource(cls.record)
+    named = set(re.findall(r"``(\w+)``", cls.record.__doc__))
+    returned = set(re.findall(r'"(\w+)":', source)) | set(re.findall(r'out\["(\w+)"\]', source))
+    # keys of nested entries (peer laws, relaxation parameters) are documented with them
+    nested = {"params", "stderr", "aic", "law", "params_stderr", "relaxed_at_20s",
+              "relaxed_at_end", "duration_s"}  # fmt: skip
+    assert returned - nested <= named, returned - nested - named
+
+
+def test_weighing_record_documents_its_keys():
+    source = inspect.getsource(R.weighing_record)
+    named = set(re.findall(r"``(\w+)``", R.weighing_record.__doc__))
+    returned = set(re.findall(r'"(\w+)":', source)) | set(re.findall(r'out\["(\w+)"\]', source))
+    assert returned <= named | {"linear_density_stderr_kg_per_m", "linear_density_sd_kg_per_m",
+                                "fiber_count_stderr"}  # fmt: skip
+
+
+def test_the_report_shows_every_stage_without_falling_back(pp1):
+    facts = dict(model._facts(pp1))  # raises if the report needs a field no stage set
+    for label in ("α (bootstrap error)", "κ (J·m)", "μ0 (N)", "μ from weighing (µg/cm)",
+                  "Φ_exp", "D0 (mm)", "log rows fitted", "van Wyk law", "Toll law"):  # fmt: skip
+        assert label in facts, label
+    row = model.table1_row(pp1)
+    assert len(row) == len(model.TABLE1_COLUMNS)
+    assert "–" not in row[2:10]  # every Table 1 value of this sample is measured
+    rep = model.build_report([pp1], title="t", provenance=[])
+    section = rep.samples[0]
+    assert not any("could not be shown" in t for _, t in section.facts)
+    assert not any(n.startswith("figure not drawn") for n in section.notes), section.notes
+    captions = [c for c, *_ in section.figures]
+    assert any("spectrum" in c for c in captions)
+    assert any("Compression" in c for c in captions)
+    assert any("Stretching" in c for c in captions)
+    assert rep.summary_figure is not None
+
+
+def test_a_sample_without_stages_reports_dashes_not_errors():
+    res = SampleResult(name="empty", folder="/nowhere", status="failed")
+    assert res.values == {}
+    assert model._facts(res) == []
+    row = model.table1_row(res)
+    assert row[2:10] == ["–"] * 8
+    rep = model.build_report([res], title="t", provenance=[])
+    assert rep.summary_figure is None and rep.samples[0].figures == []
