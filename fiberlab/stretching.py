@@ -138,19 +138,21 @@ class ReferenceShape:
         return float(np.median(clamped_roots(self.q_per_m.size) / self.q_per_m))
 
     @classmethod
-    def from_centerline(cls, points_m, n_modes):
-        """Reference shape from an ordered centerline (an adapter for the image stage).
+    def from_modes(cls, fm):
+        """Reference shape from the clamped-mode decomposition of a fiber's reference photo.
 
-        The points are put in the chord frame (x along the line joining the two ends), the
-        contour length is the polyline length and the amplitudes are the projection on
-        ``n_modes`` clamped modes (:func:`fiberlab.modes.project`).  Localisation noise
-        lengthens a polyline: smooth the centerline first (the image stage does).
+        The one adapter from the image stage (:func:`fiberlab.shapes.fiber_modes`) to the
+        stretching law, with its chord frame and sign of ζ0.  The modes up to the highest
+        resolved one are kept; unresolved modes below it are zeroed, not dropped (noise-floor
+        modes would add a false length deficit and bias κ; the matrix law needs consecutive
+        modes from k = 0).  L0 is the contour length ∫₀^ℓ √(1 + ζ0'²) dx of that mode sum on
+        the chord ℓ = ``fm.length_m``, not the length of the noisy polyline.
 
         Parameters
         ----------
-        points_m : array_like, shape (m, 2)
-            Centerline points (m), ordered from one end to the other.
-        n_modes : int
+        fm : fiberlab.shapes.FiberModes
+            Of a fiber held by its clamps, so projected on the clamped modes
+            (``fiber_modes(..., ends="clamped")``).
 
         Returns
         -------
@@ -159,32 +161,68 @@ class ReferenceShape:
         Raises
         ------
         ValueError
-            Fewer than 8 points, coincident ends, or a shape that is not single-valued
-            along its chord (a loop or hook: the small-slope law does not apply).
+            Modes of the free basis, or no mode above the noise floor.
         """
-        from .modes import project
+        if fm.ends != "clamped":
+            raise ValueError(
+                f"the reference shape needs clamped-mode amplitudes, got ends={fm.ends!r} "
+                '(use fiber_modes(..., ends="clamped") for a fiber held by clamps)'
+            )
+        if fm.k_max_resolved < 0:
+            raise ValueError("no mode of the reference shape is above its noise floor")
+        n = fm.k_max_resolved + 1
+        a = np.where(fm.resolved, fm.amplitude_m, 0.0)[:n]
+        return cls(_contour_length(fm.length_m, a), fm.q_per_m[:n], a)
 
-        P = np.asarray(points_m, dtype=float)
-        if P.ndim != 2 or P.shape[1] != 2 or P.shape[0] < 8:
-            raise ValueError("points_m must be an (m, 2) array with m >= 8")
-        d = P[-1] - P[0]
-        ell = float(np.hypot(*d))
-        if ell <= 0:
-            raise ValueError("the centerline's ends coincide: no chord")
-        ex = d / ell
-        ey = np.array([-ex[1], ex[0]])
-        x = (P - P[0]) @ ex
-        z = (P - P[0]) @ ey
-        if np.any(np.diff(x) <= 0):
-            raise ValueError("centerline is not single-valued along its chord (loop or hook)")
-        L0 = float(np.sum(np.hypot(*np.diff(P, axis=0).T)))
-        a = project(x, z, int(n_modes))
-        return cls(L0, clamped_roots(int(n_modes)) / ell, a)
+    @classmethod
+    def from_centerline(cls, points_px, sigma_px, pixel_size_m, **fiber_modes_kwargs):
+        """Reference shape from an ordered centerline in pixels: :func:`fiberlab.shapes.fiber_modes`
+        with ``ends="clamped"``, then :meth:`from_modes`.
+
+        Parameters
+        ----------
+        points_px : array_like, shape (N, 2)
+            Ordered (x, y) image pixels, ends first and last (``Centerline.points_px``).
+        sigma_px : array_like, shape (N,)
+            Perpendicular 1-σ errors of the points (px): they set the noise floor that decides
+            which modes are resolved.
+        pixel_size_m : float
+        **fiber_modes_kwargs
+            ``n_modes``, ``min_wavelength_px``, ``floor_factor`` of :func:`fiber_modes`.
+
+        Returns
+        -------
+        ReferenceShape
+
+        Raises
+        ------
+        ValueError
+            Fewer than 3 points, coincident ends, a shape that is not single-valued along its
+            chord (a loop or hook: the small-slope law does not apply), or no resolved mode.
+        """
+        from .shapes import fiber_modes
+
+        if "ends" in fiber_modes_kwargs:
+            raise TypeError("from_centerline projects on the clamped modes; ends is not an option")
+        fm = fiber_modes(points_px, sigma_px, pixel_size_m, ends="clamped", **fiber_modes_kwargs)
+        return cls.from_modes(fm)
 
     def profile(self, x_m):
         """Reference shape ζ0(x) = Σ a_k Φ_k(x/ℓ) at chord positions ``x_m`` (0 … ℓ)."""
         ell = self.chord_m
         return self.a_m @ clamped_modes(np.asarray(x_m, float) / ell, self.a_m.size)
+
+
+def _contour_length(chord_m, a):
+    """∫₀^ℓ √(1 + ζ0'²) dx of the mode sum: a polyline through noisy centerline points would
+    be longer by ~σ²/h² per unit length, as large as the waviness the law measures."""
+    x, w = np.polynomial.legendre.leggauss(64)
+    edges = np.linspace(0.0, 1.0, 4 * a.size + 2)
+    h = np.diff(edges)[:, None]
+    s_q = (edges[:-1, None] + 0.5 * h * (x + 1)).ravel()
+    w_q = (0.5 * h * w).ravel()
+    slope = a @ clamped_modes(s_q, a.size, derivative=1) / chord_m
+    return float(chord_m * np.sum(w_q * np.sqrt(1.0 + slope**2)))
 
 
 def _effective_modes(shape, method, extra_modes):

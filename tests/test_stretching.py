@@ -300,20 +300,88 @@ def test_plot_reference_shape_and_profile():
     np.testing.assert_allclose(ax.lines[0].get_ydata(), z * 1e3)
 
 
-def test_reference_shape_from_a_rotated_centerline():
-    shape = random_reference_shape(seed=31, n_modes=12, rms_slope=0.05)
-    ell = shape.chord_m
-    # a densely sampled arc-length-uniform polyline of the shape, rotated and shifted
-    x = np.linspace(0, ell, 4001)
-    z = shape.profile(x)
-    ang = 0.7
-    R = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
-    pts = np.stack([x, z], 1) @ R.T + [0.01, -0.02]
-    back = ReferenceShape.from_centerline(pts, 12)
-    assert back.chord_m == pytest.approx(ell, rel=1e-12)
-    assert back.contour_length_m == pytest.approx(shape.contour_length_m, rel=1e-7)
-    np.testing.assert_allclose(back.a_m, shape.a_m, atol=1e-6 * np.abs(shape.a_m).max())
+PIXEL_M = 1e-5  # 10 µm pixels: a 2000 px chord is 2 cm
+A_TRUE = np.array([2.0e-4, -1.0e-4, 6.0e-5, -3.0e-5, 2.0e-5])  # clamped amplitudes (m)
+
+
+def _exact_contour_length(a, chord_m):
+    def ds(s):
+        slope = a @ clamped_modes(np.array([s]), a.size, derivative=1)[:, 0] / chord_m
+        return np.sqrt(1.0 + slope**2)
+
+    return chord_m * quad(ds, 0.0, 1.0, limit=200, epsabs=0, epsrel=1e-13)[0]
+
+
+def _centerline_px(a, chord_px=2000.0, n=4001, angle=0.0, shift=(0.0, 0.0)):
+    """Image points (y down) of ζ0 = Σ a_k Φ_k, ζ0 to the left of travel, rotated and shifted."""
+    x = np.linspace(0.0, chord_px, n)
+    zeta_px = a @ clamped_modes(x / chord_px, a.size) / PIXEL_M
+    # left of travel along +x in a y-down image is −y
+    pts = np.stack([x, -zeta_px], 1)
+    R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    return pts @ R.T + np.asarray(shift)
+
+
+def test_reference_shape_from_known_clamped_amplitudes():
+    from fiberlab.shapes import fiber_modes
+
+    chord_m = 2000.0 * PIXEL_M
+    exact_L0 = _exact_contour_length(A_TRUE, chord_m)
+    pts = _centerline_px(A_TRUE, angle=0.4, shift=(30.0, 700.0))
+    sigma = np.full(len(pts), 0.05)
+    shape = ReferenceShape.from_centerline(pts, sigma, PIXEL_M)
+    assert shape.chord_m == pytest.approx(chord_m, rel=1e-12)
+    assert shape.a_m.size >= A_TRUE.size
+    np.testing.assert_allclose(shape.a_m[:5], A_TRUE, rtol=0, atol=1e-9 * A_TRUE[0])
+    assert np.all(np.abs(shape.a_m[5:]) < 1e-9 * A_TRUE[0])
+    assert shape.contour_length_m == pytest.approx(exact_L0, rel=1e-12)
+    # traversed backwards: the same shape (canonical chord direction)
+    back = ReferenceShape.from_centerline(pts[::-1], sigma, PIXEL_M)
+    np.testing.assert_allclose(back.a_m, shape.a_m, rtol=0, atol=1e-12 * A_TRUE[0])
+    # one sign convention with shapes.chord_frame: the mode sum is the measured ζ0
+    fm = fiber_modes(pts, sigma, PIXEL_M, ends="clamped")
+    np.testing.assert_allclose(shape.profile(fm.x_m), fm.zeta_m, atol=1e-5 * A_TRUE[0])
+    # and from_modes is the same adapter
+    same = ReferenceShape.from_modes(fm)
+    assert same.contour_length_m == shape.contour_length_m
+    np.testing.assert_array_equal(same.a_m, shape.a_m)
+
+
+def test_reference_length_is_the_mode_sums_not_the_noisy_polylines():
+    rng = np.random.default_rng(5)
+    chord_m = 2000.0 * PIXEL_M
+    exact_L0 = _exact_contour_length(A_TRUE, chord_m)
+    pts = _centerline_px(A_TRUE, n=2001)
+    noisy = pts + rng.normal(0.0, 0.3, pts.shape) * [0, 1]  # 0.3 px perpendicular noise
+    noisy[[0, -1]] = pts[[0, -1]]
+    shape = ReferenceShape.from_centerline(noisy, np.full(len(pts), 0.3), PIXEL_M)
+    polyline = float(np.sum(np.hypot(*np.diff(noisy, axis=0).T))) * PIXEL_M
+    # the polyline overstates the length deficit L0 − ℓ 60-fold; the mode sum gets it to 0.03 %
+    assert polyline - chord_m > 20 * (exact_L0 - chord_m)
+    assert abs(shape.contour_length_m - exact_L0) < 0.01 * (exact_L0 - chord_m)
+    np.testing.assert_allclose(shape.a_m[:5], A_TRUE, rtol=0, atol=0.005 * A_TRUE[0])
+
+
+def test_from_modes_zeroes_unresolved_modes_and_refuses_what_it_cannot_use():
+    import dataclasses
+
+    from fiberlab.shapes import fiber_modes
+
+    pts = _centerline_px(A_TRUE)
+    fm = fiber_modes(pts, np.full(len(pts), 0.05), PIXEL_M, ends="clamped")
+    n = fm.k_max_resolved + 1
+    gap = fm.resolved.copy()
+    gap[2] = False  # an unresolved mode inside the band is zeroed, not dropped
+    shape = ReferenceShape.from_modes(dataclasses.replace(fm, resolved=gap))
+    assert shape.a_m.size == n and shape.a_m[2] == 0.0
+    np.testing.assert_array_equal(shape.q_per_m, fm.q_per_m[:n])
+    assert shape.a_m[1] == fm.amplitude_m[1]
+    with pytest.raises(ValueError, match="clamped-mode amplitudes"):
+        ReferenceShape.from_modes(dataclasses.replace(fm, ends="free"))
+    with pytest.raises(ValueError, match="noise floor"):
+        ReferenceShape.from_modes(dataclasses.replace(fm, resolved=np.zeros_like(fm.resolved)))
     # a hook is refused
-    hook = np.stack([np.r_[x, x[-1] - 0.2 * x[1:200]], np.r_[z, 1e-3 + 0 * x[1:200]]], 1)
+    x = np.linspace(0.0, 2000.0, 2001)
+    hook = np.stack([np.r_[x, x[-1] - 0.2 * x[1:200]], np.r_[0 * x, 5.0 + 0 * x[1:200]]], 1)
     with pytest.raises(ValueError, match="single-valued"):
-        ReferenceShape.from_centerline(hook, 12)
+        ReferenceShape.from_centerline(hook, np.full(len(hook), 0.1), PIXEL_M)
