@@ -109,3 +109,14 @@ def test_a_sample_without_stages_reports_dashes_not_errors():
     assert row[2:10] == ["–"] * 8
     rep = model.build_report([res], title="t", provenance=[])
     assert rep.summary_figure is None and rep.samples[0].figures == []
+
+
+def test_docs_name_every_key_the_demo_writes(pp1):
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
+    named = set(re.findall(r"`(\w+)`", doc))
+    keys = set(pp1.results_json())
+    for entry in pp1.values.get("relaxation", {}).values():
+        keys |= set(entry)
+    keys |= {k for law in pp1.values["peer_laws"].values() for k in law}
+    keys |= set(pp1.values["phi_exp_stderr_parts"])
+    assert keys <= named, keys - named
