@@ -4,15 +4,12 @@ import json
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from helpers import DEMO
 
 from fiberlab.cli import main
 from fiberlab.outputs import atomic_dir
-
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "sample_images"
 
 
 def run_cli(*args, cwd=None):
@@ -148,15 +145,32 @@ def test_demo_outputs_are_complete_and_self_contained(demo_run):
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".out.tmp")]
 
 
+#: |recovered − truth| allowed at --quality fast (what this CLI run uses): 1.5× the error
+#: measured with `run_experiment("sample_images", quality="fast")`, which the comments give
+#: (α absolute, κ and Φ_exp relative). The same check at --quality standard, with D0, μ0, f0
+#: and the relaxation laws, is tests/test_golden.py::test_demo_recovers_its_truth.
+FAST_TRUTH_TOLERANCE = {
+    "PP1": {"alpha": 0.073, "kappa_J_m": 0.023, "phi_exp": 0.06},  # -0.0485, +1.50 %, -3.97 %
+    "SW1": {"alpha": 0.061, "kappa_J_m": 0.00011, "phi_exp": 0.031},  # -0.0405, +0.0073 %, -2.01 %
+    "DEN (DEN)": {"alpha": 0.022, "kappa_J_m": 0.0, "phi_exp": 0.017},  # +0.0142, 0, -1.10 %
+}
+
+
 def test_demo_recovers_its_truth(demo_run):
     _, _, res = demo_run
-    for name, key in (("PP1", "PP1"), ("SW1", "SW1"), ("DEN", "DEN (DEN)")):
-        truth = json.loads((DEMO / name / "truth.json").read_text())
+    problems = []
+    for key, tol in FAST_TRUTH_TOLERANCE.items():
+        truth = json.loads((DEMO / key.split()[0] / "truth.json").read_text())
         s = res["samples"][key]
-        # measured at --quality fast: |Δα| ≤ 0.06, κ within 1.7 %, Φ_exp within 4.2 %
-        assert s["alpha"] == pytest.approx(truth["alpha"], abs=0.2)
-        assert s["kappa_J_m"] == pytest.approx(truth["kappa_J_m"], rel=0.05)
-        assert s["phi_exp"] == pytest.approx(truth["phi_exp"], rel=0.1)
+        errors = {
+            "alpha": s["alpha"] - truth["alpha"],
+            "kappa_J_m": s["kappa_J_m"] / truth["kappa_J_m"] - 1,
+            "phi_exp": s["phi_exp"] / truth["phi_exp"] - 1,
+        }
+        problems += [
+            f"{key} {q}: {e:+.3g} (±{tol[q]:g})" for q, e in errors.items() if not abs(e) <= tol[q]
+        ]
+    assert not problems, "; ".join(problems)
 
 
 def test_in_process_main_returns_exit_codes(tmp_path):
