@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import stack_log, stack_spectrum
 
 from fiberlab.compression import (
     detect_contact,
@@ -10,17 +11,13 @@ from fiberlab.compression import (
     stack_geometry,
 )
 from fiberlab.errors import InputError, StageError
-from fiberlab.spectra import pld_spectrum
-from fiberlab.synth.compression import synth_compression_log, write_compression_csv
+from fiberlab.synth.compression import write_compression_csv
 
-Q, Z = pld_spectrum(0.05, 3e-4, 3.0, 0, 149, exact_q=True)
-STACK = dict(kappa_J_m=3e-9, fiber_count=900, Lx_m=0.06, Ly_m=0.012, D0_m=0.02)
+Q, Z = stack_spectrum()
 
 
 def _log(tmp_path, style="plain", phi=8.0, seed=1, **kw):
-    g, f, t, truth = synth_compression_log(
-        q_per_m=Q, z_m2=Z, phi_exp=phi, rng=seed, force_noise_N=1e-4, **STACK, **kw
-    )
+    g, f, t, truth = stack_log(phi_exp=phi, rng=seed, **kw)
     return write_compression_csv(tmp_path / f"{style}.csv", g, f, t, style=style), g, f, truth
 
 

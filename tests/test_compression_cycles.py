@@ -1,13 +1,11 @@
 """Compression logs as instruments write them: cycles, column mapping, no κ, huge logs."""
 
-import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DEMO, run_to_results, stack_log, stack_spectrum
 
-from fiberlab.cli import main
 from fiberlab.compression import (
     MAX_FIT_POINTS,
     fit_compression,
@@ -19,12 +17,9 @@ from fiberlab.compression import (
 )
 from fiberlab.errors import InputError
 from fiberlab.spectra import pld_spectrum
-from fiberlab.synth.compression import synth_compression_log
 
-Q, Z = pld_spectrum(0.05, 3e-4, 3.0, 0, 149, exact_q=True)
-STACK = dict(kappa_J_m=3e-9, fiber_count=900, Lx_m=0.06, Ly_m=0.012, D0_m=0.02)
+Q, Z = stack_spectrum()
 GEO = stack_geometry(Lx_m=0.06, Ly_m=0.012, fiber_count=900)
-DEMO = Path(__file__).resolve().parents[1] / "sample_images"
 
 
 def cyclic_log(path, n_cycles=5, phi=8.0, seed=3):
@@ -32,9 +27,7 @@ def cyclic_log(path, n_cycles=5, phi=8.0, seed=3):
     rng = np.random.default_rng(seed)
     gaps, forces = [], []
     for _ in range(n_cycles):
-        g, f, _, truth = synth_compression_log(
-            q_per_m=Q, z_m2=Z, phi_exp=phi, rng=rng, force_noise_N=1e-4, **STACK
-        )
+        g, f, _, truth = stack_log(phi_exp=phi, rng=rng)
         gaps += [g, g[::-1][1:]]
         forces += [f, 0.7 * f[::-1][1:]]
     gap, force = np.concatenate(gaps), np.concatenate(forces)
@@ -81,9 +74,7 @@ def test_every_cycle_gives_phi_within_its_error_of_the_truth(tmp_path):
 
 
 def test_without_kappa_or_spectrum_the_stress_curve_and_peer_laws_remain(tmp_path):
-    g, f, _, truth = synth_compression_log(
-        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=1, force_noise_N=1e-4, **STACK
-    )
+    g, f, _, truth = stack_log(phi_exp=8.0, rng=1)
     from fiberlab.compression import CompressionLog
 
     order = np.argsort(-g)
@@ -100,9 +91,7 @@ def test_a_huge_log_is_fitted_on_bins_in_log_d(tmp_path):
     from fiberlab.compression import CompressionLog
 
     rng = np.random.default_rng(5)
-    g, f, _, truth = synth_compression_log(
-        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=rng, n_points=60_000, force_noise_N=1e-4, **STACK
-    )
+    g, f, _, truth = stack_log(phi_exp=8.0, rng=rng, n_points=60_000)
     order = np.argsort(-g)
     log = CompressionLog("big", g[order], f[order])
     fit = fit_compression(log, geometry=GEO, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9, D0_m=0.02)
@@ -113,15 +102,6 @@ def test_a_huge_log_is_fitted_on_bins_in_log_d(tmp_path):
     assert abs(fit.phi_exp - truth.phi_exp) < 3 * fit.phi_exp_stderr + 0.005 * truth.phi_exp
 
 
-def _run(tmp_path, capsys, exp):
-    code = main(["run", str(exp), "--out", str(tmp_path / "out"), "--quality", "fast",
-                 "--quiet", "--no-pdf"])  # fmt: skip
-    cap = capsys.readouterr()
-    assert "Traceback" not in cap.out + cap.err
-    doc = json.loads((tmp_path / "out" / "results.json").read_text())
-    return code, cap.out + cap.err, doc
-
-
 def test_compression_alone_gives_d0_and_peer_laws_and_says_why_no_phi(tmp_path, capsys):
     s = tmp_path / "exp" / "S"
     s.mkdir(parents=True)
@@ -130,7 +110,7 @@ def test_compression_alone_gives_d0_and_peer_laws_and_says_why_no_phi(tmp_path, 
         '[compression]\nLx = "60 mm"\nLy = "12 mm"\nfiber_count = 900\n'
         '[compression.columns]\ngap = "Position (mm)"\n'
     )
-    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     v = doc["samples"]["S"]
     assert code == 0 and v["status"] == "ok"
     assert v["D0_m"] > 0 and set(v["peer_laws"]) == {"van Wyk", "Toll"}
@@ -156,7 +136,7 @@ def test_a_mapped_displacement_in_kn_and_cycles_all(tmp_path, capsys):
         'cycle = "all"\n[compression.columns]\ndisplacement = "Position (mm)"\n'
         'force = { name = "Force (kN)", unit = "kN" }\n'
     )
-    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     v = doc["samples"]["S"]
     assert v["status"] == "ok", v["errors"]
     assert v["compression_cycles_in_log"] == 2 and len(v["compression_cycles"]) == 2
@@ -173,7 +153,7 @@ def test_a_mapped_column_that_is_missing_names_the_columns(tmp_path, capsys):
         '[compression]\nLx = "60 mm"\nLy = "12 mm"\nfiber_count = 900\n'
         '[compression.columns]\ngap = "Spalt (mm)"\n'
     )
-    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     assert code == 1
     assert "Spalt (mm)" in text and "Position (mm)" in text and "Load (N)" in text
 
@@ -181,9 +161,7 @@ def test_a_mapped_column_that_is_missing_names_the_columns(tmp_path, capsys):
 def test_a_law_that_does_not_follow_the_data_is_flagged():
     from fiberlab.compression import CompressionLog
 
-    g, f, _, _ = synth_compression_log(
-        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=0, force_noise_N=1e-4, **STACK
-    )
+    g, f, _, _ = stack_log(phi_exp=8.0, rng=0)
     log = CompressionLog("x", g[np.argsort(-g)], f[np.argsort(-g)])
     right = fit_compression(log, geometry=GEO, q_per_m=Q, z_m2=Z, kappa_J_m=3e-9)
     assert right.warnings == () and right.rms_log_residual < 0.1
@@ -200,9 +178,7 @@ def test_noise_on_the_gap_is_not_taken_for_cycles():
 
 
 def test_a_hold_is_left_out_of_the_loading_ramp(tmp_path):
-    gap, f, _, truth = synth_compression_log(
-        q_per_m=Q, z_m2=Z, phi_exp=8.0, rng=5, force_noise_N=1e-4, **STACK
-    )
+    gap, f, _, truth = stack_log(phi_exp=8.0, rng=5)
     gaps = np.r_[gap, np.full(2000, gap[-1])]
     forces = np.r_[f, f[-1] * np.linspace(1.0, 0.75, 2000)]  # relaxation while held
     p = tmp_path / "hold.csv"

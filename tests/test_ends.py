@@ -1,14 +1,13 @@
 """Real photos → spectra you can trust: free ends, steep fibers, a verdict on every α fit."""
 
-import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DEMO, run_to_results
 
 from fiberlab import shapes
-from fiberlab.cli import main
 from fiberlab.modes import clamped_modes, free_modes
 from fiberlab.spectra import AlphaCriteria, fit_alpha, pld_spectrum, random_pld_amplitudes
 
@@ -125,14 +124,6 @@ def test_a_bent_spectrum_is_flagged():
     assert any("not one power law" in w for w in fit.warnings)
 
 
-def _run(tmp_path, capsys, exp):
-    code = main(["run", str(exp), "--out", str(tmp_path / "out"), "--quality", "fast",
-                 "--quiet", "--no-pdf"])  # fmt: skip
-    cap = capsys.readouterr()
-    assert "Traceback" not in cap.out + cap.err
-    return code, cap.out + cap.err, json.loads((tmp_path / "out" / "results.json").read_text())
-
-
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/realdata is absent")
 def test_real_hair_scans_end_with_a_verdict_or_the_slope(tmp_path, capsys):
     exp = tmp_path / "exp"
@@ -142,7 +133,7 @@ def test_real_hair_scans_end_with_a_verdict_or_the_slope(tmp_path, capsys):
         (exp / name / "sample.toml").write_text(
             f'name = "{name}"\n[shapes]\npixel_size = "7.576 um"\nends = "free"\n'
         )
-    code, text, doc = _run(tmp_path, capsys, exp)
+    code, text, doc = run_to_results(tmp_path, capsys, exp)
     straight, curved = doc["samples"]["STRAIGHT"], doc["samples"]["CURVED"]
     # straight snippets: an α that meets its criteria, or none, with the reason
     if straight["alpha"] is None:
@@ -167,7 +158,7 @@ def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
         synth_image(shape=(500, 1400), n_fibers=2, length_px=1100, width_px=5, seed=3,
                     pixel_size_m=2e-5, slope_rms=slope).save(shapes_dir / name)  # fmt: skip
     (tmp_path / "exp" / "S" / "sample.toml").write_text('[shapes]\npixel_size = "0.02 mm"\n')
-    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     s = doc["samples"]["S"]
     assert s["n_fibers"] == 2 and s["max_slope"] <= 0.5  # the gentle photo's two fibers
     html = (tmp_path / "out" / "report.html").read_text()
@@ -175,17 +166,16 @@ def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
     # all steep: the sample fails with the slopes and the bound in one line
     (shapes_dir / "gentle.png").unlink()
     shutil.rmtree(tmp_path / "out")
-    code, text, doc = _run(tmp_path, capsys, tmp_path / "exp")
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     assert code == 1 and "no fiber is within the small-slope model: 2 fiber(s)" in text
 
 
 def test_free_ended_fibers_do_not_feed_p_self(tmp_path, capsys):
-    root = Path(__file__).resolve().parents[1] / "sample_images"
     exp = tmp_path / "exp"
-    shutil.copytree(root / "DEN", exp / "DEN")
+    shutil.copytree(DEMO / "DEN", exp / "DEN")
     toml = exp / "DEN" / "sample.toml"
     toml.write_text(toml.read_text().replace("[shapes]\n", '[shapes]\nends = "free"\n'))
-    code, text, doc = _run(tmp_path, capsys, exp)
+    code, text, doc = run_to_results(tmp_path, capsys, exp)
     s = doc["samples"]["DEN"]
     assert s["alpha"] is not None  # α from the free modes is a result
     assert "phi_exp" not in s  # P_self from a spectrum without its lowest modes is not

@@ -16,28 +16,22 @@ The ``fiberlab simulate`` faults are in tests/test_faults_simulate.py.
 from __future__ import annotations
 
 import fcntl
-import hashlib
 import json
 import os
 import shutil
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import time
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DEMO, png_bomb, run_fiberlab, snapshot
 
 from fiberlab import parallel, pipeline
-from fiberlab.cli import main
 from fiberlab.outputs import REPORT_MARKER
-
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "sample_images"
 
 FIBERS_PER_PHOTO = 2  # enough for a spectrum with a fit range (2 × 1100 px fibers)
 GOOD_TOML = 'name = "GOOD"\n[fiber]\nlength = "200 mm"\n'
@@ -55,49 +49,9 @@ fiber_count = 900
 
 
 # ---------------------------------------------------------------------------- helpers
-def snapshot(folder: Path) -> dict:
-    """sha256 of every file below ``folder`` (links not followed)."""
-    out = {}
-    for p in sorted(folder.rglob("*")):
-        if p.is_file() and not p.is_symlink():
-            out[p.relative_to(folder).as_posix()] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return out
-
-
-def run(capsys, *args):
-    code = main(["run", *map(str, args), "--quality", "fast", "--quiet"])
-    cap = capsys.readouterr()
-    assert "Traceback" not in cap.out + cap.err
-    return code, cap.out, cap.err
-
-
 def no_temp_left(parent: Path):
     left = [p.name for p in parent.iterdir() if ".tmp-" in p.name or ".old-" in p.name]
     assert not left, left
-
-
-def png_bytes(img: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", img)
-    assert ok
-    return buf.tobytes()
-
-
-def bomb_png(width=30000, height=30000) -> bytes:
-    """A valid PNG header announcing width × height, with a few rows of data (~1 kB)."""
-
-    def chunk(kind, data):
-        return (
-            struct.pack(">I", len(data))
-            + kind
-            + data
-            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
-        )
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    idat = zlib.compress(b"\x00" + b"\x80" * width)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
 
 
 @pytest.fixture(scope="module")
@@ -129,21 +83,7 @@ def good_alone(tmp_path_factory):
     """GOOD analysed alone: what every faulty run must leave it as."""
     base = tmp_path_factory.mktemp("good")
     make_good(base / "exp" / "GOOD")
-    assert (
-        main(
-            [
-                "run",
-                str(base / "exp"),
-                "--out",
-                str(base / "out"),
-                "--quality",
-                "fast",
-                "--quiet",
-                "--no-pdf",
-            ]
-        )
-        == 0
-    )
+    assert run_fiberlab(None, base / "exp", "--out", base / "out", "--no-pdf")[0] == 0
     return json.loads((base / "out" / "results.json").read_text())["samples"]["GOOD"]
 
 
@@ -162,7 +102,7 @@ def check_run(tmp_path, exp, capsys, *, code, bad_status, named=(), pdf=False, e
     before = snapshot(exp)
     out = tmp_path / "out"
     args = [exp, "--out", out, *extra] + ([] if pdf else ["--no-pdf"])
-    rc, so, se = run(capsys, *args)
+    rc, so, se = run_fiberlab(capsys, *args)
     text = so + se
     assert rc == code, text
     assert snapshot(exp) == before  # the user's files are untouched
@@ -269,7 +209,7 @@ def with_photo(exp, photo, *names):
 # ---------------------------------------------------------------------------- photos
 def test_image_bomb_is_refused_by_name_and_the_other_photos_kept(tmp_path, exp, capsys, photo):
     shapes = with_photo(exp, photo)
-    (shapes / "bomb.png").write_bytes(bomb_png())
+    (shapes / "bomb.png").write_bytes(png_bomb())
     t0 = time.perf_counter()
     _, _, bad = check_run(
         tmp_path,
@@ -468,7 +408,7 @@ def test_colliding_sample_names_all_stay_in_the_results(tmp_path, exp, capsys):
         make_good(exp / folder)
         (exp / folder / "sample.toml").write_text(GOOD_TOML.replace('"GOOD"', f'"{name}"'))
     shutil.rmtree(exp / "BAD")
-    _, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
+    _, so, se = run_fiberlab(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
     doc = json.loads((tmp_path / "out" / "results.json").read_text())
     assert len(doc["samples"]) == 4, sorted(doc["samples"])
     assert "is taken" in se
@@ -684,7 +624,7 @@ def no_analysis(monkeypatch):
 
 def refused(capsys, tmp_path, exp, out, *named, extra=()):
     before = snapshot(tmp_path)
-    rc, so, se = run(capsys, exp, "--out", out, *extra)
+    rc, so, se = run_fiberlab(capsys, exp, "--out", out, *extra)
     assert rc == 2, so + se
     assert len(se.strip().splitlines()) == 1 and se.startswith("error: ")
     for word in named:
@@ -732,9 +672,9 @@ def test_out_on_a_mount_point_is_refused_first(tmp_path, exp, capsys, no_analysi
 def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, exp, capsys):
     shutil.rmtree(exp / "BAD")
     out = tmp_path / "out"
-    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0
+    assert run_fiberlab(capsys, exp, "--out", out, "--no-pdf")[0] == 0
     first = snapshot(out)
-    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0  # its own folder: replaced
+    assert run_fiberlab(capsys, exp, "--out", out, "--no-pdf")[0] == 0  # its own folder: replaced
     assert set(snapshot(out)) == set(first)
     umask = os.umask(0)
     os.umask(umask)
@@ -754,7 +694,7 @@ def test_an_interrupted_swap_keeps_the_previous_report(tmp_path, exp, capsys, mo
 
     shutil.rmtree(exp / "BAD")
     out = tmp_path / "out"
-    assert run(capsys, exp, "--out", out, "--no-pdf")[0] == 0
+    assert run_fiberlab(capsys, exp, "--out", out, "--no-pdf")[0] == 0
     before = snapshot(out)
     real = os.replace
 
@@ -765,7 +705,7 @@ def test_an_interrupted_swap_keeps_the_previous_report(tmp_path, exp, capsys, mo
 
     monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)  # not Linux's renameat2
     monkeypatch.setattr(outputs.os, "replace", interrupted)
-    rc, _, se = run(capsys, exp, "--out", out, "--no-pdf")
+    rc, _, se = run_fiberlab(capsys, exp, "--out", out, "--no-pdf")
     monkeypatch.undo()
     assert rc == 130 and "interrupted" in se
     assert snapshot(out) == before  # the previous report, whole, where it was
@@ -818,7 +758,7 @@ def test_bad_schedulers_are_refused_before_the_analysis(
 
 
 def test_a_missing_experiment_is_a_usage_error(tmp_path, capsys):
-    rc, _, se = run(capsys, tmp_path / "nope", "--out", tmp_path / "out")
+    rc, _, se = run_fiberlab(capsys, tmp_path / "nope", "--out", tmp_path / "out")
     assert rc == 2 and "does not exist" in se
     assert not (tmp_path / "out").exists()
 
@@ -850,7 +790,7 @@ def test_stale_temporary_folders_of_dead_runs_are_removed(tmp_path, exp, capsys)
     elsewhere = folder(".out.tmp-999999997-ctr", 999999997)
     with open(elsewhere / REPORT_MARKER) as held:
         fcntl.flock(held, fcntl.LOCK_EX)
-        rc, so, se = run(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
+        rc, so, se = run_fiberlab(capsys, exp, "--out", tmp_path / "out", "--no-pdf")
     assert rc == 0
     assert not dead.exists()
     assert live.exists() and unmarked.exists() and forged.exists() and elsewhere.exists()
@@ -955,6 +895,6 @@ def test_sigkill_leaves_a_temporary_folder_that_the_next_run_removes(tmp_path, s
     proc.communicate(timeout=60)
     left = [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
     assert len(left) == 1
-    rc, _, se = run(capsys, slow_exp, "--out", tmp_path / "out", "--no-pdf")
+    rc, _, se = run_fiberlab(capsys, slow_exp, "--out", tmp_path / "out", "--no-pdf")
     assert rc == 0 and f"removed {left[0]}" in se
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exp", "out"]

@@ -9,6 +9,7 @@ is built, nothing is allocated for it).
 import time
 
 import pytest
+from helpers import snapshot
 
 import fiberlab.sim.sweep  # noqa: F401 - import (numba, pandas) outside the timed calls
 from fiberlab.cli import main
@@ -32,16 +33,12 @@ n_steps = 3
 """
 
 
-def _snapshot(root):
-    return {p.relative_to(root): p.read_bytes() if p.is_file() else None for p in root.rglob("*")}
-
-
 def _refused(tmp_path, capsys, text, *, extra=(), out=None, limit_s=1.0):
     """Write the sweep, run the CLI, check a clean refusal; return the one-line message."""
     path = tmp_path / "SWEEP.toml"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
     out = tmp_path / "out" if out is None else out
-    before = _snapshot(tmp_path)
+    before = snapshot(tmp_path, dirs=True)
     capsys.readouterr()
     t0 = time.perf_counter()
     rc = main(["simulate", str(path), "--out", str(out), "--quiet", *extra])
@@ -52,7 +49,7 @@ def _refused(tmp_path, capsys, text, *, extra=(), out=None, limit_s=1.0):
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), captured.err
     assert len(lines[0]) < 600  # bounded: never the whole offending value
-    assert _snapshot(tmp_path) == before  # nothing written, nothing changed
+    assert snapshot(tmp_path, dirs=True) == before  # nothing written, nothing changed
     assert elapsed < limit_s, f"refusal took {elapsed:.2f} s"
     return lines[0]
 

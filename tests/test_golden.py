@@ -1,6 +1,6 @@
 """Golden results.json of the committed demo (``sample_images``, ``--quality standard``).
 
-Two checks of one in-process run (a session fixture, ~15 s):
+Two checks of one in-process run (conftest's session fixture ``demo_standard``, ~15 s):
 
 * **golden** — the run's results.json against ``tests/data/demo_results_golden.json``: the
   sample names, each sample's set of results.json keys and its status exactly, the set of
@@ -33,9 +33,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import DEMO, ROOT, run_demo
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "sample_images"
 GOLDEN = Path(__file__).resolve().parent / "data" / "demo_results_golden.json"
 QUALITY = "standard"
 GOLDEN_RTOL = 1e-6
@@ -62,25 +61,6 @@ GOLDEN_VALUES = (
 )
 
 
-def run_demo(out_dir) -> dict:
-    """results.json of the demo as ``fiberlab run`` writes it (in this process, no PDF)."""
-    from fiberlab.outputs import write_experiment
-    from fiberlab.pipeline import run_experiment
-
-    results, notes = run_experiment(DEMO, quality=QUALITY)
-    out = Path(out_dir) / "report"
-    write_experiment(
-        results,
-        out_dir=out,
-        title="demo (golden)",
-        command="tests/test_golden.py",
-        settings={"quality": QUALITY, "jobs": 1},
-        notes=notes,
-        pdf=False,
-    )
-    return json.loads((out / "results.json").read_text(encoding="utf-8"))
-
-
 def summarize(doc: dict) -> dict:
     """What the golden file keeps of a results.json."""
     samples = {}
@@ -98,8 +78,8 @@ def summarize(doc: dict) -> dict:
 
 
 @pytest.fixture(scope="session")
-def demo_doc(tmp_path_factory):
-    return run_demo(tmp_path_factory.mktemp("golden"))
+def demo_doc(demo_standard):
+    return demo_standard.doc
 
 
 @pytest.fixture(scope="session")
@@ -243,7 +223,7 @@ if __name__ == "__main__":
     if not (args.regenerate or args.errors):
         ap.error("nothing to do: --regenerate and/or --errors (the tests run under pytest)")
     with tempfile.TemporaryDirectory() as tmp:
-        doc = run_demo(tmp)
+        _, _, doc = run_demo(tmp, quality=QUALITY)
     if args.errors:
         for name, e in truth_errors(doc).items():
             for key, v in e.items():

@@ -7,6 +7,7 @@ import zlib
 import cv2
 import numpy as np
 import pytest
+from helpers import encode_image, png_bomb
 
 import fiberlab.io.images as images
 from fiberlab.errors import InputError
@@ -115,28 +116,11 @@ def test_constant_image(tmp_path):
 # --- image size bombs, header dimensions, BMP, no file content in messages (issue 11) ---------
 
 
-def _encode(ext, arr, *params):
-    ok, buf = cv2.imencode(ext, arr, list(params))
-    assert ok
-    return buf.tobytes()
-
-
 def _patch_png_dims(data, w, h):
     ihdr = bytearray(data[8 : 8 + 25])
     ihdr[8:16] = struct.pack(">II", w, h)
     ihdr[21:25] = struct.pack(">I", zlib.crc32(bytes(ihdr[4:21])) & 0xFFFFFFFF)
     return data[:8] + bytes(ihdr) + data[33:]
-
-
-def _png_bomb(w=30000, h=30000):
-    """A valid PNG container: IHDR of w × h grey 8-bit, an IDAT holding only a few rows."""
-
-    def chunk(t, body):
-        return struct.pack(">I", len(body)) + t + body + struct.pack(">I", zlib.crc32(t + body))
-
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
-    idat = zlib.compress(b"\x00" * (w + 1) * 4)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
 
 
 def _patch_jpeg_dims(data, w, h):
@@ -174,10 +158,10 @@ def _no_decode(monkeypatch):
 
 
 _SMALL = {
-    "png": lambda a: _encode(".png", a),
-    "jpeg": lambda a: _encode(".jpg", a, cv2.IMWRITE_JPEG_QUALITY, 95),
-    "tiff": lambda a: _encode(".tif", a),
-    "bmp": lambda a: _encode(".bmp", a),
+    "png": lambda a: encode_image(".png", a),
+    "jpeg": lambda a: encode_image(".jpg", a, cv2.IMWRITE_JPEG_QUALITY, 95),
+    "tiff": lambda a: encode_image(".tif", a),
+    "bmp": lambda a: encode_image(".bmp", a),
 }
 
 
@@ -198,9 +182,9 @@ def test_image_dimensions_match_decoded(odd, fmt, colour):
 
 
 def test_image_dimensions_16bit_and_top_down_bmp(odd):
-    assert image_dimensions(_encode(".png", odd.astype(np.uint16) * 250)) == (37, 23)
-    assert image_dimensions(_encode(".tif", odd.astype(np.uint16) * 250)) == (37, 23)
-    bmp = bytearray(_encode(".bmp", odd))
+    assert image_dimensions(encode_image(".png", odd.astype(np.uint16) * 250)) == (37, 23)
+    assert image_dimensions(encode_image(".tif", odd.astype(np.uint16) * 250)) == (37, 23)
+    bmp = bytearray(encode_image(".bmp", odd))
     bmp[22:26] = struct.pack("<i", -23)  # rows stored top-down
     assert image_dimensions(bytes(bmp)) == (37, 23)
 
@@ -208,13 +192,13 @@ def test_image_dimensions_16bit_and_top_down_bmp(odd):
 @pytest.mark.parametrize("fmt", ["png", "png-patched", "jpeg", "tiff"])
 def test_size_bomb_refused_by_name_before_decode(tmp_path, monkeypatch, odd, fmt):
     if fmt == "png":
-        data = _png_bomb()
+        data = png_bomb()
     elif fmt == "png-patched":
-        data = _patch_png_dims(_encode(".png", odd), 30000, 30000)
+        data = _patch_png_dims(encode_image(".png", odd), 30000, 30000)
     elif fmt == "jpeg":
         data = _patch_jpeg_dims(_SMALL["jpeg"](odd), 30000, 30000)
     else:
-        data = _patch_tiff_dims(_encode(".tif", odd), 30000, 30000)
+        data = _patch_tiff_dims(encode_image(".tif", odd), 30000, 30000)
     assert len(data) < 2_000_000 and image_dimensions(data) == (30000, 30000)
     p = tmp_path / f"bomb.{fmt}"
     p.write_bytes(data)
@@ -238,7 +222,7 @@ def test_max_megapixels_none_disables_the_check(tmp_path, monkeypatch, odd):
     assert img.shape == (23, 37)
     # with no limit, a bomb goes on to the decoder
     q = tmp_path / "bomb.png"
-    q.write_bytes(_png_bomb())
+    q.write_bytes(png_bomb())
     monkeypatch.setattr(images.cv2, "imdecode", lambda *a: None)
     with pytest.raises(InputError, match="could not decode"):
         read_image(q, max_megapixels=None)
@@ -294,7 +278,7 @@ def test_truncated_bmp_refused(tmp_path, grey8, colour, keep):
 
 
 def test_bmp_bad_fields_refused(tmp_path, odd):
-    good = _encode(".bmp", odd)
+    good = encode_image(".bmp", odd)
     p = tmp_path / "b.bmp"
     bad_offset = bytearray(good)
     bad_offset[10:14] = struct.pack("<I", len(good) + 5)
@@ -318,7 +302,7 @@ def test_messages_never_quote_file_contents(tmp_path, odd):
     msg = _assert_error(p, "not a png, jpeg, tiff or bmp", "unknown file signature")
     assert "SECRET" not in msg and "abc" not in msg
     # a private chunk with a bad CRC is reported by position, not by its (file-chosen) name
-    data = _encode(".png", odd)
+    data = encode_image(".png", odd)
     body = b"secret payload"
     chunk = struct.pack(">I", len(body)) + b"xSEC" + body + b"\0\0\0\0"
     p.write_bytes(data[:33] + chunk + data[33:])
@@ -330,7 +314,7 @@ def test_messages_never_quote_file_contents(tmp_path, odd):
 
 
 def test_unreadable_headers(odd):
-    png = _encode(".png", odd)
+    png = encode_image(".png", odd)
     with pytest.raises(InputError, match="unreadable PNG header"):
         image_dimensions(png[:8] + png[33:])  # no IHDR first
     with pytest.raises(InputError, match="empty image"):
