@@ -7,7 +7,7 @@
 2. f0 from synthetic 200 fps videos through the tip tracker;
 3. κ and μ0 from the stretching fit, diagonal (published) law against the exact small-slope
    matrix law, on data from the independent discrete elastica of
-   tests/test_elastica_reference.py (exact geometry, truth known);
+   fiberlab/synth/elastica.py (exact geometry, truth known);
 4. wall time of one fit of each kind.
 
 Prints Markdown tables; ``--update-docs`` also writes them into docs/mechanics.md between
@@ -18,28 +18,27 @@ from __future__ import annotations
 
 import argparse
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from fiberlab.io.video import track_tip  # noqa: E402
-from fiberlab.oscillation import (  # noqa: E402
+from fiberlab.io.video import track_tip
+from fiberlab.oscillation import (
     f0_cramer_rao_bound,
     fft_peak_frequency,
     fit_damped_sinusoid,
 )
-from fiberlab.stretching import ReferenceShape, fit_stretching  # noqa: E402
-from fiberlab.synth.recordings import (  # noqa: E402
+from fiberlab.stretching import ReferenceShape, fit_stretching
+from fiberlab.synth.elastica import DiscreteElastica
+from fiberlab.synth.recordings import (
     oscillation_trace,
     random_reference_shape,
     write_oscillation_video,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def bench_f0(n_runs):
@@ -133,8 +132,6 @@ def bench_video(n_videos):
 
 
 def bench_stretching(seeds, slopes):
-    from test_elastica_reference import DiscreteElastica
-
     kappa, mu0, chord, n_modes = 3e-12, 1.0, 0.03, 20
     forces = np.geomspace(1e-10, 0.03, 60)
     rows = []

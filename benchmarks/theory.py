@@ -5,7 +5,7 @@
 
 For each quality preset of ``p_self_2d``: wall time of one full EOS (200 points, 300 modes,
 d/d0 from 1e-3 to 0.999, one thread) and its maximum relative error against the slow,
-independent ODE reference in ``tests/reference_eos.py``; the same for the SMD integral
+independent ODE reference in ``fiberlab/synth/reference.py``; the same for the SMD integral
 against a 40-digit mpmath quadrature.  Prints a Markdown table.
 """
 
@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -23,11 +21,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from reference_eos import ReferenceEOS  # noqa: E402
-from test_theory import _smd_mpmath  # noqa: E402
-
 from fiberlab.spectra import pld_spectrum  # noqa: E402
+from fiberlab.synth.reference import ReferenceEOS, smd_mpmath  # noqa: E402
 from fiberlab.theory import (  # noqa: E402
     QUALITY_PRESETS,
     p_self_2d,
@@ -83,7 +78,7 @@ def main(argv=None):
     r = np.concatenate([np.geomspace(1e-12, 1.0, 100), 2 - np.geomspace(1e-4, 1.0, 100)[::-1]])
     t_min, t_med = best_time(lambda: p_smd_normalised(r), repeats)
     check = r[:: 10 if args.quick else 4]
-    err = max(abs(p_smd_normalised(x) / _smd_mpmath(x) - 1) for x in check)
+    err = max(abs(p_smd_normalised(x) / smd_mpmath(x) - 1) for x in check)
     print("\n## p_smd_normalised: 200 points, r = 1e-12 … 1.9999\n")
     print("| time min (ms) | time median (ms) | max rel. error vs mpmath (40 digits) |")
     print("|---|---|---|")
