@@ -17,7 +17,7 @@ from .oscillation import choose_kappa, combine_kappa, fit_damped_sinusoid, kappa
 from .pipeline import analyse_sample, run_experiment
 from .relaxation import fit_relaxation, read_relaxation_log, strain_rate_check
 from .shapes import fiber_modes, fit_spectrum, measure_image, modes_table
-from .spectra import average_spectrum, fit_alpha, pld_spectrum, random_pld_amplitudes
+from .spectra import average_spectrum, pld_spectrum, random_pld_amplitudes
 from .stretching import ReferenceShape, fit_stretching, summarize_stretching
 from .theory import (
     SelfConsistentEOS,
@@ -73,7 +73,6 @@ __all__ = [
     "pld_spectrum",
     "random_pld_amplitudes",
     "average_spectrum",
-    "fit_alpha",
     "p_ref_2d",
     "p_smd_normalised",
     "p_self_2d",

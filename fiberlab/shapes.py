@@ -68,7 +68,6 @@ __all__ = [
     "reverse_amplitudes",
     "fiber_modes",
     "modes_table",
-    "floor_function",
     "auto_range",
     "fit_spectrum",
     "spectrum_rows",
@@ -601,11 +600,6 @@ def _bin_means(table, qb, column):
     return out
 
 
-def floor_function(table: pd.DataFrame):
-    """Mean noise floor z_floor(q) over the fibers in each bin (a callable for ``fit_alpha``)."""
-    return lambda qb: _bin_means(table, qb, "floor_m2")
-
-
 def _clean_run(spectrum, noise_m2, leakage_m2, floor_factor, leakage_factor, min_fibers):
     """(first bin, number of bins) of the longest clean run (see :func:`auto_range`)."""
     z = spectrum["z_m2"].to_numpy(float)
@@ -620,6 +614,9 @@ def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_fac
                min_fibers=2):  # fmt: skip
     """Fit range (q_lo, q_hi): the longest run of bins, from the spectral maximum on, where
     z > ``floor_factor`` × noise, z > ``leakage_factor`` × leakage and ≥ ``min_fibers`` fibers.
+
+    The one automatic-range rule of the α fit (:func:`fit_spectrum` applies it, and withholds
+    α instead of raising when there is no such range).
 
     A run, not "up to the first failure": for α < 4 the slope leakage (∝ q⁻⁴) can only matter
     at low q, for α > 4 only at high q; the longest clean run covers both cases.
@@ -724,6 +721,10 @@ def fit_spectrum(
     criteria=ALPHA_CRITERIA,
 ) -> AlphaFit:
     """Spectrum ⟨a_k²⟩ and power-law α with the noise floor and end-slope leakage respected.
+
+    The α fit of fiberlab (the pipeline's, exported as ``fiberlab.fit_spectrum``): rows
+    (:func:`spectrum_rows`) → :func:`~fiberlab.spectra.average_spectrum` → range
+    (:func:`auto_range`'s rule) → :func:`~fiberlab.spectra.fit_alpha` over that range.
 
     Rows beyond each fiber's optical limit (``in_band`` False) and the
     :data:`FREE_LOW_MODES` lowest modes of free-ended fibers are dropped; rows below its noise

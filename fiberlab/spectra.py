@@ -1,4 +1,10 @@
-"""Roughness spectra: the power-law-disorder (PLD) model, averaging over fibers, the α fit.
+"""Roughness spectra: the power-law-disorder (PLD) model, averaging over fibers, α fit pieces.
+
+The α of a sample is fitted by :func:`fiberlab.shapes.fit_spectrum`: it picks the rows of the
+modes table, averages them (:func:`average_spectrum`), chooses the power-law range (the one
+automatic-range rule, :func:`fiberlab.shapes.auto_range`: noise floor and end leakage) and
+fits over it with :func:`fit_alpha`, the least-squares power law over a *given* range with
+a bootstrap over fibers and the verdict of :class:`AlphaCriteria`.
 
 Data between stages are DataFrames, trackpy-style:
 
@@ -35,7 +41,6 @@ __all__ = [
 ]
 
 MODES_COLUMNS = ("fiber", "k", "q_per_m", "amplitude_m")
-SPECTRUM_COLUMNS = ("q_per_m", "z_m2", "z_sem_m2", "n_fibers")
 
 
 def pld_spectrum(L, zeta_rms, alpha, kmin=0, kmax=299, *, exact_q=False):
@@ -196,7 +201,7 @@ _LOG_MODEL = lmfit.Model(_log_power_law, independent_vars=["logq"])
 
 @dataclass(frozen=True)
 class AlphaFit:
-    """Result of :func:`fit_alpha`.
+    """Result of the α fit (:func:`fiberlab.shapes.fit_spectrum`, :func:`fit_alpha`).
 
     Attributes
     ----------
@@ -325,35 +330,6 @@ def _bend(fit):
 ALPHA_CRITERIA = AlphaCriteria()
 
 
-def auto_fit_range(spectrum: pd.DataFrame, floor_m2=None, *, floor_factor=10.0, min_fibers=2):
-    """Automatic power-law range: from the spectral maximum to the last bin well above the floor.
-
-    The lower end is the bin of largest z (modes left of a dominant wavelength do not belong to
-    the power law); the upper end is the last bin, before the first failure, where z exceeds
-    ``floor_factor`` × the noise floor and at least ``min_fibers`` fibers contribute.
-
-    Returns
-    -------
-    (q_min, q_max) in 1/m.
-    """
-    q = spectrum["q_per_m"].to_numpy(float)
-    z = spectrum["z_m2"].to_numpy(float)
-    n = spectrum["n_fibers"].to_numpy(int)
-    if q.size < 3:
-        raise ValueError("need at least 3 spectrum bins to fit a power law")
-    floor = np.zeros_like(z) if floor_m2 is None else np.broadcast_to(floor_m2, z.shape)
-    i0 = int(np.argmax(z))
-    good = (z > floor_factor * floor) & (n >= min_fibers)
-    i1 = i0
-    while i1 + 1 < q.size and good[i1 + 1]:
-        i1 += 1
-    if i1 - i0 < 2:
-        raise ValueError(
-            "fewer than 3 spectrum bins lie above the noise floor after the spectral maximum"
-        )
-    return float(q[i0]), float(q[i1])
-
-
 def _fit_log(q, z, sem):
     logq = np.log(q)
     logz = np.log(z)
@@ -368,25 +344,27 @@ def _fit_log(q, z, sem):
 def fit_alpha(
     modes: pd.DataFrame,
     *,
-    q_range=None,
-    floor_m2=None,
+    q_range,
     n_boot: int = 200,
     rng=None,
     bins=None,
     subtract_m2=None,
     criteria: AlphaCriteria = ALPHA_CRITERIA,
 ) -> AlphaFit:
-    """Fit the power-law exponent α of ⟨a_k²⟩ ∝ q^(−α), with a bootstrap error over fibers.
+    """Fit the power-law exponent α of ⟨a_k²⟩ ∝ q^(−α) over a given q range, with a
+    bootstrap error over fibers.
+
+    This is the fit step of :func:`fiberlab.shapes.fit_spectrum`, which is the α fit of a
+    sample (it selects the rows and chooses the range from the noise floor and the end
+    leakage); call this one directly only with a range of your own.
 
     Parameters
     ----------
     modes : DataFrame
         Modes table (``fiber``, ``k``, ``q_per_m``, ``amplitude_m``; optional ``image``).
-    q_range : (float, float), optional
-        Inclusive fit range in 1/m; automatic (:func:`auto_fit_range`) when omitted.
-    floor_m2 : float or callable, optional
-        Noise floor of z: a number, or a function of q (1/m) returning m².  Bins within 10× of
-        it are left out of the automatic range.
+    q_range : (float, float)
+        Inclusive fit range in 1/m (required: the automatic range is
+        :func:`fiberlab.shapes.auto_range`, applied by :func:`fiberlab.shapes.fit_spectrum`).
     n_boot : int
         Bootstrap replicates (resampling whole fibers with replacement); 0 disables.
     rng : numpy.random.Generator or int, optional
@@ -406,13 +384,9 @@ def fit_alpha(
     if bins is None:
         bins = spectrum_bins(modes)  # once: the bootstrap reuses the same bins
     spec = average_spectrum(modes, bins=bins)
-    floor = floor_m2(spec["q_per_m"].to_numpy()) if callable(floor_m2) else floor_m2
-    if q_range is None:
-        q_lo, q_hi = auto_fit_range(spec, floor)
-    else:
-        q_lo, q_hi = map(float, q_range)
-        if not q_lo < q_hi:
-            raise ValueError(f"q_range must be increasing, got {q_range!r}")
+    q_lo, q_hi = map(float, q_range)
+    if not q_lo < q_hi:
+        raise ValueError(f"q_range must be increasing, got {q_range!r}")
     q = spec["q_per_m"].to_numpy()
     z_fit = spec["z_m2"].to_numpy() - _subtracted(subtract_m2, q)
     in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z_fit > 0)

@@ -1,4 +1,5 @@
-"""PLD spectrum, averaging over fibers of different length, and the α fit."""
+"""PLD spectrum, averaging over fibers of different length, and the α fit (the automatic
+range of shapes.fit_spectrum, the fit over a given range of spectra.fit_alpha)."""
 
 import numpy as np
 import pandas as pd
@@ -7,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fiberlab.modes import clamped_roots
+from fiberlab.shapes import fit_spectrum
 from fiberlab.spectra import (
     average_spectrum,
     fit_alpha,
@@ -81,12 +83,13 @@ def test_average_bins_fibers_of_different_lengths():
 
 
 @pytest.mark.parametrize("alpha", [2.0, 3.5, 5.0])
-def test_fit_alpha_recovers_the_exponent_with_an_honest_error(alpha):
+def test_alpha_fit_recovers_the_exponent_with_an_honest_error(alpha):
     rng = np.random.default_rng(int(alpha * 10))
     L, n_fibers = 0.01, 30
     q, z = pld_spectrum(L, 1e-4, alpha, 0, 39, exact_q=True)
     a = random_pld_amplitudes(z, n_fibers, rng)
-    fit = fit_alpha(_modes_table(a, [L] * n_fibers), n_boot=100, rng=1)
+    fit = fit_spectrum(_modes_table(a, [L] * n_fibers), n_boot=100, rng=1)
+    assert fit.ok
     # the estimate is within 3 bootstrap standard errors, and the error is sensible
     assert abs(fit.alpha - alpha) < 3 * fit.alpha_stderr
     assert 0.005 < fit.alpha_stderr < 0.2
@@ -94,21 +97,40 @@ def test_fit_alpha_recovers_the_exponent_with_an_honest_error(alpha):
     assert fit.zeta_rms_m == pytest.approx(np.sqrt(z.sum()), rel=0.2)
 
 
-def test_fit_alpha_honours_range_and_floor():
+def test_alpha_fit_honours_range_and_floor():
     rng = np.random.default_rng(7)
     L = 0.01
     q, z = pld_spectrum(L, 1e-4, 4.0, 0, 59, exact_q=True)
     floor = z[25]
     a = random_pld_amplitudes(z + floor, 40, rng)  # a white noise floor under the signal
-    table = _modes_table(a, [L] * 40)
-    fit = fit_alpha(table, floor_m2=floor, n_boot=0)
+    table = _modes_table(a, [L] * 40).assign(floor_m2=floor)
+    fit = fit_spectrum(table, n_boot=0)
     assert fit.q_max_per_m < q[25]  # stays 10× above the floor
     assert fit.alpha == pytest.approx(4.0, abs=0.25)
     manual = fit_alpha(table, q_range=(q[2], q[10]), n_boot=0)
     assert manual.n_points == 9
     assert manual.spectrum["in_fit"].sum() == 9
+    # the automatic range is the one rule of fit_spectrum: fit_alpha needs a range
+    with pytest.raises(TypeError, match="q_range"):
+        fit_alpha(table, n_boot=0)
+    same = fit_alpha(table, q_range=(fit.q_min_per_m, fit.q_max_per_m), n_boot=0)
+    assert same.alpha == fit.alpha and same.n_points == fit.n_points
     with pytest.raises(ValueError):
         fit_alpha(table, q_range=(q[10], q[2]))
+
+
+def test_automatic_range_is_the_longest_clean_run_not_the_first():
+    # a spectrum with one dip under the floor right after its maximum: the old rule of
+    # spectra (stop at the first bin under the floor) kept 3 bins, the longest run has 26
+    rng = np.random.default_rng(3)
+    L = 0.01
+    q, z = pld_spectrum(L, 1e-4, 3.0, 0, 29, exact_q=True)
+    a = random_pld_amplitudes(z, 40, rng)
+    table = _modes_table(a, [L] * 40)
+    floor = np.where(table["k"].to_numpy() == 3, 10 * z[3], 1e-3 * z[-1])
+    fit = fit_spectrum(table.assign(floor_m2=floor), n_boot=0)
+    assert fit.q_min_per_m > q[3] and fit.n_points >= 20
+    assert fit.alpha == pytest.approx(3.0, abs=0.2)
 
 
 @settings(max_examples=20, deadline=None)
@@ -117,8 +139,8 @@ def test_alpha_is_invariant_to_amplitude_units(scale, seed):
     rng = np.random.default_rng(seed)
     q, z = pld_spectrum(0.01, 1e-4, 3.0, 0, 29, exact_q=True)
     a = random_pld_amplitudes(z, 8, rng)
-    f1 = fit_alpha(_modes_table(a, [0.01] * 8), n_boot=0)
-    f2 = fit_alpha(_modes_table(a * scale, [0.01] * 8), n_boot=0)
+    f1 = fit_spectrum(_modes_table(a, [0.01] * 8), n_boot=0)
+    f2 = fit_spectrum(_modes_table(a * scale, [0.01] * 8), n_boot=0)
     assert f2.alpha == pytest.approx(f1.alpha, abs=1e-6)
 
 
