@@ -948,35 +948,17 @@ def _run_stages(res: SampleResult, folder: Path, root: Path, q: dict, outputs: d
     guarded("relaxation", _stage_relaxation, res, cfg, inv, q, outputs["compression"])
 
 
-def _analyse_in_worker(folder, quality, debug, root=None, queue=None):
+def _one_thread_per_worker():
     import os
 
     # one process = one core: BLAS/numba threads would oversubscribe the pool
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+
+
+def _analyse_in_worker(folder, quality, debug, root=None, queue=None):
     on_stage = None if queue is None else (lambda name, stage: queue.put((name, stage)))
     return analyse_sample(folder, quality, root=root, debug=debug, on_stage=on_stage)
-
-
-def _worker_init():
-    """Signals in a worker: the parent alone handles Ctrl-C and SIGTERM (it stops the pool).
-
-    A worker inherits the CLI's SIGTERM handler through fork; turned into an exception, the
-    pool's own SIGTERM (sent when a sibling dies) would leave the worker blocked on a pipe
-    nobody reads, and the run would hang.  So: default SIGTERM, ignored SIGINT, and on Linux
-    the worker is killed when its parent dies (no orphans after a SIGKILL).
-    """
-    import signal
-
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the parent's terminate() still applies
-        pass
 
 
 def _lost_worker(folder, exc) -> SampleResult:
@@ -988,62 +970,6 @@ def _lost_worker(folder, exc) -> SampleResult:
         "out of memory? try --jobs 1 or a smaller [shapes] max_megapixels",
     )
     return res
-
-
-def _run_pool(samples, quality, debug, root, jobs, tick, done):
-    import multiprocessing as mp
-    import multiprocessing.managers
-    import queue as queue_mod
-    from concurrent.futures import ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    def drain(q):
-        while True:
-            try:
-                tick(*q.get_nowait())
-            except queue_mod.Empty:
-                return
-
-    broken = []
-    manager = mp.managers.SyncManager()
-    manager.start(_worker_init)
-    with manager:
-        q = manager.Queue()
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(samples)), initializer=_worker_init)
-        try:
-            futs = {
-                pool.submit(_analyse_in_worker, str(s), quality, debug, str(root), q): i
-                for i, s in enumerate(samples)
-            }
-            pending = set(futs)
-            while pending:
-                finished, pending = wait(pending, timeout=0.2)
-                drain(q)
-                for fut in finished:
-                    try:
-                        done(futs[fut], fut.result())
-                    except BrokenProcessPool:
-                        broken.append(futs[fut])
-        except BaseException:  # Ctrl-C or SIGTERM: stop the workers now, not after their sample
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
-        # one dead worker breaks the whole pool: run the samples it took down one by one, each
-        # in a fresh process, so only the sample that kills its process is lost
-        for i in sorted(broken):
-            with ProcessPoolExecutor(max_workers=1, initializer=_worker_init) as single:
-                fut = single.submit(
-                    _analyse_in_worker, str(samples[i]), quality, debug, str(root), q
-                )
-                try:
-                    done(i, fut.result())
-                except BrokenProcessPool as exc:
-                    done(i, _lost_worker(samples[i], exc))
-                    for stage in STAGES:
-                        tick(samples[i].name, stage)
-            drain(q)
 
 
 def _unique_names(results):
@@ -1092,43 +1018,36 @@ def run_experiment(
     """
     if quality not in QUALITY:
         raise ValueError(f"quality must be one of {', '.join(QUALITY)}")
+    from .parallel import run_all
+
     samples, notes = find_samples(experiment)
     root = Path(experiment).resolve()
     results = [None] * len(samples)
     total = len(samples) * len(STAGES)
     count = {"n": 0}
+    ticks = Counter()
 
     def tick(name, stage):
+        ticks[name] += 1
         count["n"] += 1
         if progress:
             progress(min(count["n"], total), total, f"{name}: {stage}")
 
     def done(i, r):
         results[i] = r
+        # a remote or lost worker reports per sample, not per stage
+        for stage in STAGES[ticks[samples[i].name] :]:
+            tick(samples[i].name, stage)
 
-    if scheduler:
-        from dask.distributed import as_completed
-
-        from .parallel import dask_client
-
-        with dask_client(scheduler, n_workers=max(1, jobs)) as client:
-            futs = {
-                client.submit(_analyse_in_worker, str(s), quality, debug, str(root), pure=False): i
-                for i, s in enumerate(samples)
-            }
-            for fut in as_completed(futs):
-                i = futs[fut]
-                try:
-                    r = fut.result()
-                except Exception as exc:  # the worker died: this sample only is lost
-                    r = _lost_worker(samples[i], exc)
-                done(i, r)
-                for stage in STAGES:  # a remote worker reports per sample
-                    tick(Path(r.folder).name, stage)
-    elif jobs > 1 and len(samples) > 1:
-        _run_pool(samples, quality, debug, root, jobs, tick, done)
-    else:
-        for i, s in enumerate(samples):
-            done(i, analyse_sample(s, quality, root=root, debug=debug, on_stage=tick))
+    run_all(
+        _analyse_in_worker,
+        [(str(s), quality, debug, str(root)) for s in samples],
+        done=done,
+        lost=lambda i, exc: _lost_worker(samples[i], exc),
+        jobs=jobs,
+        scheduler=scheduler,
+        worker_setup=_one_thread_per_worker,
+        report=tick,
+    )
     _unique_names(results)
     return results, notes
