@@ -34,7 +34,6 @@ __all__ = [
     "pld_amplitudes_px",
     "render_fiber_image",
     "synth_image",
-    "synth_sample",
     "cross_profile",
     "cramer_rao_px",
     "make_fiber",
@@ -590,8 +589,3 @@ def _footprint(shape, f: FiberTruth, radius):
     p = np.round(f.points_px[::8]).astype(np.int32)
     cv2.polylines(mask, [p.reshape(-1, 1, 2)], False, 1, thickness=int(2 * radius + 1))
     return mask.astype(bool)
-
-
-def synth_sample(n_images, *, seed=0, **kwargs) -> list[SynthImage]:
-    """Several independent images (seeds ``seed``, ``seed + 1``, …) with the same settings."""
-    return [synth_image(seed=seed + i, **kwargs) for i in range(int(n_images))]
