@@ -559,11 +559,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
             fm = fiber_modes(pts, lines[0].sigma_px, pixel, ends="clamped")  # held by clamps
             if fm.k_max_resolved < 0:
                 raise InputError("no mode of the reference shape is above its noise floor", photo)
-            # noise-floor modes would add a false length deficit and bias κ; the matrix law
-            # needs consecutive modes from k = 0, so unresolved ones are zeroed, not dropped
-            n = fm.k_max_resolved + 1
-            a = np.where(fm.resolved, fm.amplitude_m, 0.0)[:n]
-            shape = ReferenceShape(_contour_length(fm.length_m, a), fm.q_per_m[:n], a)
+            shape = ReferenceShape.from_modes(fm)
             length = log.length_m(first_length_m=fm.length_m)
             fits.append(
                 fit_stretching(length, log.force_N, shape=shape, method=method, name=path.name)
@@ -579,20 +575,6 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
         raise StageError("no stretching log could be analysed", folder / "stretching")
     res.tables["stretching"] = stretching_table(fits)
     return StretchingResult(tuple(fits), summarize_stretching(fits), tuple(shapes))
-
-
-def _contour_length(chord_m, a):
-    """∫₀^ℓ √(1 + ζ0'²) dx of the mode sum: a polyline through noisy centerline points would
-    be longer by ~σ²/h² per unit length, as large as the waviness the law measures."""
-    from .modes import clamped_modes
-
-    x, w = np.polynomial.legendre.leggauss(64)
-    edges = np.linspace(0.0, 1.0, 4 * a.size + 2)
-    h = np.diff(edges)[:, None]
-    s_q = (edges[:-1, None] + 0.5 * h * (x + 1)).ravel()
-    w_q = (0.5 * h * w).ravel()
-    slope = a @ clamped_modes(s_q, a.size, derivative=1) / chord_m
-    return float(chord_m * np.sum(w_q * np.sqrt(1.0 + slope**2)))
 
 
 def _stage_kappa(res, cfg, osc, stretch):
