@@ -167,3 +167,23 @@ def test_long_sweep_gives_one_note_and_is_not_refused(tmp_path, capsys):
     assert err.count("\n") == 1 and "estimated" in err and "max_iter" in err
     _time_note(load_sweep(_write(tmp_path, SWEEP)), 2, p)  # a small sweep: silent
     assert capsys.readouterr().err == ""
+
+
+def test_summary_figure_leaves_the_backend_alone(tmp_path, monkeypatch):
+    # a notebook's backend must survive a sweep: no matplotlib.use, no pyplot
+    import sys
+
+    import matplotlib
+
+    from fiberlab.sim.sweep import _summary_figure
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the sweep switched the matplotlib backend")
+
+    monkeypatch.setattr(matplotlib, "use", refuse)
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)  # importing it fails
+    summary = pd.DataFrame(
+        {"task": ["a", "b"], "status": ["converged"] * 2, "alpha": [2.0, 3.0], "phi": [0.5, 0.7]}
+    )
+    _summary_figure(summary, tmp_path / "summary.png")
+    assert (tmp_path / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -812,15 +812,16 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
 
 
 def _summary_figure(summary: pd.DataFrame, path):
-    """Stress curves of every task (and Φ_num vs α for PLD sweeps) as one PNG page."""
-    import matplotlib
+    """Stress curves of every task (and Φ_num vs α for PLD sweeps) as one PNG page.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn on a bare :class:`matplotlib.figure.Figure`, which needs no pyplot and no backend:
+    the caller's backend (a notebook's, say) is left as it is.
+    """
+    from matplotlib.figure import Figure
 
     has_phi = "phi" in summary and summary["phi"].notna().any() and "alpha" in summary
-    fig, axes = plt.subplots(1, 2 if has_phi else 1, figsize=(10 if has_phi else 5.5, 4.2),
-                             squeeze=False)  # fmt: skip
+    fig = Figure(figsize=(10 if has_phi else 5.5, 4.2))
+    axes = fig.subplots(1, 2 if has_phi else 1, squeeze=False)
     ax = axes[0, 0]
     for _, row in summary.iterrows():
         f = Path(str(row.get("folder", ""))) / "compare.csv"
@@ -844,7 +845,4 @@ def _summary_figure(summary: pd.DataFrame, path):
         axes[0, 1].set_xlabel("α")
         axes[0, 1].set_ylabel("Φ_num (mean ± s.e. over seeds)")
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=120, format="png")
-    finally:
-        plt.close(fig)
+    fig.savefig(path, dpi=120, format="png")
