@@ -22,35 +22,6 @@ from .text import printable
 __all__ = ["main"]
 
 
-def _progress_printer(enabled):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        tqdm = None
-    state = {}
-
-    def update(done, total, name):
-        if tqdm is None:
-            print(
-                f"\r[{done}/{total}] {name}",
-                end="\n" if done == total else "",
-                file=sys.stderr,
-                flush=True,
-            )
-            return
-        if "bar" not in state:
-            state["bar"] = tqdm(total=total, unit="stage", desc="fiberlab", file=sys.stderr)
-        bar = state["bar"]
-        bar.set_postfix_str(name)
-        bar.update(done - bar.n)
-        if done == total:
-            bar.close()
-
-    return update
-
-
 def _say(text, err=False):
     """One line on the terminal: a file name cannot break it, forge a line or recolour it."""
     print(printable(text), file=sys.stderr if err else sys.stdout)
@@ -77,6 +48,7 @@ def _cmd_run(args) -> int:
     from .outputs import OutputFolder, write_experiment
     from .parallel import check_scheduler
     from .pipeline import find_samples, run_experiment
+    from .progress import ProgressBar
 
     experiment = Path(args.experiment)
     # every argument is checked before any analysis: a bad --out or --scheduler costs nothing
@@ -94,7 +66,7 @@ def _cmd_run(args) -> int:
             quality=args.quality,
             jobs=args.jobs,
             scheduler=scheduler,
-            progress=_progress_printer(show),
+            progress=ProgressBar(unit="stage", enabled=show),
             debug=args.debug,
         )
         settings = {"quality": args.quality, "jobs": args.jobs, "scheduler": scheduler}

@@ -216,11 +216,11 @@ def run_all(
         In a process pool one dead worker breaks the whole pool: the calls it took down are
         run again one by one, each in a fresh process, so only the call that kills its
         process is lost.
-    jobs : int
+    jobs : int or None
         Worker processes (1: in this process, where ``fn``'s exceptions propagate).
     scheduler : str, optional
         A checked Dask scheduler (:func:`check_scheduler`); ``jobs`` is then the size of a
-        local cluster.
+        local cluster (None: Dask's choice).
     worker_setup : callable, optional
         Run once in each worker process (and on each Dask worker) before its first call.
     mp_context : str, optional
@@ -231,7 +231,7 @@ def run_all(
     calls = list(calls)
     if scheduler:
         _run_dask(fn, calls, done, lost, jobs, scheduler, worker_setup, report)
-    elif jobs > 1 and len(calls) > 1:
+    elif jobs is not None and jobs > 1 and len(calls) > 1:
         _run_pool(fn, calls, done, lost, jobs, worker_setup, mp_context, report)
     else:
         queue = {"queue": _Direct(lambda msg: report(*msg))} if report else {}
@@ -242,7 +242,7 @@ def run_all(
 def _run_dask(fn, calls, done, lost, jobs, scheduler, worker_setup, report):
     from dask.distributed import as_completed
 
-    n_local = max(1, jobs) if scheduler == "local" else None
+    n_local = jobs if scheduler == "local" else None  # None: Dask's choice
     with dask_client(scheduler, n_workers=n_local) as client:
         if worker_setup is not None:
             client.run(worker_setup)

@@ -24,7 +24,6 @@ import os
 import re
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -607,23 +606,6 @@ def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_range=(0.1, 0.4)
     return row
 
 
-class _Progress:
-    def __init__(self, total, enabled):
-        self.total = total
-        self.done = 0
-        self.enabled = enabled and sys.stderr.isatty()
-        self.t0 = time.perf_counter()
-
-    def update(self, label):
-        self.done += 1
-        if self.enabled:
-            el = time.perf_counter() - self.t0
-            sys.stderr.write(f"\r[{self.done}/{self.total}] {el:7.1f} s  {label[:50]:<50}")
-            if self.done == self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 # Files a sweep folder written before the .fiberlab-sweep marker existed may hold.
 _LEGACY_TOP = {"tasks", "summary.csv", "summary.png"}
 _LEGACY_TASK_FILE = re.compile(
@@ -730,7 +712,8 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     from .. import __version__
     from ..errors import UsageError
     from ..outputs import SWEEP_MARKER, claim_folder
-    from ..parallel import check_scheduler, dask_client
+    from ..parallel import check_scheduler, run_all
+    from ..progress import ProgressBar
 
     cfg = load_sweep(sweep_path)
     scheduler = check_scheduler(scheduler)
@@ -738,62 +721,44 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     out = claim_folder(out, marker=SWEEP_MARKER, version=__version__, adopt=is_legacy_sweep_folder)
     tasks = cfg["tasks"]
     proto = cfg["protocol"].to_dict()
-    bar = _Progress(len(tasks), progress)
+    bar = ProgressBar(len(tasks), unit="task", enabled=progress, desc="fiberlab simulate")
     rows = []
 
-    def failed(task, exc):  # a worker that died (or could not be reached) is one error row
+    def done(i, row):
+        rows.append(row)
+        bar.step(row["task"])
+
+    def failed(i, exc):  # a worker that died (or could not be reached) is one error row
+        task = tasks[i]
         return {"task": task["id"], "kind": task["kind"], "seed": task["seed"],
                 **task["params"], "status": "error", "error": _error_text(exc)}  # fmt: skip
 
     if scheduler is not None:
-        n_local = jobs or cfg["jobs"]
-        _time_note(cfg, n_local or os.cpu_count() or 1, sweep_path)
-        client = dask_client(scheduler, n_workers=n_local if scheduler == "local" else None)
-        try:
-            client.run(_warm_worker)
-            futures = {
-                client.submit(run_task, t, proto, str(out), cfg["phi_range"], pure=False): t
-                for t in tasks
-            }
-            from dask.distributed import as_completed as dask_completed
-
-            for fut in dask_completed(list(futures)):
-                try:
-                    rows.append(fut.result())
-                except Exception as exc:  # noqa: BLE001
-                    rows.append(failed(futures[fut], exc))
-                bar.update(rows[-1]["task"])
-        finally:
-            client.close()
+        n_jobs = jobs or cfg["jobs"]
+        _time_note(cfg, n_jobs or os.cpu_count() or 1, sweep_path)
     else:
         n_jobs = _n_workers(jobs, cfg, sweep_path)
         _time_note(cfg, n_jobs, sweep_path)
-        if n_jobs == 1:
-            for t in tasks:
-                rows.append(run_task(t, proto, str(out), cfg["phi_range"]))
-                bar.update(t["id"])
-        else:
-            saved = {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
-            _single_thread_env()  # inherited by the workers at start
-            try:
-                import multiprocessing as mp
-
-                ctx = mp.get_context("spawn")
-                with ProcessPoolExecutor(n_jobs, mp_context=ctx, initializer=_warm_worker) as pool:
-                    futs = {pool.submit(run_task, t, proto, str(out), cfg["phi_range"]): t
-                            for t in tasks}  # fmt: skip
-                    for fut in as_completed(futs):
-                        try:
-                            rows.append(fut.result())
-                        except Exception as exc:  # noqa: BLE001 - e.g. a worker killed (OOM)
-                            rows.append(failed(futs[fut], exc))
-                        bar.update(rows[-1]["task"])
-            finally:
-                for v, val in saved.items():
-                    if val is None:
-                        os.environ.pop(v, None)
-                    else:
-                        os.environ[v] = val
+    saved = {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
+    if scheduler is None and n_jobs > 1:
+        _single_thread_env()  # inherited by the spawned workers before they import numba
+    try:
+        run_all(
+            run_task,
+            [(t, proto, str(out), cfg["phi_range"]) for t in tasks],
+            done=done,
+            lost=failed,
+            jobs=n_jobs,
+            scheduler=scheduler,
+            worker_setup=_warm_worker,
+            mp_context="spawn",
+        )
+    finally:
+        for v, val in saved.items():
+            if val is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = val
     order = {t["id"]: i for i, t in enumerate(tasks)}
     summary = pd.DataFrame(rows).sort_values("task", key=lambda s: s.map(order))
     summary = summary.reset_index(drop=True)
