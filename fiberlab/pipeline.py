@@ -578,7 +578,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
 
 
 def _stage_kappa(res, cfg, osc, stretch):
-    from .oscillation import choose_kappa
+    from .kappa import choose_kappa
 
     cfg_kappa = cfg.get("fiber", "kappa")
     if osc is None and stretch is None and cfg_kappa is None:
@@ -590,12 +590,10 @@ def _stage_kappa(res, cfg, osc, stretch):
             oscillation=osc.kappa if osc else None,
             stretching=stretch.kappa if stretch else None,
             config_kappa_J_m=cfg_kappa,
+            config_kappa_stderr_J_m=cfg.get("fiber", "kappa_stderr"),
         )
     res.warnings.extend(str(w.message) for w in caught)
-    err = choice.kappa_err_J_m
-    if choice.source == "config":
-        err = cfg.get("fiber", "kappa_stderr", float("nan"))
-    return KappaResult(choice.kappa_J_m, err, choice.source, tuple(choice.messages))
+    return KappaResult(choice.kappa_J_m, choice.kappa_err_J_m, choice.source, choice.messages)
 
 
 def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):

@@ -1,13 +1,12 @@
 """Known-answer, asymptotic and property tests of the equations of state and mechanics laws."""
 
-import mpmath
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference_eos import ReferenceEOS
 
 from fiberlab.spectra import pld_spectrum
+from fiberlab.synth.reference import ReferenceEOS, smd_mpmath
 from fiberlab.theory import (
     CANTILEVER_FACTOR,
     frequency_from_kappa,
@@ -46,32 +45,9 @@ def test_p_ref_rejects_out_of_domain(kw):
 # ----------------------------------------------------------------------------- SMD integral
 
 
-def _smd_mpmath(r):
-    """Reference: the integral as written in the paper, at 40 digits (tanh–sinh)."""
-    mpmath.mp.dps = 40
-    r = mpmath.mpf(r)
-    u_max = mpmath.acos(r - 1) / (2 * mpmath.pi)
-
-    def f(u):
-        return (1 + mpmath.cos(2 * mpmath.pi * u) - r) / ((1 - 2 * u) ** 4 * (1 + 4 * u) ** 2)
-
-    # split geometrically towards u_max, where the integrand peaks for small r
-    gap = mpmath.mpf(0.5) - u_max
-    pts = (
-        [mpmath.mpf(0)]
-        + [
-            u_max - (u_max) * mpmath.mpf(10) ** (-j)
-            for j in range(1, 16)
-            if u_max * mpmath.mpf(10) ** (-j) > gap / 10
-        ]
-        + [u_max]
-    )
-    return float(2 * mpmath.quad(f, pts))
-
-
 @pytest.mark.parametrize("r", [1e-12, 1e-8, 1e-4, 0.05, 0.3, 1.0, 1.5, 1.9, 1.999, 1.9999])
 def test_smd_matches_high_precision_quadrature(r):
-    assert p_smd_normalised(r) == pytest.approx(_smd_mpmath(r), rel=1e-10)
+    assert p_smd_normalised(r) == pytest.approx(smd_mpmath(r), rel=1e-10)
 
 
 def test_smd_known_value_and_support():

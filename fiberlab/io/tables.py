@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..units import registry
 
 __all__ = [
     "Column",
@@ -245,12 +246,6 @@ def _vocabulary():
 
 
 @lru_cache(maxsize=1)
-def _ureg():
-    import pint
-
-    return pint.UnitRegistry()
-
-
 @lru_cache(maxsize=1024)
 def _resolve_unit(text):
     """A unit spelling → the pint expression for it, or None if it is not a unit."""
@@ -273,7 +268,7 @@ def _pint_ok(t):
     import pint
 
     try:
-        _ureg().Quantity(1.0, t)
+        registry().Quantity(1.0, t)
     except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError,
             SyntaxError, AssertionError):  # fmt: skip
         return False
@@ -289,7 +284,7 @@ def _factor_to(unit, si):
     if u is None:
         return None
     try:
-        return float(_ureg().Quantity(1.0, u).to(si).magnitude)
+        return float(registry().Quantity(1.0, u).to(si).magnitude)
     except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
         return None
 
