@@ -59,13 +59,13 @@ def bench_f0(n_runs):
                 )
                 fit = fit_damped_sinusoid(tr.time_s, tr.position_m)
                 fit_e.append(fit.f0_Hz / f0 - 1)
-                rep.append(fit.f0_err_Hz / f0)
+                rep.append(fit.f0_stderr_Hz / f0)
                 fft_e.append(fft_peak_frequency(tr.time_s, tr.position_m) / f0 - 1)
             crb = (
                 f0_cramer_rao_bound(
                     tr.time_s,
                     frequency_Hz=tr.fd_Hz,
-                    decay_rate_1_s=tr.decay_rate_1_s,
+                    decay_rate_per_s=tr.decay_rate_per_s,
                     amplitude=tr.amplitude_m,
                     noise_sd=tr.noise_sd_m,
                     phase_rad=0.5,
@@ -116,9 +116,8 @@ def bench_video(n_videos):
                 tr = track_tip(p)
                 dt = time.perf_counter() - t0
                 fit = fit_damped_sinusoid(tr.time_s, tr.position_px)
-                rows.append(
-                    (codec, seed, fit.f0_Hz / v.f0_Hz - 1, fit.f0_err_Hz / v.f0_Hz, dt, v.n_frames)
-                )
+                err = fit.f0_stderr_Hz / v.f0_Hz
+                rows.append((codec, seed, fit.f0_Hz / v.f0_Hz - 1, err, dt, v.n_frames))
     head = (
         "Synthetic 320×160 videos, 200 fps, 10 periods of f0 = 6 Hz, ζ = 0.03, tip amplitude "
         "30 px, line FWHM 3 px, noise σ = 2 grey levels.\n\n"

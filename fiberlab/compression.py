@@ -309,7 +309,7 @@ def stack_geometry(
     Ly_m,
     fiber_count=None,
     stack_mass_kg=None,
-    linear_density_kg_m=None,
+    linear_density_kg_per_m=None,
     fiber_length_m=None,
     planes=None,
     rho_per_m=None,
@@ -319,13 +319,13 @@ def stack_geometry(
     if Lx_m is None or Ly_m is None:
         raise StageError("[compression] Lx and Ly are needed for the stress", path)
     if fiber_count is None:
-        if None in (stack_mass_kg, linear_density_kg_m, fiber_length_m):
+        if None in (stack_mass_kg, linear_density_kg_per_m, fiber_length_m):
             raise StageError(
                 "[compression] fiber_count, or stack_mass with [fiber] "
                 "linear_density and length, is needed",
                 path,
             )
-        fiber_count = stack_mass_kg / (linear_density_kg_m * fiber_length_m)
+        fiber_count = stack_mass_kg / (linear_density_kg_per_m * fiber_length_m)
     n_planes = planes if planes is not None else np.sqrt(fiber_count)
     rho = rho_per_m if rho_per_m is not None else np.sqrt(fiber_count) / Ly_m
     return StackGeometry(float(fiber_count), float(n_planes), float(rho), float(Lx_m), float(Ly_m))

@@ -33,7 +33,7 @@ class KappaEstimate:
         "oscillation", "stretching" or "config".
     kappa_J_m : float
         Central value (weighted mean for oscillation, plain mean for stretching).
-    kappa_err_J_m : float
+    kappa_stderr_J_m : float
         1σ error of that central value (nan for a configured value).
     kappa_sd_J_m : float
         Spread (sample standard deviation) of the single-fiber values (nan for n < 2).
@@ -43,7 +43,7 @@ class KappaEstimate:
 
     source: str
     kappa_J_m: float
-    kappa_err_J_m: float
+    kappa_stderr_J_m: float
     kappa_sd_J_m: float
     n: int
 
@@ -61,7 +61,7 @@ def combine_kappa(results, *, source="oscillation") -> KappaEstimate:
     Parameters
     ----------
     results : sequence of CantileverKappa, or DataFrame with columns
-        ``kappa_J_m`` and ``kappa_err_J_m``.
+        ``kappa_J_m`` and ``kappa_stderr_J_m``.
     source : str
         Label of the estimate.
 
@@ -71,10 +71,10 @@ def combine_kappa(results, *, source="oscillation") -> KappaEstimate:
     """
     if isinstance(results, pd.DataFrame):
         k = results["kappa_J_m"].to_numpy(float)
-        e = results["kappa_err_J_m"].to_numpy(float)
+        e = results["kappa_stderr_J_m"].to_numpy(float)
     else:
         k = np.array([r.kappa_J_m for r in results], dtype=float)
-        e = np.array([r.kappa_err_J_m for r in results], dtype=float)
+        e = np.array([r.kappa_stderr_J_m for r in results], dtype=float)
     if k.size == 0:
         raise ValueError("no κ values to combine")
     if np.any(~np.isfinite(e)) or np.any(e <= 0):
@@ -101,7 +101,7 @@ class KappaChoice:
 
     Attributes
     ----------
-    kappa_J_m, kappa_err_J_m : float
+    kappa_J_m, kappa_stderr_J_m : float
         The error is the measurement's, or ``[fiber] kappa_stderr`` (NaN when not given)
         for a configured κ.
     source : str
@@ -111,7 +111,7 @@ class KappaChoice:
     """
 
     kappa_J_m: float
-    kappa_err_J_m: float
+    kappa_stderr_J_m: float
     source: str
     messages: tuple[str, ...]
 
@@ -158,7 +158,7 @@ def choose_kappa(
     measured = [e for e in (oscillation, stretching) if e is not None]
     if measured:
         chosen = measured[0]
-        kappa, err, source = chosen.kappa_J_m, chosen.kappa_err_J_m, chosen.source
+        kappa, err, source = chosen.kappa_J_m, chosen.kappa_stderr_J_m, chosen.source
     elif config_kappa_J_m is not None:
         err = float("nan") if config_kappa_stderr_J_m is None else float(config_kappa_stderr_J_m)
         if err < 0:
@@ -169,11 +169,11 @@ def choose_kappa(
     msgs = []
     if len(measured) == 2:
         a, b = measured
-        comb = np.hypot(a.kappa_err_J_m, b.kappa_err_J_m)
+        comb = np.hypot(a.kappa_stderr_J_m, b.kappa_stderr_J_m)
         if np.isfinite(comb) and abs(a.kappa_J_m - b.kappa_J_m) > n_sigma * comb:
             msgs.append(
-                f"κ from {a.source} ({a.kappa_J_m:.3g} ± {a.kappa_err_J_m:.2g} J·m) and from "
-                f"{b.source} ({b.kappa_J_m:.3g} ± {b.kappa_err_J_m:.2g} J·m) disagree by "
+                f"κ from {a.source} ({a.kappa_J_m:.3g} ± {a.kappa_stderr_J_m:.2g} J·m) and from "
+                f"{b.source} ({b.kappa_J_m:.3g} ± {b.kappa_stderr_J_m:.2g} J·m) disagree by "
                 f"{abs(a.kappa_J_m - b.kappa_J_m) / comb:.1f}σ; using {a.source}"
             )
     if measured and config_kappa_J_m is not None:

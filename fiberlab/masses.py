@@ -25,7 +25,7 @@ class Weighing:
     """The single-fiber weighing table in SI: one row per fiber."""
 
     path: object
-    table: pd.DataFrame  # mass_kg, length_m, linear_density_kg_m, line
+    table: pd.DataFrame  # mass_kg, length_m, linear_density_kg_per_m, line
 
 
 def read_masses(path, *, columns=None) -> Weighing:
@@ -57,7 +57,7 @@ def read_masses(path, *, columns=None) -> Weighing:
         {
             "mass_kg": m.values_si,
             "length_m": L.values_si,
-            "linear_density_kg_m": m.values_si / L.values_si,
+            "linear_density_kg_per_m": m.values_si / L.values_si,
             "line": m.lines,
         }
     )
@@ -82,9 +82,9 @@ class WeighingResult:
     """μ (mean ± sd over fibers, and its standard error), N, 𝒩, ρ with propagated errors."""
 
     n_weighed: int
-    linear_density_kg_m: float
-    linear_density_sd_kg_m: float  # spread over fibers (Table 1)
-    linear_density_stderr_kg_m: float  # error of the mean, used in propagation
+    linear_density_kg_per_m: float
+    linear_density_sd_kg_per_m: float  # spread over fibers (Table 1)
+    linear_density_stderr_kg_per_m: float  # error of the mean, used in propagation
     fiber_count: float | None = None
     fiber_count_stderr: float | None = None
     planes_count: float | None = None
@@ -107,16 +107,16 @@ def weighing_result(
     The uncertainty of μ carried into N is the standard error of the mean over the weighed
     fibers (the fiber-to-fiber spread is reported separately as sd).
     """
-    mu_i = weighing.table["linear_density_kg_m"].to_numpy()
+    mu_i = weighing.table["linear_density_kg_per_m"].to_numpy()
     n = mu_i.size
     mu_mean = float(mu_i.mean())
     sd = float(mu_i.std(ddof=1))
     mu = _u(mu_mean, sd / np.sqrt(n))
     out = dict(
         n_weighed=n,
-        linear_density_kg_m=mu_mean,
-        linear_density_sd_kg_m=sd,
-        linear_density_stderr_kg_m=_std(mu),
+        linear_density_kg_per_m=mu_mean,
+        linear_density_sd_kg_per_m=sd,
+        linear_density_stderr_kg_per_m=_std(mu),
     )
     if stack_mass_kg is not None and fiber_length_m is not None:
         N = _u(stack_mass_kg, stack_mass_stderr_kg) / (

@@ -68,7 +68,7 @@ def damped_sinusoid(
     t_s,
     *,
     frequency_Hz,
-    decay_rate_1_s,
+    decay_rate_per_s,
     amplitude,
     phase_rad,
     offset=0.0,
@@ -83,7 +83,7 @@ def damped_sinusoid(
         Times (s).
     frequency_Hz : float
         Damped frequency f_d (Hz).
-    decay_rate_1_s : float
+    decay_rate_per_s : float
         Amplitude decay rate r = 1/τ (1/s).
     amplitude, phase_rad, offset, drift_per_s : float
         A (at t0), φ (rad), c and d (per second).
@@ -97,7 +97,7 @@ def damped_sinusoid(
     tau = np.asarray(t_s, dtype=float) - t0_s
     return (
         amplitude
-        * np.exp(-decay_rate_1_s * tau)
+        * np.exp(-decay_rate_per_s * tau)
         * np.cos(2.0 * np.pi * frequency_Hz * tau + phase_rad)
         + offset
         + drift_per_s * tau
@@ -205,11 +205,11 @@ class OscillationFit:
 
     Attributes
     ----------
-    f0_Hz, f0_err_Hz : float
+    f0_Hz, f0_stderr_Hz : float
         Undamped frequency √(f_d² + (r/2π)²) and its error.
-    fd_Hz, fd_err_Hz : float
+    fd_Hz, fd_stderr_Hz : float
         Damped (observed) frequency.
-    decay_rate_1_s, decay_rate_err_1_s : float
+    decay_rate_per_s, decay_rate_stderr_per_s : float
         r = 1/τ.
     tau_s : float
         Decay time (inf when no damping is resolved).
@@ -241,11 +241,11 @@ class OscillationFit:
     """
 
     f0_Hz: float
-    f0_err_Hz: float
+    f0_stderr_Hz: float
     fd_Hz: float
-    fd_err_Hz: float
-    decay_rate_1_s: float
-    decay_rate_err_1_s: float
+    fd_stderr_Hz: float
+    decay_rate_per_s: float
+    decay_rate_stderr_per_s: float
     tau_s: float
     q_factor: float
     damping_ratio: float
@@ -269,7 +269,7 @@ class OscillationFit:
         return damped_sinusoid(
             t_s,
             frequency_Hz=self.fd_Hz,
-            decay_rate_1_s=self.decay_rate_1_s,
+            decay_rate_per_s=self.decay_rate_per_s,
             amplitude=self.amplitude,
             phase_rad=self.phase_rad,
             offset=self.offset,
@@ -379,7 +379,7 @@ def fit_damped_sinusoid(t_s, y, *, drift=True, window_s=None, min_periods=3.0):
             damped_sinusoid(
                 tau,
                 frequency_Hz=v["f"],
-                decay_rate_1_s=v["r"],
+                decay_rate_per_s=v["r"],
                 amplitude=v["amp"],
                 phase_rad=v["phase"],
                 offset=v["offset"],
@@ -411,11 +411,11 @@ def fit_damped_sinusoid(t_s, y, *, drift=True, window_s=None, min_periods=3.0):
     res = residual(p)
     return OscillationFit(
         f0_Hz=f0,
-        f0_err_Hz=f0_err,
+        f0_stderr_Hz=f0_err,
         fd_Hz=float(fd),
-        fd_err_Hz=fd_err,
-        decay_rate_1_s=r,
-        decay_rate_err_1_s=r_err,
+        fd_stderr_Hz=fd_err,
+        decay_rate_per_s=r,
+        decay_rate_stderr_per_s=r_err,
         tau_s=float(tau_s),
         q_factor=float(np.pi * f0 * tau_s),
         damping_ratio=float(r / (2.0 * np.pi * f0)),
@@ -470,7 +470,7 @@ def f0_cramer_rao_bound(
     t_s,
     *,
     frequency_Hz,
-    decay_rate_1_s,
+    decay_rate_per_s,
     amplitude,
     noise_sd,
     phase_rad=0.0,
@@ -486,7 +486,7 @@ def f0_cramer_rao_bound(
     ----------
     t_s : array_like
         Sample times (s); the origin is taken at the first sample as in the fit.
-    frequency_Hz, decay_rate_1_s, amplitude, phase_rad : float
+    frequency_Hz, decay_rate_per_s, amplitude, phase_rad : float
         True model parameters.
     noise_sd : float
         σ of the additive noise (unit of the amplitude).
@@ -499,7 +499,7 @@ def f0_cramer_rao_bound(
     """
     t = np.asarray(t_s, dtype=float).ravel()
     tau = t - t[0]
-    f, r, A, ph = frequency_Hz, decay_rate_1_s, amplitude, phase_rad
+    f, r, A, ph = frequency_Hz, decay_rate_per_s, amplitude, phase_rad
     env = np.exp(-r * tau)
     arg = 2.0 * np.pi * f * tau + ph
     c, s = np.cos(arg), np.sin(arg)
@@ -531,11 +531,11 @@ class CantileverKappa:
     ----------
     name : str
         Recording name (file name in a sample).
-    kappa_J_m, kappa_err_J_m : float
+    kappa_J_m, kappa_stderr_J_m : float
         Bending modulus and its 1σ error (frequency, density and length errors combined).
-    f0_Hz, f0_err_Hz, q_factor : float
+    f0_Hz, f0_stderr_Hz, q_factor : float
         From the oscillation fit.
-    length_m, linear_density_kg_m : float
+    length_m, linear_density_kg_per_m : float
         Free length L and mass per unit length μ used.
     gravity_parameter : float
         γ = μ g L³/κ.
@@ -548,12 +548,12 @@ class CantileverKappa:
 
     name: str
     kappa_J_m: float
-    kappa_err_J_m: float
+    kappa_stderr_J_m: float
     f0_Hz: float
-    f0_err_Hz: float
+    f0_stderr_Hz: float
     q_factor: float
     length_m: float
-    linear_density_kg_m: float
+    linear_density_kg_per_m: float
     gravity_parameter: float
     sag_correction: float
     sag_warning: bool
@@ -566,10 +566,10 @@ class CantileverKappa:
 def kappa_from_oscillation(
     fit,
     *,
-    linear_density_kg_m,
+    linear_density_kg_per_m,
     length_m,
-    linear_density_err_kg_m=0.0,
-    length_err_m=0.0,
+    linear_density_stderr_kg_per_m=0.0,
+    length_stderr_m=0.0,
     name="",
     g_m_s2=STANDARD_GRAVITY_M_S2,
 ):
@@ -578,12 +578,12 @@ def kappa_from_oscillation(
     Parameters
     ----------
     fit : OscillationFit
-    linear_density_kg_m : float
+    linear_density_kg_per_m : float
         Mass per unit length μ (kg/m). Not the total mass: with the total mass M use
         μ = M/L.
     length_m : float
         Free (clamped-to-tip) length L (m).
-    linear_density_err_kg_m, length_err_m : float
+    linear_density_stderr_kg_per_m, length_stderr_m : float
         1σ errors of μ and L, propagated as (δκ/κ)² = (2 δf0/f0)² + (δμ/μ)² + (4 δL/L)².
     name : str
         Label carried into the result.
@@ -595,12 +595,12 @@ def kappa_from_oscillation(
     CantileverKappa
         A ``UserWarning`` is issued when the sag correction exceeds 0.5 % of κ.
     """
-    mu, L = float(linear_density_kg_m), float(length_m)
+    mu, L = float(linear_density_kg_per_m), float(length_m)
     kappa = float(kappa_from_frequency(fit.f0_Hz, linear_density=mu, length=L))
     rel = np.sqrt(
-        (2.0 * fit.f0_err_Hz / fit.f0_Hz) ** 2
-        + (float(linear_density_err_kg_m) / mu) ** 2
-        + (4.0 * float(length_err_m) / L) ** 2
+        (2.0 * fit.f0_stderr_Hz / fit.f0_Hz) ** 2
+        + (float(linear_density_stderr_kg_per_m) / mu) ** 2
+        + (4.0 * float(length_stderr_m) / L) ** 2
     )
     gam = float(gravity_parameter(kappa=kappa, linear_density=mu, length=L, g=g_m_s2))
     sag = 2.0 * SAG_COEFFICIENT * gam**2
@@ -615,12 +615,12 @@ def kappa_from_oscillation(
     return CantileverKappa(
         name=str(name),
         kappa_J_m=kappa,
-        kappa_err_J_m=float(kappa * rel),
+        kappa_stderr_J_m=float(kappa * rel),
         f0_Hz=fit.f0_Hz,
-        f0_err_Hz=fit.f0_err_Hz,
+        f0_stderr_Hz=fit.f0_stderr_Hz,
         q_factor=fit.q_factor,
         length_m=L,
-        linear_density_kg_m=mu,
+        linear_density_kg_per_m=mu,
         gravity_parameter=gam,
         sag_correction=float(sag),
         sag_warning=bool(warn),
@@ -665,7 +665,7 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
     ax.set_ylabel(y_label)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(
-        title or f"f0 = {fit.f0_Hz:.4g} ± {fit.f0_err_Hz:.1g} Hz, Q = {fit.q_factor:.3g}",
+        title or f"f0 = {fit.f0_Hz:.4g} ± {fit.f0_stderr_Hz:.1g} Hz, Q = {fit.q_factor:.3g}",
         fontsize=9,
     )
     ins = ax.inset_axes([0.62, 0.62, 0.35, 0.33])

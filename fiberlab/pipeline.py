@@ -430,7 +430,8 @@ def _linear_density(cfg, weighing):
     if mu is not None:
         return mu, cfg.get("fiber", "linear_density_stderr", 0.0), "sample.toml"
     if weighing is not None:
-        return weighing.linear_density_kg_m, weighing.linear_density_stderr_kg_m, "masses.csv"
+        w = weighing
+        return w.linear_density_kg_per_m, w.linear_density_stderr_kg_per_m, "masses.csv"
     return None, 0.0, None
 
 
@@ -490,9 +491,9 @@ def _stage_oscillation(
                 res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
                 kap = kappa_from_oscillation(
                     fit,
-                    linear_density_kg_m=mu,
+                    linear_density_kg_per_m=mu,
                     length_m=length,
-                    linear_density_err_kg_m=mu_err,
+                    linear_density_stderr_kg_per_m=mu_err,
                     name=path.name,
                 )
             for w in caught:
@@ -593,7 +594,7 @@ def _stage_kappa(res, cfg, osc, stretch):
             config_kappa_stderr_J_m=cfg.get("fiber", "kappa_stderr"),
         )
     res.warnings.extend(str(w.message) for w in caught)
-    return KappaResult(choice.kappa_J_m, choice.kappa_err_J_m, choice.source, choice.messages)
+    return KappaResult(choice.kappa_J_m, choice.kappa_stderr_J_m, choice.source, choice.messages)
 
 
 def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
@@ -642,7 +643,7 @@ def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
             Ly_m=cfg.get("compression", "Ly"),
             fiber_count=n,
             stack_mass_kg=cfg.get("compression", "stack_mass"),
-            linear_density_kg_m=mu,
+            linear_density_kg_per_m=mu,
             fiber_length_m=cfg.get("fiber", "length"),
             planes=cfg.get("compression", "planes"),
             rho_per_m=cfg.get("compression", "rho"),

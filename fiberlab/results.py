@@ -109,9 +109,9 @@ def weighing_record(w) -> dict:
     ``linear_density_kg_per_m`` with ``_stderr`` (of the mean) and ``_sd`` (over fibers),
     ``n_weighed``, and ``fiber_count_from_mass``/``fiber_count_stderr`` with a stack mass."""
     out = {
-        "linear_density_kg_per_m": w.linear_density_kg_m,
-        "linear_density_stderr_kg_per_m": w.linear_density_stderr_kg_m,
-        "linear_density_sd_kg_per_m": w.linear_density_sd_kg_m,
+        "linear_density_kg_per_m": w.linear_density_kg_per_m,
+        "linear_density_stderr_kg_per_m": w.linear_density_stderr_kg_per_m,
+        "linear_density_sd_kg_per_m": w.linear_density_sd_kg_per_m,
         "n_weighed": w.n_weighed,
     }
     if w.fiber_count is not None:
@@ -149,7 +149,7 @@ class StretchingResult:
     def mu0(self) -> Estimate:
         """μ0 over fibers: mean ± sd/√n (a single fiber: its fit error)."""
         s = self.summary
-        err = s.mu0_sd_N / np.sqrt(s.n) if s.n > 1 else self.fits[0].mu0_err_N
+        err = s.mu0_sd_N / np.sqrt(s.n) if s.n > 1 else self.fits[0].mu0_stderr_N
         return Estimate(s.mu0_mean_N, float(err))
 
     @property

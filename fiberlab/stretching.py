@@ -304,9 +304,9 @@ class StretchingFit:
     name : str
     method : str
         "diagonal" or "matrix".
-    kappa_J_m, kappa_err_J_m : float
-    mu0_N, mu0_err_N : float
-    length_offset_m, length_offset_err_m : float
+    kappa_J_m, kappa_stderr_J_m : float
+    mu0_N, mu0_stderr_N : float
+    length_offset_m, length_offset_stderr_m : float
         Fitted offset δ of the length zero (the data are compared as (L + δ)/L0);
         0 ± 0 when not fitted.
     shape : ReferenceShape
@@ -325,11 +325,11 @@ class StretchingFit:
     name: str
     method: str
     kappa_J_m: float
-    kappa_err_J_m: float
+    kappa_stderr_J_m: float
     mu0_N: float
-    mu0_err_N: float
+    mu0_stderr_N: float
     length_offset_m: float
-    length_offset_err_m: float
+    length_offset_stderr_m: float
     shape: ReferenceShape
     force_N: np.ndarray
     length_m: np.ndarray
@@ -361,11 +361,11 @@ class StretchingFit:
             "name": self.name,
             "method": self.method,
             "kappa_J_m": self.kappa_J_m,
-            "kappa_err_J_m": self.kappa_err_J_m,
+            "kappa_stderr_J_m": self.kappa_stderr_J_m,
             "mu0_N": self.mu0_N,
-            "mu0_err_N": self.mu0_err_N,
+            "mu0_stderr_N": self.mu0_stderr_N,
             "length_offset_m": self.length_offset_m,
-            "length_offset_err_m": self.length_offset_err_m,
+            "length_offset_stderr_m": self.length_offset_stderr_m,
             "contour_length_m": self.shape.contour_length_m,
             "n_modes": int(self.shape.q_per_m.size),
             "n_points": int(self.force_N.size),
@@ -520,11 +520,11 @@ def fit_stretching(
         name=str(name),
         method=method,
         kappa_J_m=float(kappa),
-        kappa_err_J_m=err("log_kappa", kappa * ln10),
+        kappa_stderr_J_m=err("log_kappa", kappa * ln10),
         mu0_N=float(mu0),
-        mu0_err_N=err("log_mu0", mu0 * ln10),
+        mu0_stderr_N=err("log_mu0", mu0 * ln10),
         length_offset_m=float(off.value * L0),
-        length_offset_err_m=err("offset", L0) if fit_offset else 0.0,
+        length_offset_stderr_m=err("offset", L0) if fit_offset else 0.0,
         shape=shape,
         force_N=f,
         length_m=L,
@@ -557,14 +557,14 @@ class StretchingSummary:
     mu0_sd_N: float
     n: int
     method: str
-    kappa_err_single_J_m: float = float("nan")
+    kappa_stderr_single_J_m: float = float("nan")
 
     def kappa_estimate(self) -> KappaEstimate:
         """The sample κ as a :class:`~fiberlab.kappa.KappaEstimate` (error: sd/√n)."""
         if self.n > 1:
             err = self.kappa_sd_J_m / np.sqrt(self.n)
         else:
-            err = self.kappa_err_single_J_m
+            err = self.kappa_stderr_single_J_m
         return KappaEstimate(
             "stretching", self.kappa_mean_J_m, float(err), self.kappa_sd_J_m, self.n
         )
@@ -601,7 +601,7 @@ def summarize_stretching(fits) -> StretchingSummary:
         mu0_sd_N=float(m.std(ddof=1)) if n > 1 else float("nan"),
         n=n,
         method=methods.pop(),
-        kappa_err_single_J_m=float(fits[0].kappa_err_J_m) if n == 1 else float("nan"),
+        kappa_stderr_single_J_m=float(fits[0].kappa_stderr_J_m) if n == 1 else float("nan"),
     )
 
 

@@ -125,7 +125,7 @@ def test_contact_detector_is_after_true_contact_but_close():
 
 def test_geometry_from_stack_mass_and_errors():
     g = stack_geometry(
-        Lx_m=0.06, Ly_m=0.01, stack_mass_kg=1.0e-3, linear_density_kg_m=1e-5, fiber_length_m=0.1
+        Lx_m=0.06, Ly_m=0.01, stack_mass_kg=1.0e-3, linear_density_kg_per_m=1e-5, fiber_length_m=0.1
     )
     assert g.fiber_count == pytest.approx(1000)
     assert g.planes_count == pytest.approx(np.sqrt(1000))

@@ -13,18 +13,18 @@ from fiberlab.kappa import KappaChoice, KappaEstimate, choose_kappa, combine_kap
 
 
 def test_combine_kappa_known_answer_and_fallback_without_errors():
-    table = pd.DataFrame({"kappa_J_m": [1.0, 2.0], "kappa_err_J_m": [1.0, 1.0]})
+    table = pd.DataFrame({"kappa_J_m": [1.0, 2.0], "kappa_stderr_J_m": [1.0, 1.0]})
     est = combine_kappa(table, source="stretching")
     # equal weights: mean 1.5; χ²_red = 0.5 < 1, so the error stays 1/√2
     assert (est.source, est.kappa_J_m, est.n) == ("stretching", 1.5, 2)
-    assert est.kappa_err_J_m == pytest.approx(1 / math.sqrt(2))
+    assert est.kappa_stderr_J_m == pytest.approx(1 / math.sqrt(2))
     assert est.kappa_sd_J_m == pytest.approx(math.sqrt(0.5))
     # the values scatter 10σ: the error is inflated by the Birge ratio
-    wide = combine_kappa(table.assign(kappa_err_J_m=[0.05, 0.05]))
+    wide = combine_kappa(table.assign(kappa_stderr_J_m=[0.05, 0.05]))
     chi2 = (0.5**2 + 0.5**2) / 0.05**2
-    assert wide.kappa_err_J_m == pytest.approx(0.05 / math.sqrt(2) * math.sqrt(chi2))
-    plain = combine_kappa(table.assign(kappa_err_J_m=[np.nan, 1.0]))
-    assert plain.kappa_J_m == 1.5 and plain.kappa_err_J_m == pytest.approx(0.5)
+    assert wide.kappa_stderr_J_m == pytest.approx(0.05 / math.sqrt(2) * math.sqrt(chi2))
+    plain = combine_kappa(table.assign(kappa_stderr_J_m=[np.nan, 1.0]))
+    assert plain.kappa_J_m == 1.5 and plain.kappa_stderr_J_m == pytest.approx(0.5)
     with pytest.raises(ValueError, match="no κ values"):
         combine_kappa([])
 
@@ -53,14 +53,14 @@ def test_choose_kappa_priority_and_disagreement():
 def test_a_configured_kappa_carries_its_configured_error():
     c = choose_kappa(config_kappa_J_m=5e-10, config_kappa_stderr_J_m=5e-11)
     assert isinstance(c, KappaChoice)
-    assert (c.source, c.kappa_J_m, c.kappa_err_J_m) == ("config", 5e-10, 5e-11)
-    assert math.isnan(choose_kappa(config_kappa_J_m=5e-10).kappa_err_J_m)
+    assert (c.source, c.kappa_J_m, c.kappa_stderr_J_m) == ("config", 5e-10, 5e-11)
+    assert math.isnan(choose_kappa(config_kappa_J_m=5e-10).kappa_stderr_J_m)
     # a measurement wins, and keeps its own error
     osc = KappaEstimate("oscillation", 1.0e-10, 0.05e-10, 0.1e-10, 3)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         c = choose_kappa(oscillation=osc, config_kappa_J_m=1.01e-10, config_kappa_stderr_J_m=1e-12)
-    assert (c.source, c.kappa_err_J_m) == ("oscillation", 0.05e-10)
+    assert (c.source, c.kappa_stderr_J_m) == ("oscillation", 0.05e-10)
     with pytest.raises(ValueError, match="kappa_stderr"):
         choose_kappa(config_kappa_J_m=5e-10, config_kappa_stderr_J_m=-1.0)
     assert c.to_dict()["messages"] == []

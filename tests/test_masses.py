@@ -28,13 +28,13 @@ def test_known_answer_with_propagation(tmp_path):
         fiber_length_m=0.2,
         Ly_m=0.012,
     )
-    assert w.linear_density_kg_m == pytest.approx(mu.mean(), rel=1e-6)
-    assert w.linear_density_sd_kg_m == pytest.approx(mu.std(ddof=1), rel=1e-6)
-    assert w.linear_density_stderr_kg_m == pytest.approx(mu.std(ddof=1) / np.sqrt(n), rel=1e-6)
+    assert w.linear_density_kg_per_m == pytest.approx(mu.mean(), rel=1e-6)
+    assert w.linear_density_sd_kg_per_m == pytest.approx(mu.std(ddof=1), rel=1e-6)
+    assert w.linear_density_stderr_kg_per_m == pytest.approx(mu.std(ddof=1) / np.sqrt(n), rel=1e-6)
     N = 1.26e-3 / (mu.mean() * 0.2)
     assert w.fiber_count == pytest.approx(N, rel=1e-7)  # masses written to 8 digits
     # first-order propagation: (σN/N)² = (σM/M)² + (σμ/μ)²
-    rel = np.hypot(1e-5 / 1.26e-3, w.linear_density_stderr_kg_m / w.linear_density_kg_m)
+    rel = np.hypot(1e-5 / 1.26e-3, w.linear_density_stderr_kg_per_m / w.linear_density_kg_per_m)
     assert w.fiber_count_stderr == pytest.approx(N * rel, rel=1e-6)
     assert w.planes_count == pytest.approx(np.sqrt(N))
     assert w.planes_count_stderr == pytest.approx(0.5 * np.sqrt(N) * rel, rel=1e-6)
@@ -44,7 +44,7 @@ def test_known_answer_with_propagation(tmp_path):
 
 def test_units_from_header(tmp_path):
     w = read_masses(_write(tmp_path, "Mass (g),Length (cm)\n0.0014,20\n0.0015,20\n"))
-    np.testing.assert_allclose(w.table["linear_density_kg_m"], [7e-6, 7.5e-6])
+    np.testing.assert_allclose(w.table["linear_density_kg_per_m"], [7e-6, 7.5e-6])
 
 
 @pytest.mark.parametrize(

@@ -48,7 +48,7 @@ def test_damped_sinusoid_known_values():
     y = damped_sinusoid(
         t,
         frequency_Hz=1.0,
-        decay_rate_1_s=np.log(2),
+        decay_rate_per_s=np.log(2),
         amplitude=2.0,
         phase_rad=0.0,
         offset=1.0,
@@ -83,11 +83,11 @@ def test_f0_and_kappa_accuracy_on_synthetic_traces(damping, noise, seed):
     assert fit.success
     assert abs(fit.f0_Hz / tr.f0_Hz - 1) < 1e-3
     mu, L = 24e-7, 0.05  # 24 µg/cm, 50 mm (γ ≈ 0.1: no sag warning)
-    k = kappa_from_oscillation(fit, linear_density_kg_m=mu, length_m=L)
+    k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L)
     kappa_true = FACTOR * mu * L**4 * tr.f0_Hz**2
     assert abs(k.kappa_J_m / kappa_true - 1) < 5e-3
     # the reported error is honest: the truth within 4σ
-    assert abs(fit.f0_Hz - tr.f0_Hz) < 4 * fit.f0_err_Hz
+    assert abs(fit.f0_Hz - tr.f0_Hz) < 4 * fit.f0_stderr_Hz
     assert fit.q_factor == pytest.approx(1 / (2 * damping), rel=0.1)
 
 
@@ -104,8 +104,8 @@ def test_undamped_conversion_matters_at_five_percent_damping():
     # f_d is 0.125 % below f0: reporting it would miss the 0.1 % target
     assert abs(fit.fd_Hz / tr.f0_Hz - 1) > 1e-3
     assert abs(fit.f0_Hz / tr.f0_Hz - 1) < 3e-4
-    assert fit.f0_Hz == pytest.approx(np.hypot(fit.fd_Hz, fit.decay_rate_1_s / (2 * np.pi)))
-    assert fit.tau_s == pytest.approx(1 / tr.decay_rate_1_s, rel=0.02)
+    assert fit.f0_Hz == pytest.approx(np.hypot(fit.fd_Hz, fit.decay_rate_per_s / (2 * np.pi)))
+    assert fit.tau_s == pytest.approx(1 / tr.decay_rate_per_s, rel=0.02)
 
 
 def test_fit_reaches_the_cramer_rao_bound_and_errors_are_calibrated():
@@ -122,11 +122,11 @@ def test_fit_reaches_the_cramer_rao_bound_and_errors_are_calibrated():
         )
         fit = fit_damped_sinusoid(tr.time_s, tr.position_m)
         est.append(fit.f0_Hz)
-        rep.append(fit.f0_err_Hz)
+        rep.append(fit.f0_stderr_Hz)
     crb = f0_cramer_rao_bound(
         tr.time_s,
         frequency_Hz=tr.fd_Hz,
-        decay_rate_1_s=tr.decay_rate_1_s,
+        decay_rate_per_s=tr.decay_rate_per_s,
         amplitude=tr.amplitude_m,
         noise_sd=tr.noise_sd_m,
         phase_rad=0.3,
@@ -144,7 +144,7 @@ def test_cramer_rao_bound_matches_the_undamped_closed_form():
     fs, N, A, sd = 1000.0, 5000, 1.0, 0.1
     t = np.arange(N) / fs
     bound = f0_cramer_rao_bound(
-        t, frequency_Hz=13.37, decay_rate_1_s=0.0, amplitude=A, noise_sd=sd, drift=False
+        t, frequency_Hz=13.37, decay_rate_per_s=0.0, amplitude=A, noise_sd=sd, drift=False
     )
     closed = np.sqrt(24 * sd**2 / (A**2 * N * (N**2 - 1))) * fs / (2 * np.pi)
     # the extra offset and decay-rate parameters cost well under 1 % at 67 periods
@@ -254,7 +254,7 @@ def test_frequency_is_invariant_to_units_offsets_and_time_origin(scale, shift, t
     y = tr.position_m / tr.amplitude_m * scale + shift * scale
     other = fit_damped_sinusoid(tr.time_s + t_shift, y)
     assert other.f0_Hz == pytest.approx(ref.f0_Hz, rel=1e-7)
-    assert other.f0_err_Hz == pytest.approx(ref.f0_err_Hz, rel=1e-4)
+    assert other.f0_stderr_Hz == pytest.approx(ref.f0_stderr_Hz, rel=1e-4)
 
 
 # ----------------------------------------------------------------------------- κ and γ
@@ -274,35 +274,35 @@ def _fit(**kw):
 
 
 def test_kappa_known_answer_and_error_propagation():
-    fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_err_Hz=0.02)
+    fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_stderr_Hz=0.02)
     mu, L = 1e-6, 0.05
-    k = kappa_from_oscillation(fit, linear_density_kg_m=mu, length_m=L, name="a.csv")
+    k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L, name="a.csv")
     assert k.kappa_J_m == pytest.approx(3.19344 * mu * L**4 * 400.0, rel=2e-6)
-    assert k.kappa_err_J_m / k.kappa_J_m == pytest.approx(2e-3, rel=1e-9)
+    assert k.kappa_stderr_J_m / k.kappa_J_m == pytest.approx(2e-3, rel=1e-9)
     k2 = kappa_from_oscillation(
         fit,
-        linear_density_kg_m=mu,
+        linear_density_kg_per_m=mu,
         length_m=L,
-        linear_density_err_kg_m=0.01 * mu,
-        length_err_m=0.01 * L,
+        linear_density_stderr_kg_per_m=0.01 * mu,
+        length_stderr_m=0.01 * L,
     )
-    assert k2.kappa_err_J_m / k2.kappa_J_m == pytest.approx(np.sqrt(2e-3**2 + 1e-4 + 16e-4))
+    assert k2.kappa_stderr_J_m / k2.kappa_J_m == pytest.approx(np.sqrt(2e-3**2 + 1e-4 + 16e-4))
     assert k.name == "a.csv"
 
 
 def test_gravity_parameter_and_sag_warning():
-    fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_err_Hz=0.01)
+    fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_stderr_Hz=0.01)
     mu, L = 6.1e-5, 0.02  # SW2-like: 610 µg/cm, 20 mm
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        short = kappa_from_oscillation(fit, linear_density_kg_m=mu, length_m=L)
+        short = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L)
     assert short.gravity_parameter == pytest.approx(mu * 9.80665 * L**3 / short.kappa_J_m)
     assert short.sag_correction == pytest.approx(2 * 0.0093 * short.gravity_parameter**2)
     assert not short.sag_warning
     # a long cantilever that rings slowly sags: γ ≈ 0.9, correction ≈ 1.5 %
     slow = dataclasses.replace(fit, f0_Hz=1.5)
     with pytest.warns(UserWarning, match="sag"):
-        long_ = kappa_from_oscillation(slow, linear_density_kg_m=mu, length_m=0.1)
+        long_ = kappa_from_oscillation(slow, linear_density_kg_per_m=mu, length_m=0.1)
     assert long_.sag_warning and long_.sag_correction > 0.005
 
 
@@ -311,27 +311,27 @@ def test_combine_kappa_weighted_mean_and_spread():
 
     recs = [
         kappa_from_oscillation(
-            dataclasses.replace(_fit(), f0_Hz=f, f0_err_Hz=e),
-            linear_density_kg_m=1e-6,
+            dataclasses.replace(_fit(), f0_Hz=f, f0_stderr_Hz=e),
+            linear_density_kg_per_m=1e-6,
             length_m=0.02,
         )
         for f, e in [(30.0, 0.03), (30.0, 0.06), (31.5, 0.03)]
     ]
     k = np.array([r.kappa_J_m for r in recs])
-    e = np.array([r.kappa_err_J_m for r in recs])
+    e = np.array([r.kappa_stderr_J_m for r in recs])
     est = combine_kappa(recs)
     w = 1 / e**2
     mean = np.sum(w * k) / np.sum(w)
     chi2 = np.sum(w * (k - mean) ** 2) / 2
     assert est.kappa_J_m == pytest.approx(mean)
-    assert est.kappa_err_J_m == pytest.approx(np.sqrt(chi2) / np.sqrt(np.sum(w)))
+    assert est.kappa_stderr_J_m == pytest.approx(np.sqrt(chi2) / np.sqrt(np.sum(w)))
     assert est.kappa_sd_J_m == pytest.approx(np.std(k, ddof=1))
     assert est.n == 3 and est.source == "oscillation"
     # the same through the table
     again = combine_kappa(oscillation_table(recs))
     assert again.kappa_J_m == pytest.approx(mean)
     one = combine_kappa(recs[:1])
-    assert one.kappa_err_J_m == pytest.approx(e[0]) and np.isnan(one.kappa_sd_J_m)
+    assert one.kappa_stderr_J_m == pytest.approx(e[0]) and np.isnan(one.kappa_sd_J_m)
 
 
 def test_kappa_names_still_import_from_oscillation():

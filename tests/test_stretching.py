@@ -171,8 +171,8 @@ def test_fit_errors_are_honest_under_noise():
             shape=shape, kappa_J_m=KAPPA, mu0_N=MU0, length_noise_m=2e-6, seed=seed
         )
         fit = fit_stretching(log.length_m, log.force_N, shape=shape)
-        pulls_k.append((fit.kappa_J_m - KAPPA) / fit.kappa_err_J_m)
-        pulls_m.append((fit.mu0_N - MU0) / fit.mu0_err_N)
+        pulls_k.append((fit.kappa_J_m - KAPPA) / fit.kappa_stderr_J_m)
+        pulls_m.append((fit.mu0_N - MU0) / fit.mu0_stderr_N)
         assert fit.kappa_J_m == pytest.approx(KAPPA, rel=0.15)
         assert fit.mu0_N == pytest.approx(MU0, rel=0.08)
     # pulls of a calibrated fit have unit spread (the weights are not 1/σ², so allow room)
@@ -217,7 +217,7 @@ def test_fit_without_offset():
     shape = random_reference_shape(seed=11)
     log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0)
     fit = fit_stretching(log.length_m, log.force_N, shape=shape, fit_offset=False)
-    assert fit.length_offset_m == 0.0 and fit.length_offset_err_m == 0.0
+    assert fit.length_offset_m == 0.0 and fit.length_offset_stderr_m == 0.0
     assert fit.kappa_J_m == pytest.approx(KAPPA, rel=1e-6)
 
 
@@ -267,13 +267,13 @@ def test_summary_is_mean_and_sd():
     assert s.mu0_sd_N == pytest.approx(m.std(ddof=1), rel=1e-4)
     est = s.kappa_estimate()
     assert est.source == "stretching" and est.n == 3
-    assert est.kappa_err_J_m == pytest.approx(s.kappa_sd_J_m / np.sqrt(3))
+    assert est.kappa_stderr_J_m == pytest.approx(s.kappa_sd_J_m / np.sqrt(3))
     table = stretching_table(fits)
     assert list(table["name"]) == ["f0", "f1", "f2"]
-    assert {"kappa_J_m", "kappa_err_J_m", "mu0_N", "mu0_err_N"} <= set(table.columns)
+    assert {"kappa_J_m", "kappa_stderr_J_m", "mu0_N", "mu0_stderr_N"} <= set(table.columns)
     one = summarize_stretching(fits[:1])
     assert np.isnan(one.kappa_sd_J_m)
-    assert one.kappa_estimate().kappa_err_J_m == fits[0].kappa_err_J_m
+    assert one.kappa_estimate().kappa_stderr_J_m == fits[0].kappa_stderr_J_m
     with pytest.raises(ValueError):
         summarize_stretching([])
 

@@ -44,7 +44,7 @@ DEMO_SAMPLES = {
         width_px=5.0,
         pixel_size_m=20e-6,
         kappa_J_m=7.4e-9,
-        linear_density_kg_m=7.1e-6,
+        linear_density_kg_per_m=7.1e-6,
         phi_exp=6.0,
         n_images=5,
         fibers_per_image=2,
@@ -61,7 +61,7 @@ DEMO_SAMPLES = {
         width_px=6.0,
         pixel_size_m=10e-6,
         kappa_J_m=1.3e-7,
-        linear_density_kg_m=2.2e-5,
+        linear_density_kg_per_m=2.2e-5,
         phi_exp=15.0,
         n_images=5,
         fibers_per_image=2,
@@ -77,7 +77,7 @@ DEMO_SAMPLES = {
         width_px=8.0,
         pixel_size_m=40e-6,
         kappa_J_m=4.0e-8,
-        linear_density_kg_m=1.5e-5,
+        linear_density_kg_per_m=1.5e-5,
         phi_exp=4.0,
         n_images=4,
         fibers_per_image=2,
@@ -194,7 +194,7 @@ def make_demo(
         cfg = {
             "name": name,
             "material": p["material"],
-            "fiber": {"linear_density": f"{p['linear_density_kg_m'] * 1e7:.4g} ug/cm"},
+            "fiber": {"linear_density": f"{p['linear_density_kg_per_m'] * 1e7:.4g} ug/cm"},
             "shapes": {"pixel_size": f"{p['pixel_size_m'] * 1e3:.4g} mm"},
             "compression": {"Lx": "60 mm", "Ly": "12 mm", "fiber_count": p["fiber_count"]},
         }
@@ -255,13 +255,13 @@ def make_demo(
 def _weighing(s: Path, p, cfg, truth, rng):
     """masses.csv of 8 fibers (5 % spread in μ) and the stack mass that gives N fibers."""
     length_m = 0.20
-    mu = p["linear_density_kg_m"] * (1 + 0.05 * rng.standard_normal(8))
+    mu = p["linear_density_kg_per_m"] * (1 + 0.05 * rng.standard_normal(8))
     lengths = length_m * (1 + 0.01 * rng.standard_normal(8))
     rows = "\n".join(
         f"{m * 1e6:.5g},{L * 1e3:.4g}" for m, L in zip(mu * lengths, lengths, strict=True)
     )
     (s / "masses.csv").write_text("mass_mg,length_mm\n" + rows + "\n", encoding="utf-8")
-    stack_mass = p["fiber_count"] * p["linear_density_kg_m"] * length_m
+    stack_mass = p["fiber_count"] * p["linear_density_kg_per_m"] * length_m
     cfg["fiber"].pop("linear_density")
     cfg["fiber"]["length"] = f"{length_m * 1e3:g} mm"
     cfg["compression"].pop("fiber_count")
@@ -325,7 +325,9 @@ def _oscillation(s: Path, p, cfg, truth, seed):
     f0s = {}
     for name, L in lengths.items():
         f0 = float(
-            frequency_from_kappa(p["kappa_J_m"], linear_density=p["linear_density_kg_m"], length=L)
+            frequency_from_kappa(
+                p["kappa_J_m"], linear_density=p["linear_density_kg_per_m"], length=L
+            )
         )
         f0s[name] = f0
         if name.endswith(".csv"):

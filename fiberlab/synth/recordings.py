@@ -45,14 +45,14 @@ class SyntheticTrace:
     time_s, position_m : ndarray
     f0_Hz : float
         Undamped frequency (the truth κ is computed from).
-    fd_Hz, decay_rate_1_s, amplitude_m, phase_rad, offset_m, drift_m_s, noise_sd_m : float
+    fd_Hz, decay_rate_per_s, amplitude_m, phase_rad, offset_m, drift_m_s, noise_sd_m : float
     """
 
     time_s: np.ndarray
     position_m: np.ndarray
     f0_Hz: float
     fd_Hz: float
-    decay_rate_1_s: float
+    decay_rate_per_s: float
     amplitude_m: float
     phase_rad: float
     offset_m: float
@@ -141,7 +141,7 @@ class SyntheticVideo:
         True frame times (n/fps).
     tip_px : ndarray
         True upward tip deflection in pixels per frame.
-    f0_Hz, fd_Hz, decay_rate_1_s, fps, container_fps : float
+    f0_Hz, fd_Hz, decay_rate_per_s, fps, container_fps : float
     n_frames : int
     clamp_px : tuple
         (column, row) of the clamp point.
@@ -153,7 +153,7 @@ class SyntheticVideo:
     tip_px: np.ndarray
     f0_Hz: float
     fd_Hz: float
-    decay_rate_1_s: float
+    decay_rate_per_s: float
     fps: float
     container_fps: float
     n_frames: int
