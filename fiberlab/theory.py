@@ -662,18 +662,14 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
     -------
     ndarray, L/L0 at each force.
     """
-    f = validate.float_array("force", force)
-    if np.any(f < 0):
-        raise ValueError("force must be >= 0 (tension)")
-    kappa = validate.positive("kappa", kappa)
-    mu0 = validate.positive("mu0", mu0)
     q = validate.float_array("q", q).ravel()
     a = validate.float_array("a", a).ravel()
     if q.size == 0 or q.shape != a.shape:
         raise ValueError("q and a must be non-empty and of equal length")
     if np.any(q <= 0):
         raise ValueError("q must be positive")
-    return stretching_law_modes(f, kappa=kappa, mu0=mu0, q2=q**2, w=q**6 * a**2, c=c)
+    # force, κ and μ0 are checked there, once
+    return stretching_law_modes(force, kappa=kappa, mu0=mu0, q2=q**2, w=q**6 * a**2, c=c)
 
 
 def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5):
