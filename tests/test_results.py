@@ -99,6 +99,8 @@ def test_the_report_shows_every_stage_without_falling_back(pp1):
     assert any("Compression" in c for c in captions)
     assert any("Stretching" in c for c in captions)
     assert rep.summary_figure is not None
+    (caption, header, rows), = section.tables  # the weighing table reaches the report
+    assert caption == "Single-fiber weighing" and len(rows) == pp1.weighing.n_weighed
 
 
 def test_a_sample_without_stages_reports_dashes_not_errors():

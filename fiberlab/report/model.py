@@ -34,7 +34,7 @@ def _linear_density(res):
     if fiber.get("linear_density") is not None:
         return fiber["linear_density"], fiber.get("linear_density_stderr")
     if res.weighing is not None:
-        return res.weighing.linear_density_kg_m, res.weighing.linear_density_sd_kg_m
+        return res.weighing.linear_density_kg_per_m, res.weighing.linear_density_sd_kg_per_m
     return None, None
 
 
@@ -107,9 +107,9 @@ def _facts(res):
         f.append(
             (
                 "μ from weighing (µg/cm)",
-                f"{w.linear_density_kg_m * 1e7:.4g} (sd over {w.n_weighed} fibers "
-                f"{w.linear_density_sd_kg_m * 1e7:.2g}, error of the mean "
-                f"{w.linear_density_stderr_kg_m * 1e7:.2g})",
+                f"{w.linear_density_kg_per_m * 1e7:.4g} (sd over {w.n_weighed} fibers "
+                f"{w.linear_density_sd_kg_per_m * 1e7:.2g}, error of the mean "
+                f"{w.linear_density_stderr_kg_per_m * 1e7:.2g})",
             )
         )
         if w.fiber_count is not None:
@@ -227,7 +227,7 @@ def _tables(res):
         rows = [
             [i + 1, f"{m * 1e6:.4g}", f"{L * 1e3:.4g}", f"{mu * 1e7:.4g}"]
             for i, (m, L, mu) in enumerate(
-                zip(t["mass_kg"], t["length_m"], t["linear_density_kg_m"], strict=True)
+                zip(t["mass_kg"], t["length_m"], t["linear_density_kg_per_m"], strict=True)
             )
         ]
         out.append(
@@ -281,11 +281,12 @@ def build_report(results, *, title, provenance, experiment_notes=()):
     for res in results:
         try:
             rep.table1.append(table1_row(res))
-            facts = _facts(res)
+            facts, tables = _facts(res), _tables(res)
         except Exception as exc:  # a bug in one sample's section must not cost the report
             blank = ["–"] * (len(TABLE1_COLUMNS) - 3)
             rep.table1.append([res.name, res.material or "–", *blank, res.status])
             facts = [("report", f"this sample's values could not be shown ({_why(exc)})")]
+            tables = []
         failures = []
         figs = sample_figures(res, failures=failures, render=_png)
         drawing = [f"figure not drawn: {cap} ({_why(exc)})" for cap, exc in failures]
@@ -300,6 +301,7 @@ def build_report(results, *, title, provenance, experiment_notes=()):
                 warnings=res.warnings,
                 notes=list(res.notes) + drawing,
                 exclusions=res.exclusions,
+                tables=tables,
                 status=res.status,
             )
         )
