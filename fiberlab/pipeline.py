@@ -27,6 +27,7 @@ from .results import (
     CompressionResult,
     CycleFit,
     KappaResult,
+    LinearDensity,
     OscillationResult,
     RelaxationResult,
     ShapesResult,
@@ -83,6 +84,8 @@ class SampleResult:
     kappa: KappaResult | None = None
     compression: CompressionResult | None = None
     relaxation: RelaxationResult | None = None
+    #: the μ the stages used (sample.toml's, else the weighing's); None: unknown
+    linear_density: LinearDensity | None = None
 
     @property
     def failed(self) -> bool:
@@ -424,20 +427,23 @@ def _stage_weighing(res: SampleResult, cfg: SampleConfig, inv: Inventory):
     return wr
 
 
-def _linear_density(cfg, weighing):
-    """μ and its error: sample.toml first, else the weighing."""
+def _linear_density(cfg, weighing) -> LinearDensity | None:
+    """μ: sample.toml first, else the weighing."""
     mu = cfg.get("fiber", "linear_density")
     if mu is not None:
-        return mu, cfg.get("fiber", "linear_density_stderr", 0.0), "sample.toml"
+        return LinearDensity(mu, cfg.get("fiber", "linear_density_stderr", 0.0))
     if weighing is not None:
         w = weighing
-        return w.linear_density_kg_per_m, w.linear_density_stderr_kg_per_m, "masses.csv"
-    return None, 0.0, None
+        return LinearDensity(
+            w.linear_density_kg_per_m,
+            w.linear_density_stderr_kg_per_m,
+            w.linear_density_sd_kg_per_m,
+            "masses.csv",
+        )
+    return None
 
 
-def _stage_oscillation(
-    res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict, weighing=None
-):
+def _stage_oscillation(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .io.logs import read_oscillation_csv
     from .io.video import track_tip
     from .oscillation import (
@@ -453,7 +459,7 @@ def _stage_oscillation(
     if not files:
         res.skipped["oscillation"] = "no recordings in oscillation/"
         return None
-    mu, mu_err, _ = _linear_density(cfg, weighing)
+    mu = res.linear_density
     if mu is None:
         raise StageError(
             "[fiber] linear_density (or masses.csv) is needed to turn frequencies into κ", cfg.path
@@ -491,9 +497,9 @@ def _stage_oscillation(
                 res.warnings.extend(f"{path.name}: {w}" for w in fit.warnings)
                 kap = kappa_from_oscillation(
                     fit,
-                    linear_density_kg_per_m=mu,
+                    linear_density_kg_per_m=mu.kg_per_m,
                     length_m=length,
-                    linear_density_stderr_kg_per_m=mu_err,
+                    linear_density_stderr_kg_per_m=mu.stderr_kg_per_m,
                     name=path.name,
                 )
             for w in caught:
@@ -631,7 +637,7 @@ def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
         res.notes.append(
             f"compression: {len(logs)} logs, fitting {logs[0].name}; others listed as not used"
         )
-    mu, _, _ = _linear_density(cfg, weighing)
+    mu = res.linear_density.kg_per_m if res.linear_density is not None else None
     n_fib = cfg.get("compression", "fiber_count")
     n_err = 0.0
     if n_fib is None and weighing is not None and weighing.fiber_count is not None:
@@ -911,8 +917,9 @@ def _run_stages(res: SampleResult, folder: Path, root: Path, q: dict, outputs: d
         tick(stage)
 
     guarded("weighing", _stage_weighing, res, cfg, inv)
+    res.linear_density = _linear_density(cfg, outputs["weighing"])
     guarded("shapes", _stage_shapes, res, cfg, inv, q)
-    guarded("oscillation", _stage_oscillation, res, cfg, inv, q, outputs["weighing"])
+    guarded("oscillation", _stage_oscillation, res, cfg, inv, q)
     guarded("stretching", _stage_stretching, res, cfg, inv, q)
     guarded("kappa", _stage_kappa, res, cfg, outputs["oscillation"], outputs["stretching"])
     guarded(

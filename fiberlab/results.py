@@ -18,6 +18,7 @@ import pandas as pd
 
 __all__ = [
     "Estimate",
+    "LinearDensity",
     "ShapesResult",
     "OscillationResult",
     "StretchingResult",
@@ -102,6 +103,17 @@ class ShapesResult:
         if not self.ok:
             out["alpha_withheld"] = self.withheld
         return out
+
+
+@dataclass(frozen=True)
+class LinearDensity:
+    """The μ every stage of a sample uses, and where it came from (``"sample.toml"`` or
+    ``"masses.csv"``): its standard error, and its spread over the weighed fibers."""
+
+    kg_per_m: float
+    stderr_kg_per_m: float = 0.0
+    sd_kg_per_m: float | None = None
+    source: str = "sample.toml"
 
 
 def weighing_record(w) -> dict:

@@ -28,14 +28,11 @@ TABLE1_COLUMNS = [
 ]
 
 
-def _linear_density(res):
-    """μ of Table 1 and its spread: sample.toml's, else the weighing's (sd over fibers)."""
-    fiber = res.settings.get("fiber", {})
-    if fiber.get("linear_density") is not None:
-        return fiber["linear_density"], fiber.get("linear_density_stderr")
-    if res.weighing is not None:
-        return res.weighing.linear_density_kg_per_m, res.weighing.linear_density_sd_kg_per_m
-    return None, None
+def _table1_mu(mu):
+    """μ of Table 1: a weighed μ with its spread over fibers, a given one with its error."""
+    if mu is None:
+        return None, None
+    return mu.kg_per_m, mu.sd_kg_per_m if mu.sd_kg_per_m is not None else mu.stderr_kg_per_m
 
 
 def table1_row(res):
@@ -45,7 +42,7 @@ def table1_row(res):
     return [
         res.name,
         res.material or "–",
-        format_pm(*_linear_density(res), scale=1e7),
+        format_pm(*_table1_mu(res.linear_density), scale=1e7),
         format_pm(k.kappa_J_m, k.kappa_stderr_J_m) if k else "–",
         k.source if k else "–",
         format_pm(*st.mu0) if st else "–",
