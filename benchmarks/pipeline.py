@@ -7,7 +7,8 @@ Builds a synthetic experiment of 3 samples, each with N photos of 3000 × 800 px
 ~2600 px), two stretching logs with reference photos, three oscillation recordings (one a
 200 fps video) and one compression log, generated with known α, κ and Φ_exp (the demo's
 generators at full photo size).  Then runs ``fiberlab run --jobs 2`` at each quality preset and
-prints wall time and the errors against the truth as a Markdown table.
+prints wall time, the errors against the truth and the size of the report (report.html,
+report.pdf) as a Markdown table.
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ def main(argv=None):
         )
         print(
             f"| quality | wall time (s), --jobs {args.jobs} | max abs. error α | "
-            "max rel. error κ | max rel. error Φ_exp |"
+            "max rel. error κ | max rel. error Φ_exp | report.html (MB) | report.pdf (MB) |"
         )
-        print("|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|")
         for preset in args.presets.split(","):
             out = Path(tmp) / f"out-{preset}"
             t = time.perf_counter()
@@ -89,7 +90,13 @@ def main(argv=None):
                 ea.append(abs(s["alpha"] - truth["alpha"]))
                 ek.append(abs(s["kappa_J_m"] / truth["kappa_J_m"] - 1))
                 ep.append(abs(s["phi_exp"] / truth["phi_exp"] - 1))
-            print(f"| {preset} | {wall:.1f} | {max(ea):.3f} | {max(ek):.3f} | {max(ep):.3f} |")
+            html_mb, pdf_mb = (
+                (out / f).stat().st_size / 1e6 for f in ("report.html", "report.pdf")
+            )
+            print(
+                f"| {preset} | {wall:.1f} | {max(ea):.3f} | {max(ek):.3f} | {max(ep):.3f} "
+                f"| {html_mb:.1f} | {pdf_mb:.1f} |"
+            )
     print(f"\n({args.photos} photos of 3000 × 800 px per sample, 3 samples)")
 
 

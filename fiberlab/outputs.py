@@ -596,6 +596,28 @@ _CSV_NAMES = {
 }
 
 
+def qc_file_names(names) -> dict:
+    """Each photo's name → the file name of its full-size QC overlay in ``<sample>/qc/``:
+    the photo's stem + ``.png``, unless two photos share it (fiber_01.jpg, fiber_01.png)."""
+    names = list(names)
+    counts = Counter(Path(n).stem for n in names)
+    keys = {n: Path(n).stem if counts[Path(n).stem] == 1 else n for n in names}
+    files = _unique(keys.values())
+    return {n: f"{files[keys[n]]}.png" for n in names}
+
+
+def _short_floats(obj):
+    """``obj`` with each float cut to 12 significant digits, for the report's provenance: a
+    unit conversion's 1.4999999999999999e-05 is shown as 1.5e-05 (results.json keeps it)."""
+    if isinstance(obj, float):
+        return float(f"{obj:.12g}")
+    if isinstance(obj, dict):
+        return {k: _short_floats(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_short_floats(v) for v in obj]
+    return obj
+
+
 def _write_sample(folder: Path, res):
     folder.mkdir(parents=True, exist_ok=True)
     traces = {n: n[6:] for n in res.tables if n.startswith("trace_")}
@@ -626,12 +648,8 @@ def _write_sample(folder: Path, res):
     if overlays:
         qdir = folder / "qc"
         qdir.mkdir(exist_ok=True)
-        # the stem names the picture, unless two photos share it (fiber_01.jpg, fiber_01.png)
-        counts = Counter(Path(n).stem for n in overlays)
-        keys = {n: Path(n).stem if counts[Path(n).stem] == 1 else n for n in overlays}
-        files = _unique(keys.values())
-        for name, png in overlays.items():
-            (qdir / f"{files[keys[name]]}.png").write_bytes(png)
+        for name, file in qc_file_names(overlays).items():
+            (qdir / file).write_bytes(overlays[name])
 
 
 def write_experiment(results, *, out_dir, title, command, settings, notes=(), version="", pdf=True):
@@ -648,6 +666,7 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
     when all files are complete; on any error the target is left as it was.
     """
     from .report import render_html, render_pdf
+    from .report.html import overlay_href
     from .report.model import build_report
 
     started = datetime.now(UTC).isoformat(timespec="seconds")
@@ -655,13 +674,13 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
         ("fiberlab version", version),
         ("command", command),
         ("written", started),
-        ("settings", json.dumps(to_jsonable(settings))),
+        ("settings", json.dumps(_short_floats(to_jsonable(settings)))),
     ]
     for res in results:
         provenance.append(
             (
                 f"{res.name}: sample settings",
-                json.dumps(to_jsonable(res.settings), ensure_ascii=False),
+                json.dumps(_short_floats(to_jsonable(res.settings)), ensure_ascii=False),
             )
         )
         for rel, digest in res.inputs.items():
@@ -681,6 +700,7 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
     with out as tmp:
         # the samples' own files first: one that cannot be written is named in the report
         folders = _unique(res.name for res in results)
+        written = set()
         for res in results:
             try:
                 _write_sample(tmp / folders[res.name], res)
@@ -690,14 +710,25 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
                     f"this sample's tables could not be written "
                     f"({getattr(exc, 'strerror', None) or exc.__class__.__name__})",
                 )
+            else:
+                written.add(res.name)
         doc["samples"] = {res.name: res.results_json() for res in results}
         rep = build_report(results, title=title, provenance=provenance, experiment_notes=notes)
         (tmp / "results.json").write_text(
             json.dumps(to_jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8"
         )
+        # each embedded (small) overlay links to the full-size one written above
+        links = {
+            s.name: {
+                image: overlay_href(folders[s.name], "qc", file)
+                for image, file in qc_file_names(s.overlays).items()
+            }
+            for s in rep.samples
+            if s.name in written
+        }
         # undecodable bytes of a path (the experiment's own folder name) never stop the report
         (tmp / "report.html").write_text(
-            render_html(rep), encoding="utf-8", errors="backslashreplace"
+            render_html(rep, overlay_links=links), encoding="utf-8", errors="backslashreplace"
         )
         if pdf:
             (tmp / "report.pdf").write_bytes(render_pdf(rep))

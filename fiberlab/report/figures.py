@@ -1,14 +1,23 @@
-"""Figures after the paper, as pure functions of stage results (no recomputation here)."""
+"""Figures after the paper, as pure functions of stage results (no recomputation here).
+
+Nothing here touches matplotlib's global state: no backend is chosen and no rcParams are
+changed at import (that would break a notebook's own figures).  Each function builds a
+:class:`matplotlib.figure.Figure` (no pyplot, no display needed) inside a style context, so
+the report is drawn the same headless, from the CLI or in a notebook.
+"""
 
 from __future__ import annotations
 
-import matplotlib
+import functools
+import math
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib as mpl
+import numpy as np
+from matplotlib import ticker
+from matplotlib.figure import Figure
 
-from ..text import plain  # noqa: E402
+from ..text import plain
+from .format import format_pm
 
 __all__ = [
     "spectrum_figure",
@@ -16,13 +25,89 @@ __all__ = [
     "relaxation_figure",
     "phi_alpha_figure",
     "sample_figures",
+    "PHI_NUM_SIMULATED",
 ]
 
-plt.rcParams.update(
-    {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9, "axes.titlesize": 10}
-)
+#: The report's style, applied inside each plotting function only.
+STYLE = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 7}
+#: ... and for every figure of a sample section (the stages' own plots included).
+SAMPLE_STYLE = {**STYLE, "axes.grid": True, "grid.alpha": 0.3}
+_TICK_SIZE = 8
+_DPI = 110
+
+#: Φ_num(α) measured with fiberlab's own simulation at the paper's size, as committed in
+#: docs/simulations.md ("Paper size": 20 fibers × 500 beads, ⟨ζ0²⟩^½ = 1.5 σ, k = 1…40,
+#: κ = 2000 ε σ, 5 seeds per α; ``python pipelines/simulate_paper.py --paper --parts pld
+#: --jobs 2``): α, mean, standard error over the seeds.  tests/test_report.py checks that
+#: these are the numbers in that table.
+PHI_NUM_SIMULATED = {
+    "alpha": (2.0, 3.5, 5.0),
+    "phi": (0.42, 0.60, 0.77),
+    "stderr": (0.02, 0.01, 0.03),
+    "label": "Φ_num, simulation (20 × 500 beads, k ≤ 40;\nmean ± s.e. over 5 seeds)",
+}
 
 
+def _styled(fn):
+    """Run a plotting function inside the report's rc context (nothing global changes)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with mpl.rc_context(STYLE):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+def _figure(size):
+    return Figure(figsize=size, dpi=_DPI, layout="constrained")
+
+
+def _plain_number(x, _pos=None) -> str:
+    """A tick label: plain decimals between 0.001 and 10⁴, else the shortest 'g' form."""
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e4:
+        return f"{x:.4g}"
+    return f"{x:.0e}".replace("e-0", "e-").replace("e+0", "e")
+
+
+def _log_ticks(axis, max_labels=6):
+    """Labels on a log axis that never run into each other.
+
+    Over two decades or more: matplotlib's own (one label per decade, as 10ⁿ).  Over less,
+    matplotlib would also label the minor ticks (2×10⁰, 3×10⁰, …), which collide on a short
+    axis: instead the densest of 1-2-5, 1-2-3-5 and 1-1.5-2-3-4-5-7 per decade that puts at
+    most ``max_labels`` labels in view, in plain numbers, and the minor ticks unlabelled.
+    """
+    lo, hi = sorted(axis.get_view_interval())
+    if not (lo > 0 and math.isfinite(hi) and hi > lo) or math.log10(hi / lo) >= 2:
+        return
+    chosen = (1.0,)
+    for subs in ((1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 5.0), (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 7.0)):
+        decades = range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1)
+        n = sum(lo <= s * 10.0**d <= hi for d in decades for s in subs)
+        if n > max_labels:
+            break
+        chosen = subs
+    axis.set_major_locator(ticker.LogLocator(base=10, subs=chosen))
+    axis.set_major_formatter(ticker.FuncFormatter(_plain_number))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def _finish(ax, legend=True):
+    """Grid, tick label size and readable log ticks, set on the axes themselves (so they hold
+    when the figure is saved outside the style context)."""
+    ax.grid(True, alpha=0.3)
+    ax.tick_params(labelsize=_TICK_SIZE)
+    if legend:
+        ax.legend(fontsize=STYLE["legend.fontsize"])
+    for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
+        if scale == "log":
+            _log_ticks(axis)
+
+
+@_styled
 def spectrum_figure(spectrum, fit, *, title=""):
     """⟨ζ²_q⟩ vs q on log–log axes with the power-law fit and the noise floor (paper Fig. 5).
 
@@ -34,7 +119,8 @@ def spectrum_figure(spectrum, fit, *, title=""):
         ``alpha``, ``amplitude`` (z = A q^−α, SI) and ``q_range``; ``alpha`` None (with the
         reason in ``withheld``) when α was withheld: the spectrum is drawn without a law.
     """
-    fig, ax = plt.subplots(figsize=(5.2, 3.8))
+    fig = _figure((5.2, 3.8))
+    ax = fig.add_subplot()
     q = spectrum["q_per_m"].to_numpy() * 1e-3  # 1/mm for display
     z = spectrum["z_m2"].to_numpy() * 1e6  # mm²
     err = np.nan_to_num(spectrum["z_sem_m2"].to_numpy() * 1e6)
@@ -77,16 +163,17 @@ def spectrum_figure(spectrum, fit, *, title=""):
     if "floor_m2" in spectrum:
         ax.plot(q, spectrum["floor_m2"].to_numpy() * 1e6, "k:", lw=1, label="noise floor")
     ax.set(xscale="log", yscale="log", xlabel="q (1/mm)", ylabel="⟨ζ²₀,q⟩ (mm²)", title=title)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    _finish(ax)
     return fig
 
 
+@_styled
 def compression_figure(fit, *, title=""):
     """P vs D0/D (log–log): data, ρP_ref, ρP_self, ρΦP_self, P_tot and peer laws (Figs. 10–11)."""
     t = fit.table
     x = t["D0_over_D"].to_numpy()
-    fig, ax = plt.subplots(figsize=(5.2, 3.8))
+    fig = _figure((5.2, 3.8))
+    ax = fig.add_subplot()
     m = t["P_Pa"].to_numpy() > 0
     ax.plot(x[m], t["P_Pa"].to_numpy()[m], "o", ms=2.5, color="0.35", label="data")
     c = x > 1
@@ -100,7 +187,7 @@ def compression_figure(fit, *, title=""):
             phi * t["P_self_Pa"][c],
             "--",
             color="C1",
-            label=f"ρ Φ P_self, Φ = {phi:.3g} ± {fit.phi_exp_stderr:.2g}",
+            label=f"ρ Φ P_self, Φ = {format_pm(phi, fit.phi_exp_stderr)}",
         )
         ax.plot(x[c], t["P_tot_Pa"][c], "-", color="C3", lw=1.5, label="P_tot")
     ref = fit.aic if theory else min(p.aic for p in fit.peers)
@@ -112,14 +199,15 @@ def compression_figure(fit, *, title=""):
     if pos.size:
         ax.set_ylim(max(pos.min() * 0.3, float(np.min(fit.noise_Pa))), pos.max() * 3)
     ax.set(xscale="log", yscale="log", xlabel="D0/D", ylabel="P (Pa)", title=title)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    _finish(ax)
     return fig
 
 
+@_styled
 def relaxation_figure(fits, *, title=""):
     """P(t)/P(t0) vs time on a log time axis with both fitted laws (paper's relaxation figure)."""
-    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    fig = _figure((5.2, 3.6))
+    ax = fig.add_subplot()
     for i, f in enumerate(fits):
         m = f.time_s > 0
         ax.plot(
@@ -131,14 +219,37 @@ def relaxation_figure(fits, *, title=""):
             ax.plot(tt, f.model(tt, law), style, color=f"C{i}", lw=1, label=f"{law}{best}")
     ax.axvspan(0.1, 20.0, color="orange", alpha=0.12, label="first 20 s")
     ax.set(xscale="log", xlabel="t (s)", ylabel="P(t)/P(t0)", title=title)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    _finish(ax)
     return fig
 
 
-def phi_alpha_figure(rows):
-    """Φ_exp vs α across samples (paper Fig. 15); rows of dicts with alpha(±), phi_exp(±)."""
-    fig, ax = plt.subplots(figsize=(4.6, 3.4))
+@_styled
+def phi_alpha_figure(rows, *, simulated=PHI_NUM_SIMULATED):
+    """Φ_exp vs α across samples (paper Fig. 15); rows of dicts with alpha(±), phi_exp(±).
+
+    ``simulated`` (α, Φ_num, its standard error and a label; default
+    :data:`PHI_NUM_SIMULATED`, measured values from docs/simulations.md) is drawn as a band,
+    mean ± s.e. joined linearly between the simulated α, beside the samples; None: no band.
+    """
+    fig = _figure((4.6, 3.4))
+    ax = fig.add_subplot()
+    if simulated:
+        a = np.asarray(simulated["alpha"], float)
+        phi = np.asarray(simulated["phi"], float)
+        se = np.asarray(simulated["stderr"], float)
+        ax.fill_between(a, phi - se, phi + se, color="0.75", alpha=0.6, lw=0)
+        ax.plot(a, phi, "-", color="0.45", lw=1, marker="s", ms=3)
+        # labelled where it is drawn: a legend entry would crowd the samples' legend
+        ax.annotate(
+            simulated["label"],
+            (a[-1], phi[-1] + se[-1]),
+            xytext=(0, 4),
+            textcoords="offset points",
+            ha="right",
+            va="bottom",
+            fontsize=6,
+            color="0.3",
+        )
     for r in rows:
         ax.errorbar(
             r["alpha"],
@@ -149,9 +260,8 @@ def phi_alpha_figure(rows):
             capsize=3,
             label=plain(r["name"]),
         )
-    ax.set(xlabel="α", ylabel="Φ_exp", yscale="log", title="Φ_exp vs roughness exponent")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
+    ax.set(xlabel="α", ylabel="Φ", yscale="log", title="Φ_exp vs roughness exponent")
+    _finish(ax, legend=bool(rows))
     return fig
 
 
@@ -244,10 +354,12 @@ def sample_figures(res, *, failures=None, render=None):
     out = []
     for caption, make in _sample_figure_makers(res):
         try:
-            fig = make()
-            out.append((caption, fig if render is None else render(fig)))
+            # the stages' own plots (oscillation, stretching) get the report's style too,
+            # and ``render`` saves inside it, so what is drawn lazily at saving time has it
+            with mpl.rc_context(SAMPLE_STYLE):
+                fig = make()
+                out.append((caption, fig if render is None else render(fig)))
         except Exception as exc:  # one figure must not cost the report
-            plt.close("all")
             if failures is None:
                 raise
             failures.append((caption, exc))

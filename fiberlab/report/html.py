@@ -1,101 +1,235 @@
-"""One self-contained HTML file (figures embedded as data URIs, no external resources)."""
+"""One self-contained HTML file (figures embedded as data URIs, no external resources).
+
+What makes it open at once: each QC overlay is embedded once, as a downscaled JPEG
+(:func:`thumbnail`: at most 800 px on its longer side, quality 80), and links to the
+full-size PNG that ``fiberlab run`` writes beside the report (``<sample>/qc/<image>.png``).
+A table of contents comes first; each sample's section starts with its status, errors and
+warnings, before its values and figures.
+"""
 
 from __future__ import annotations
 
 import base64
 import html
+from urllib.parse import quote
 
 from .model import TABLE1_COLUMNS
 
-__all__ = ["render_html"]
+__all__ = ["render_html", "thumbnail", "THUMB_MAX_PX", "THUMB_JPEG_QUALITY"]
+
+#: Longer side of an embedded overlay (px) and its JPEG quality.  Measured: 11.7 kB per
+#: overlay on average for the 3000 × 800 px photos of ``benchmarks/pipeline.py`` (their
+#: full-size PNG: 932 kB), 26.4 kB for the demo's; labels stay legible at this size.
+THUMB_MAX_PX = 800
+THUMB_JPEG_QUALITY = 80
 
 _CSS = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1100px;margin:2em auto;
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1250px;margin:2em auto;
 padding:0 1em;color:#222;line-height:1.4}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ddd;padding-bottom:.2em;
 margin-top:2em}h3{margin-bottom:.3em}
 table{border-collapse:collapse;margin:.6em 0;font-size:.9em}
-td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left;vertical-align:top}
+td,th{border:1px solid #ccc;padding:.25em .45em;text-align:left;vertical-align:top}
 th{background:#f2f2f2}.fig{display:inline-block;margin:.4em;vertical-align:top;max-width:48%}
 .fig img{max-width:100%}.fig p{font-size:.85em;color:#555;margin:.2em 0}
 .warn{color:#8a5300}.err{color:#b00020}.skip{color:#555}
-.thumbs a{display:inline-block;margin:.3em;text-align:center;font-size:.8em}
-.thumbs img{height:120px;border:1px solid #ccc}
-code{background:#f5f5f5;padding:0 .2em}
+.status{display:inline-block;padding:.1em .6em;border-radius:.3em;font-weight:600;color:#fff}
+.status-ok{background:#2e7d32}.status-partial{background:#b26a00}
+.status-failed{background:#b00020}.status-unknown{background:#777}
+nav.toc{background:#fafafa;border:1px solid #ddd;padding:.4em 1em;margin:1em 0}
+nav.toc ul{margin:.3em 0;padding-left:1.2em}nav.toc .count{font-size:.85em;color:#555}
+.thumbs a,.thumbs span{display:inline-block;margin:.3em;text-align:center;font-size:.8em;
+vertical-align:top}
+.thumbs img{max-width:360px;max-height:200px;width:auto;height:auto;border:1px solid #ccc}
+code{background:#f5f5f5;padding:0 .2em}td.pm{white-space:nowrap}.wide{overflow-x:auto}
 """
 
 
-def _img(png: bytes, alt: str, style="") -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}" {style}>'
+def thumbnail(png: bytes, max_px: int = THUMB_MAX_PX, quality: int = THUMB_JPEG_QUALITY):
+    """A small picture of ``png`` for embedding: ``(mime type, bytes, (width, height))``.
+
+    Downscaled (area averaging) so its longer side is at most ``max_px`` and encoded as JPEG
+    at ``quality``; the original when that is not smaller.  None when ``png`` is not a
+    picture OpenCV can read (the report then shows the name only).
+    """
+    import cv2
+    import numpy as np
+
+    try:
+        img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    except (cv2.error, TypeError, ValueError):
+        img = None
+    if img is None or img.size == 0:
+        return None
+    h, w = img.shape[:2]
+    f = min(1.0, max_px / max(h, w))
+    if f < 1.0:
+        size = (max(1, round(w * f)), max(1, round(h * f)))
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+    ok, jpg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if f == 1.0 and (not ok or len(png) <= len(jpg)):
+        return "image/png", bytes(png), (w, h)
+    if not ok:
+        return None
+    return "image/jpeg", jpg.tobytes(), (img.shape[1], img.shape[0])
+
+
+def _esc(text) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _data_uri(mime: str, data: bytes) -> str:
+    return f"data:{mime};base64,{base64.b64encode(data).decode('ascii')}"
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f'<img alt="{_esc(alt)}" src="{_data_uri("image/png", png)}">'
+
+
+def _cell(c) -> str:
+    text = _esc(c)
+    # a value with its error is never broken across lines ("3.46 ±" / "0.13")
+    return (
+        f"<td class='pm'>{text}</td>" if " ± " in text and len(text) <= 40 else f"<td>{text}</td>"
+    )
 
 
 def _table(header, rows):
-    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows
+    h = "".join(f"<th>{_esc(c)}</th>" for c in header)
+    body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows)
+    return (
+        f"<div class='wide'><table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table></div>"
     )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def _list(items, cls):
     if not items:
         return ""
-    return (
-        f'<ul class="{cls}">' + "".join(f"<li>{html.escape(str(i))}</li>" for i in items) + "</ul>"
-    )
+    return f'<ul class="{cls}">' + "".join(f"<li>{_esc(i)}</li>" for i in items) + "</ul>"
 
 
-def render_html(rep) -> str:
-    """The report as one HTML document (str)."""
+def _status(status) -> str:
+    s = str(status or "unknown")
+    cls = s if s in ("ok", "partial", "failed") else "unknown"
+    return f"<span class='status status-{cls}'>{_esc(s)}</span>"
+
+
+def _counts(s) -> str:
+    parts = []
+    for n, word in ((len(s.errors), "error"), (len(s.warnings), "warning")):
+        if n:
+            parts.append(f"{n} {word}{'s' if n != 1 else ''}")
+    return f" <span class='count'>({', '.join(parts)})</span>" if parts else ""
+
+
+def sample_anchor(index: int) -> str:
+    """The id of the ``index``-th sample's section (0-based): ``sample-1``, ``sample-2``, …
+    (from the position, so any sample name gives a valid, unique id)."""
+    return f"sample-{index + 1}"
+
+
+def _toc(rep) -> str:
+    items = ["<li><a href='#summary'>Parameters of all samples (cf. paper Table 1)</a></li>"]
+    if rep.summary_figure:
+        items.append("<li><a href='#summary-figure'>Φ_exp vs α across samples</a></li>")
+    for i, s in enumerate(rep.samples):
+        items.append(
+            f"<li><a href='#{sample_anchor(i)}'>Sample {_esc(s.name)}</a> "
+            f"{_status(s.status)}{_counts(s)}</li>"
+        )
+    items.append("<li><a href='#provenance'>Provenance</a></li>")
+    return "<nav class='toc'><strong>Contents</strong><ul>" + "".join(items) + "</ul></nav>"
+
+
+def _overlays(s, links: dict) -> list[str]:
+    out = [
+        "<h3>Detected centerlines (QC"
+        + ("; click a picture for the full-size overlay" if links else "")
+        + ")</h3><div class='thumbs'>"
+    ]
+    for name, png in s.overlays.items():
+        th = thumbnail(png)
+        label = _esc(name)
+        if th is None:
+            pic = "(picture not readable)"
+        else:
+            mime, data, (w, h) = th
+            pic = (
+                f"<img alt='QC overlay of {label}' width='{w}' height='{h}' "
+                f"src='{_data_uri(mime, data)}'>"
+            )
+        href = links.get(name)
+        if href:
+            out.append(f"<a href='{_esc(href)}' target='_blank'>{pic}<br>{label}</a>")
+        else:
+            out.append(f"<span>{pic}<br>{label}</span>")
+    out.append("</div>")
+    return out
+
+
+def _sample(i, s, links: dict) -> list[str]:
+    p = [
+        f"<section id='{sample_anchor(i)}'><h2>Sample {_esc(s.name)}</h2>",
+        f"<p>status: {_status(s.status)}{_counts(s)}</p>",
+    ]
+    # what went wrong comes first, before any value or figure
+    if s.errors:
+        p.append(
+            "<h3 class='err'>Errors</h3>" + _list([f"{k}: {v}" for k, v in s.errors.items()], "err")
+        )
+    if s.warnings:
+        p.append("<h3 class='warn'>Warnings</h3>" + _list(s.warnings, "warn"))
+    if s.skipped:
+        p.append(
+            "<h3>Stages not run</h3>" + _list([f"{k}: {v}" for k, v in s.skipped.items()], "skip")
+        )
+    if s.facts:
+        p.append(_table(["quantity", "value"], s.facts))
+    for cap, header, rows in s.tables:
+        p.append(f"<h3>{_esc(cap)}</h3>" + _table(header, rows))
+    if s.notes:
+        p.append("<h3>Notes</h3>" + _list(s.notes, "skip"))
+    for cap, png in s.figures:
+        p.append(f'<div class="fig">{_img(png, cap)}<p>{_esc(cap)}</p></div>')
+    if s.overlays:
+        p += _overlays(s, links)
+    if s.exclusions:
+        p.append(
+            "<h3>Excluded objects</h3>"
+            + _list([f"{e['image']}: {e['reason']}" for e in s.exclusions], "skip")
+        )
+    p.append("</section>")
+    return p
+
+
+def render_html(rep, *, overlay_links=None) -> str:
+    """The report as one HTML document (str).
+
+    ``overlay_links``: sample name → {image name → path of its full-size overlay, relative
+    to the report} (``fiberlab.outputs`` passes the ``<sample>/qc/<image>.png`` it wrote);
+    an overlay without one is shown without a link.
+    """
+    links = overlay_links or {}
     p = [
         f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-        f"<title>{html.escape(rep.title)}</title><style>{_CSS}</style></head><body>",
-        f"<h1>{html.escape(rep.title)}</h1>",
-        "<h2>Parameters (cf. paper Table 1)</h2>",
+        f"<title>{_esc(rep.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_esc(rep.title)}</h1>",
+        _toc(rep),
+        "<h2 id='summary'>Parameters (cf. paper Table 1)</h2>",
         _table(TABLE1_COLUMNS, rep.table1),
     ]
     if rep.summary_figure:
         cap, png = rep.summary_figure
-        p.append(f'<div class="fig">{_img(png, cap)}<p>{html.escape(cap)}</p></div>')
+        p.append(f'<div class="fig" id="summary-figure">{_img(png, cap)}<p>{_esc(cap)}</p></div>')
     p.append(_list(rep.experiment_notes, "skip"))
-    for s in rep.samples:
-        p.append(f"<h2 id='{html.escape(s.name)}'>Sample {html.escape(s.name)}</h2>")
-        if s.errors:
-            p.append(
-                "<h3 class='err'>Errors</h3>"
-                + _list([f"{k}: {v}" for k, v in s.errors.items()], "err")
-            )
-        if s.facts:
-            p.append(_table(["quantity", "value"], s.facts))
-        for cap, header, rows in s.tables:
-            p.append(f"<h3>{html.escape(cap)}</h3>" + _table(header, rows))
-        if s.skipped:
-            p.append(
-                "<h3>Stages not run</h3>"
-                + _list([f"{k}: {v}" for k, v in s.skipped.items()], "skip")
-            )
-        if s.warnings:
-            p.append("<h3 class='warn'>Warnings</h3>" + _list(s.warnings, "warn"))
-        if s.notes:
-            p.append("<h3>Notes</h3>" + _list(s.notes, "skip"))
-        for cap, png in s.figures:
-            p.append(f'<div class="fig">{_img(png, cap)}<p>{html.escape(cap)}</p></div>')
-        if s.overlays:
-            p.append("<h3>Detected centerlines (QC; click for full size)</h3><div class='thumbs'>")
-            for name, png in s.overlays.items():
-                b64 = base64.b64encode(png).decode("ascii")
-                p.append(
-                    f"<a href='data:image/png;base64,{b64}' target='_blank'>"
-                    f"{_img(png, name)}<br>{html.escape(name)}</a>"
-                )
-            p.append("</div>")
-        if s.exclusions:
-            p.append(
-                "<h3>Excluded objects</h3>"
-                + _list([f"{e['image']}: {e['reason']}" for e in s.exclusions], "skip")
-            )
-    p.append("<h2>Provenance</h2>")
+    for i, s in enumerate(rep.samples):
+        p += _sample(i, s, {k: v for k, v in links.get(s.name, {}).items() if v})
+    p.append("<h2 id='provenance'>Provenance</h2>")
     p.append(_table(["item", "value"], rep.provenance))
     p.append("</body></html>")
     return "\n".join(x for x in p if x)
+
+
+def overlay_href(*parts: str) -> str:
+    """A relative URL from path parts (each percent-encoded as UTF-8)."""
+    return "/".join(quote(p, safe="") for p in parts)
