@@ -636,7 +636,7 @@ def oscillation_table(results: Sequence[CantileverKappa]) -> pd.DataFrame:
 
 
 def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, title=None):
-    """Tip trace with the fitted damped sinusoid, spectral density in an inset (Fig. 6).
+    """Tip trace with the fitted damped sinusoid, and its spectral density beside it (Fig. 6).
 
     Parameters
     ----------
@@ -654,10 +654,13 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
     """
     from matplotlib.figure import Figure
 
+    from .report.format import format_pm
+
     t = np.asarray(t_s, float)
     y = np.asarray(y, float)
     fig = Figure(figsize=(6.4, 4.0), layout="constrained")
-    ax = fig.add_subplot()
+    # the spectrum gets its own panel: as an inset it covered the trace it describes
+    ax, ins = fig.subplots(1, 2, width_ratios=[3, 1])
     ax.plot(t, y * y_scale, ".", ms=2, color="0.4", label="tip")
     tt = np.linspace(t[0], t[-1], max(2000, 20 * int(fit.n_periods + 1)))
     ax.plot(tt, fit.model(tt) * y_scale, "-", lw=1, color="C3", label="damped-sinusoid fit")
@@ -665,16 +668,15 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
     ax.set_ylabel(y_label)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(
-        title or f"f0 = {fit.f0_Hz:.4g} ± {fit.f0_stderr_Hz:.1g} Hz, Q = {fit.q_factor:.3g}",
+        title or f"f0 = {format_pm(fit.f0_Hz, fit.f0_stderr_Hz)} Hz, Q = {fit.q_factor:.3g}",
         fontsize=9,
     )
-    ins = ax.inset_axes([0.62, 0.62, 0.35, 0.33])
     f, psd = spectral_density(t, y)
     sel = f > 0
     ins.semilogy(f[sel], psd[sel], lw=0.8, color="C0")
     ins.axvline(fit.f0_Hz, color="C3", lw=0.8, ls="--")
     ins.set_xlim(0, min(f[-1], 4.0 * fit.f0_Hz))
-    ins.set_xlabel("f (Hz)", fontsize=7)
-    ins.set_ylabel("SD", fontsize=7)
-    ins.tick_params(labelsize=6)
+    ins.set_xlabel("f (Hz)", fontsize=8)
+    ins.set_ylabel("spectral density", fontsize=8)
+    ins.tick_params(labelsize=7)
     return fig

@@ -590,7 +590,7 @@ def _to_csv(table: pd.DataFrame, path: Path, **kw):
 
 
 _CSV_NAMES = {
-    "spectrum": ["q_per_m", "z_m2", "z_sem_m2", "n_fibers"],
+    "spectrum": ["q_per_m", "z_m2", "z_stderr_m2", "n_fibers"],
     "modes": ["image", "fiber", "k", "q_per_m", "amplitude_m"],
     "compression": ["gap_m", "D0_over_D", "P_Pa", "P_ref_Pa", "P_self_Pa", "P_tot_Pa"],
 }

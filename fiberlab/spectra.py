@@ -10,7 +10,7 @@ Data between stages are DataFrames, trackpy-style:
 
 * a *modes table* has one row per (fiber, mode): columns ``fiber``, ``k``, ``q_per_m``,
   ``amplitude_m`` (more columns are carried along and ignored here);
-* a *spectrum* has one row per q bin: ``q_per_m``, ``z_m2`` (= ⟨a_k²⟩), ``z_sem_m2``,
+* a *spectrum* has one row per q bin: ``q_per_m``, ``z_m2`` (= ⟨a_k²⟩), ``z_stderr_m2``,
   ``n_fibers``.
 """
 
@@ -111,7 +111,7 @@ def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
     Fibers of different length have different q grids.  The bins are centred on the q grid
     of the median-length fiber (edges at geometric midpoints), unless ``bins`` gives edges.
     Each fiber counts once per bin (its modes falling in one bin are averaged first), so
-    ``n_fibers`` is the number of independent samples behind ``z_m2`` and ``z_sem_m2`` is the
+    ``n_fibers`` is the number of independent samples behind ``z_m2`` and ``z_stderr_m2`` is the
     standard error of the mean over fibers (NaN where only one fiber contributes).
 
     Parameters
@@ -124,7 +124,7 @@ def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
     Returns
     -------
     DataFrame with columns ``q_per_m`` (geometric mean of the contributing q), ``z_m2``,
-    ``z_sem_m2``, ``n_fibers``; empty bins are dropped.
+    ``z_stderr_m2``, ``n_fibers``; empty bins are dropped.
     """
     missing = [c for c in MODES_COLUMNS if c not in modes.columns]
     if missing:
@@ -155,7 +155,7 @@ def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
         {
             "q_per_m": np.exp(grouped["logq"].mean()),
             "z_m2": grouped["a2"].mean(),
-            "z_sem_m2": grouped["a2"].std(ddof=1) / np.sqrt(n),
+            "z_stderr_m2": grouped["a2"].std(ddof=1) / np.sqrt(n),
             "n_fibers": n.astype(int),
         }
     )
@@ -314,7 +314,7 @@ def _bend(fit):
     sel = spec[spec["in_fit"].to_numpy(bool)]
     q = sel["q_per_m"].to_numpy(float)
     z = (sel["z_fit_m2"] if "z_fit_m2" in sel else sel["z_m2"]).to_numpy(float)
-    sem = sel["z_sem_m2"].to_numpy(float)
+    sem = sel["z_stderr_m2"].to_numpy(float)
     mid = np.sqrt(q.min() * q.max())
     out = []
     for part in (q <= mid, q > mid):
@@ -392,7 +392,7 @@ def fit_alpha(
     in_fit = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z_fit > 0)
     if in_fit.sum() < 3:
         raise ValueError(f"only {int(in_fit.sum())} spectrum bins inside q_range {q_lo, q_hi}")
-    sem = spec["z_sem_m2"].to_numpy()[in_fit]
+    sem = spec["z_stderr_m2"].to_numpy()[in_fit]
     res = _fit_log(q[in_fit], z_fit[in_fit], sem)
     alpha = float(res.params["alpha"].value)
     resid = np.log(z_fit[in_fit]) - res.best_fit
@@ -475,6 +475,6 @@ def _bootstrap_alpha(modes, bins, q_lo, q_hi, n_boot, rng, subtract_m2=None):
         m = (q >= q_lo * (1 - 1e-12)) & (q <= q_hi * (1 + 1e-12)) & (z > 0)
         if m.sum() < 3:
             continue
-        r = _fit_log(q[m], z[m], spec["z_sem_m2"].to_numpy()[m])
+        r = _fit_log(q[m], z[m], spec["z_stderr_m2"].to_numpy()[m])
         out.append(r.params["alpha"].value)
     return np.asarray(out, dtype=float)

@@ -129,8 +129,8 @@ def test_demo_outputs_are_complete_and_self_contained(demo_run):
     assert "<img" in html and 'src="http' not in html and "<script src" not in html
     assert (out / "report.pdf").read_bytes()[:4] == b"%PDF"
     spec = (out / "PP1" / "spectrum.csv").read_text().splitlines()[0]
-    assert spec == "q_per_m,z_m2,z_sem_m2,n_fibers" or spec.startswith(
-        "q_per_m,z_m2,z_sem_m2,n_fibers,"
+    assert spec == "q_per_m,z_m2,z_stderr_m2,n_fibers" or spec.startswith(
+        "q_per_m,z_m2,z_stderr_m2,n_fibers,"
     )
     assert (out / "PP1" / "modes.csv").read_text().startswith("image,fiber,k,q_per_m,amplitude_m")
     assert (

@@ -345,9 +345,12 @@ def test_plot_oscillation_returns_a_figure():
     tr = oscillation_trace(f0_Hz=5.0, n_periods=10, sample_rate_Hz=500, seed=2)
     fit = fit_damped_sinusoid(tr.time_s, tr.position_m)
     fig = plot_oscillation(tr.time_s, tr.position_m, fit)
-    ax = fig.axes[0]
-    assert len(ax.lines) == 2 and len(ax.child_axes) == 1
+    ax, spectrum = fig.axes  # the spectral density beside the trace, not over it
+    assert len(ax.lines) == 2 and not ax.child_axes
     np.testing.assert_allclose(ax.lines[0].get_ydata(), tr.position_m * 1e3)
+    assert spectrum.get_xlabel() == "f (Hz)" and len(spectrum.lines) == 2  # density, f0
+    err = ax.get_title().split("± ")[1].split(" Hz")[0]  # the error to 2 significant digits
+    assert len(err.replace(".", "").lstrip("0")) == 2, ax.get_title()
 
 
 # ----------------------------------------------------------------------------- video

@@ -60,7 +60,7 @@ def test_average_counts_each_fiber_once_per_bin_and_gives_sem():
     np.testing.assert_allclose(spec["z_m2"], [5.0, 4.0, 5.0])
     np.testing.assert_array_equal(spec["n_fibers"], [2, 2, 2])
     np.testing.assert_allclose(
-        spec["z_sem_m2"],
+        spec["z_stderr_m2"],
         [np.std([1, 9], ddof=1) / np.sqrt(2), 0.0, np.std([9, 1], ddof=1) / np.sqrt(2)],
     )
     np.testing.assert_allclose(spec["q_per_m"], clamped_roots(3))

@@ -114,7 +114,7 @@ def spectrum_figure(spectrum, fit, *, title=""):
     Parameters
     ----------
     spectrum : DataFrame
-        ``q_per_m, z_m2, z_sem_m2, n_fibers`` (+ ``floor_m2``, ``in_fit`` when present).
+        ``q_per_m, z_m2, z_stderr_m2, n_fibers`` (+ ``floor_m2``, ``in_fit`` when present).
     fit : dict
         ``alpha``, ``amplitude`` (z = A q^−α, SI) and ``q_range``; ``alpha`` None (with the
         reason in ``withheld``) when α was withheld: the spectrum is drawn without a law.
@@ -123,7 +123,7 @@ def spectrum_figure(spectrum, fit, *, title=""):
     ax = fig.add_subplot()
     q = spectrum["q_per_m"].to_numpy() * 1e-3  # 1/mm for display
     z = spectrum["z_m2"].to_numpy() * 1e6  # mm²
-    err = np.nan_to_num(spectrum["z_sem_m2"].to_numpy() * 1e6)
+    err = np.nan_to_num(spectrum["z_stderr_m2"].to_numpy() * 1e6)
     in_fit = spectrum["in_fit"].to_numpy(bool) if "in_fit" in spectrum else np.ones_like(q, bool)
     ax.errorbar(
         q[~in_fit],

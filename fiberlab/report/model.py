@@ -104,9 +104,9 @@ def _facts(res):
         f.append(
             (
                 "μ from weighing (µg/cm)",
-                f"{w.linear_density_kg_per_m * 1e7:.4g} (sd over {w.n_weighed} fibers "
-                f"{w.linear_density_sd_kg_per_m * 1e7:.2g}, error of the mean "
-                f"{w.linear_density_stderr_kg_per_m * 1e7:.2g})",
+                f"{format_pm(w.linear_density_kg_per_m, w.linear_density_stderr_kg_per_m, 1e7)}"
+                f" (error of the mean; sd over {w.n_weighed} fibers "
+                f"{w.linear_density_sd_kg_per_m * 1e7:.2g})",
             )
         )
         if w.fiber_count is not None:
@@ -169,7 +169,11 @@ def _compression_facts(c, check=None):
             )
         )
     f += [
-        ("D0 (mm)", f"{fit.D0_m * 1e3:.4g} ({'fitted' if fit.D0_detected else 'given'})"),
+        (
+            "D0 (mm)",
+            f"{format_pm(fit.D0_m, fit.D0_stderr_m, 1e3)} "
+            f"({'fitted' if fit.D0_detected else 'given'})",
+        ),
         ("d0 (mm)", f"{fit.d0_m * 1e3:.4g}"),
         (
             "N, fibers per plane, ρ (1/mm)",
