@@ -187,7 +187,7 @@ def compression_figure(fit, *, title=""):
             phi * t["P_self_Pa"][c],
             "--",
             color="C1",
-            label=f"ρ Φ P_self, Φ = {format_pm(phi, fit.phi_exp_stderr)}",
+            label=f"ρ Φ P_self, Φ = {format_pm(phi, fit.phi_exp_stderr)} (fit error)",
         )
         ax.plot(x[c], t["P_tot_Pa"][c], "-", color="C3", lw=1.5, label="P_tot")
     ref = fit.aic if theory else min(p.aic for p in fit.peers)
