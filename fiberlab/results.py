@@ -7,6 +7,10 @@ across modules.  Each class's :meth:`record` is the part of ``results.json`` it 
 keys are documented there and in ``docs/results.md``.
 
 Values are SI; a standard error ends in ``_stderr``, a spread over fibers in ``_sd``.
+
+Every result can be looked at the way an lmfit result can: its ``repr`` is one readable
+line, ``to_dict()`` gives its results.json entries, ``to_dataframe()`` its table, and
+``plot()`` its figure (a :class:`matplotlib.figure.Figure`, drawn without pyplot).
 """
 
 from __future__ import annotations
@@ -42,9 +46,25 @@ class Estimate:
     def __iter__(self):  # value, stderr = estimate
         return iter((self.value, self.stderr))
 
+    def __str__(self):
+        from .report.format import format_pm
 
-@dataclass(frozen=True)
-class ShapesResult:
+        return format_pm(self.value, self.stderr)
+
+
+class _Inspectable:
+    """``to_dict`` (the results.json entries) and a one-line ``repr`` for stage results."""
+
+    def to_dict(self) -> dict:
+        """The result's entries of results.json (JSON-ready)."""
+        return self.record()
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self._summary()})"
+
+
+@dataclass(frozen=True, repr=False)
+class ShapesResult(_Inspectable):
     """The shapes stage: α with its verdict, the spectrum, the modes it was made from.
 
     ``fit`` carries α, its bootstrap error, its verdict and the spectrum table; ``modes`` is
@@ -80,6 +100,31 @@ class ShapesResult:
     @property
     def spectrum(self) -> pd.DataFrame:
         return self.fit.spectrum
+
+    def law(self) -> dict:
+        """What the spectrum figure draws of the fit: ``alpha`` (None when withheld),
+        ``amplitude``, ``q_range`` and ``withheld`` (the reason)."""
+        f = self.fit
+        return {
+            "alpha": f.alpha if self.ok else None,
+            "amplitude": f.amplitude,
+            "q_range": [f.q_min_per_m, f.q_max_per_m],
+            "withheld": self.withheld,
+        }
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """The averaged spectrum (``spectrum.csv``)."""
+        return self.spectrum.copy()
+
+    def plot(self, *, title=""):
+        """The spectrum with its power-law fit and noise floor (paper Fig. 5)."""
+        from .report.figures import spectrum_figure
+
+        return spectrum_figure(self.spectrum, self.law(), title=title)
+
+    def _summary(self):
+        alpha = f"α = {self.alpha}" if self.ok else f"α withheld: {self.withheld}"
+        return f"{alpha}, {self.n_fibers} fibers, {self.n_free_ends} with free ends"
 
     def record(self) -> dict:
         """``alpha``, ``alpha_stderr`` (null when withheld), ``alpha_verdict``,
@@ -132,8 +177,8 @@ def weighing_record(w) -> dict:
     return out
 
 
-@dataclass(frozen=True)
-class OscillationResult:
+@dataclass(frozen=True, repr=False)
+class OscillationResult(_Inspectable):
     """The oscillation stage: κ per recording, their combination, and each trace.
 
     ``traces`` maps a recording's name to what its figure is drawn from: ``t``, ``y``,
@@ -148,9 +193,32 @@ class OscillationResult:
         """``f0_Hz``: the frequency of each recording, in file order."""
         return {"f0_Hz": [r.f0_Hz for r in self.recordings]}
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per recording (``oscillation.csv``)."""
+        from .oscillation import oscillation_table
 
-@dataclass(frozen=True)
-class StretchingResult:
+        return oscillation_table(self.recordings)
+
+    def plot(self, name=None, *, title=""):
+        """The trace of recording ``name`` (default: the first) with its fit and spectral
+        density (paper Fig. 6)."""
+        from .oscillation import plot_oscillation
+        from .text import plain
+
+        name = next(iter(self.traces)) if name is None else name
+        tr = self.traces[name]
+        # the label holds a column name from the user's file: never mathtext
+        return plot_oscillation(
+            tr["t"], tr["y"], tr["fit"], y_label=plain(tr["label"]), y_scale=1.0, title=title
+        )
+
+    def _summary(self):
+        k = Estimate(self.kappa.kappa_J_m, self.kappa.kappa_stderr_J_m)
+        return f"κ = {k} J·m from {len(self.recordings)} recording(s)"
+
+
+@dataclass(frozen=True, repr=False)
+class StretchingResult(_Inspectable):
     """The stretching stage: each log's fit, their summary, the reference shapes."""
 
     fits: tuple  # fiberlab.stretching.StretchingFit
@@ -173,9 +241,28 @@ class StretchingResult:
         mu0 = self.mu0
         return {"mu0_N": mu0.value, "mu0_stderr_N": mu0.stderr}
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per fiber (``stretching.csv``)."""
+        from .stretching import stretching_table
 
-@dataclass(frozen=True)
-class KappaResult:
+        return stretching_table(self.fits)
+
+    def plot(self, *, title=""):
+        """The stretching curves with their fits (paper Fig. 8)."""
+        from .stretching import plot_stretching
+
+        return plot_stretching(list(self.fits), title=title)
+
+    def _summary(self):
+        k = self.kappa
+        return (
+            f"κ = {Estimate(k.kappa_J_m, k.kappa_stderr_J_m)} J·m, μ0 = {self.mu0} N "
+            f"from {len(self.fits)} fiber(s)"
+        )
+
+
+@dataclass(frozen=True, repr=False)
+class KappaResult(_Inspectable):
     """The κ handed to the compression analysis, its error and where it came from
     (``"oscillation"``, ``"stretching"`` or ``"config"``)."""
 
@@ -191,6 +278,9 @@ class KappaResult:
             "kappa_stderr_J_m": self.kappa_stderr_J_m,
             "kappa_source": self.source,
         }
+
+    def _summary(self):
+        return f"κ = {Estimate(self.kappa_J_m, self.kappa_stderr_J_m)} J·m from {self.source}"
 
 
 @dataclass(frozen=True)
@@ -230,8 +320,8 @@ class CycleFit:
         return out
 
 
-@dataclass(frozen=True)
-class CompressionResult:
+@dataclass(frozen=True, repr=False)
+class CompressionResult(_Inspectable):
     """The compression stage: the fit (P(D), D0, peer laws; P_self and Φ_exp when the
     theory could be built), Φ_exp's error budget, the log used and its cycles.
 
@@ -305,9 +395,23 @@ class CompressionResult:
                 out["rho_stderr_per_m"] = self.rho_stderr_per_m
         return out
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """P(D) with the laws at every point of the ramp fitted (``compression.csv``)."""
+        return self.fit.table.copy()
 
-@dataclass(frozen=True)
-class RelaxationResult:
+    def plot(self, *, title=""):
+        """The stress curve with P_ref, P_self, P_tot and the peer laws (paper Figs. 10–11)."""
+        from .report.figures import compression_figure
+
+        return compression_figure(self.fit, title=title)
+
+    def _summary(self):
+        phi = f"Φ_exp = {self.phi_exp}" if self.phi_exp else f"no Φ_exp ({self.theory_missing})"
+        return f"{phi}, D0 = {self.fit.D0_m:.4g} m, {self.n_cycles} loading ramp(s)"
+
+
+@dataclass(frozen=True, repr=False)
+class RelaxationResult(_Inspectable):
     """The relaxation stage: each log's fits and, with a timed compression log, the check
     that the compression was fast enough for the sample's relaxation."""
 
@@ -338,6 +442,22 @@ class RelaxationResult:
             out["compression_strain_rate_per_s"] = c.strain_rate_per_s
             out["relaxation_over_compression"] = c.predicted_relaxation
         return out
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per log: the best law, its AIC and the relaxed fractions."""
+        rows = self.record()["relaxation"]
+        return pd.DataFrame([{"log": name, **{k: v for k, v in r.items()
+                                              if not isinstance(v, dict)}}
+                             for name, r in rows.items()])  # fmt: skip
+
+    def plot(self, *, title=""):
+        """P(t)/P(t0) with both fitted laws."""
+        from .report.figures import relaxation_figure
+
+        return relaxation_figure(list(self.fits), title=title)
+
+    def _summary(self):
+        return ", ".join(f"{f.name}: {f.best}" for f in self.fits)
 
 
 #: How each stage's result becomes its part of results.json, in stage order.

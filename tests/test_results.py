@@ -122,3 +122,21 @@ def test_docs_name_every_key_the_demo_writes(pp1):
     keys |= {k for law in pp1.values["peer_laws"].values() for k in law}
     keys |= set(pp1.values["phi_exp_stderr_parts"])
     assert keys <= named, keys - named
+
+
+def test_results_can_be_looked_at_like_lmfit_results(pp1):
+    """One readable line, its results.json entries, its table, its figure."""
+    from matplotlib.figure import Figure
+
+    assert repr(pp1.shapes).startswith("ShapesResult(α = ") and "fibers" in repr(pp1.shapes)
+    assert "Φ_exp = " in repr(pp1.compression) and "±" in repr(pp1.compression)
+    assert "from stretching" in repr(pp1.kappa)
+    for result in (pp1.shapes, pp1.stretching, pp1.compression, pp1.relaxation):
+        assert len(repr(result)) < 200 and "\n" not in repr(result)
+        assert result.to_dict() == result.record()
+        table = result.to_dataframe()
+        assert len(table) > 0
+        assert isinstance(result.plot(title="t"), Figure)
+    assert list(pp1.shapes.to_dataframe()["q_per_m"]) == list(pp1.tables["spectrum"]["q_per_m"])
+    assert len(pp1.stretching.to_dataframe()) == len(pp1.stretching.fits)
+    assert str(pp1.shapes.alpha) == model.format_pm(*pp1.shapes.alpha)

@@ -267,40 +267,23 @@ def phi_alpha_figure(rows, *, simulated=PHI_NUM_SIMULATED):
 
 def _sample_figure_makers(res):
     """(caption, function returning a Figure) of one sample, in report order."""
-    from ..oscillation import plot_oscillation
-    from ..stretching import plot_reference_shape, plot_stretching
+    from ..stretching import plot_reference_shape
 
     label = plain(res.name)
     out = []
     if res.shapes is not None:
-        fit = res.shapes.fit
-        line = {
-            "alpha": fit.alpha if fit.ok else None,
-            "amplitude": fit.amplitude,
-            "q_range": [fit.q_min_per_m, fit.q_max_per_m],
-            "withheld": res.shapes.withheld,
-        }
         out.append(
             (
                 "Roughness spectrum with power-law fit (cf. paper Fig. 5)",
-                lambda: spectrum_figure(
-                    res.shapes.spectrum, line, title=f"{label}: shape spectrum"
-                ),
+                lambda: res.shapes.plot(title=f"{label}: shape spectrum"),
             )
         )
     traces = res.oscillation.traces if res.oscillation is not None else {}
-    for name, tr in traces.items():
+    for name in traces:
         out.append(
             (
                 f"Oscillation {name}: trace, fit and spectral density (cf. Fig. 6)",
-                lambda name=name, tr=tr: plot_oscillation(
-                    tr["t"],
-                    tr["y"],
-                    tr["fit"],
-                    y_label=plain(tr.get("label", f"tip position ({tr['unit']})")),
-                    y_scale=1.0,
-                    title=f"{label}: {plain(name)}",
-                ),
+                lambda name=name: res.oscillation.plot(name, title=f"{label}: {plain(name)}"),
             )
         )
     if res.stretching is not None:
@@ -308,7 +291,7 @@ def _sample_figure_makers(res):
         out.append(
             (
                 "Stretching curves with fits (cf. Fig. 8)",
-                lambda: plot_stretching(list(st.fits), title=f"{label}: stretching"),
+                lambda: st.plot(title=f"{label}: stretching"),
             )
         )
         for fit, (x_m, zeta_m) in zip(st.fits, st.shapes, strict=True):
@@ -328,16 +311,14 @@ def _sample_figure_makers(res):
         out.append(
             (
                 "Compression: data and laws (cf. Figs. 10–11)",
-                lambda: compression_figure(res.compression.fit, title=f"{label}: compression"),
+                lambda: res.compression.plot(title=f"{label}: compression"),
             )
         )
     if res.relaxation is not None:
         out.append(
             (
                 "Stress relaxation at fixed deformation with the two fitted laws",
-                lambda: relaxation_figure(
-                    list(res.relaxation.fits), title=f"{label}: stress relaxation"
-                ),
+                lambda: res.relaxation.plot(title=f"{label}: stress relaxation"),
             )
         )
     return out
