@@ -116,11 +116,12 @@ class ShapesResult(_Inspectable):
         """The averaged spectrum (``spectrum.csv``)."""
         return self.spectrum.copy()
 
-    def plot(self, *, title=""):
-        """The spectrum with its power-law fit and noise floor (paper Fig. 5)."""
+    def plot(self, *, title="", ax=None):
+        """The spectrum with its power-law fit and noise floor (paper Fig. 5), on ``ax``
+        when given."""
         from .report.figures import spectrum_figure
 
-        return spectrum_figure(self.spectrum, self.law(), title=title)
+        return spectrum_figure(self.spectrum, self.law(), title=title, ax=ax)
 
     def _summary(self):
         alpha = f"α = {self.alpha}" if self.ok else f"α withheld: {self.withheld}"
@@ -399,11 +400,12 @@ class CompressionResult(_Inspectable):
         """P(D) with the laws at every point of the ramp fitted (``compression.csv``)."""
         return self.fit.table.copy()
 
-    def plot(self, *, title=""):
-        """The stress curve with P_ref, P_self, P_tot and the peer laws (paper Figs. 10–11)."""
+    def plot(self, *, title="", ax=None):
+        """The stress curve with P_ref, P_self, P_tot and the peer laws (paper Figs. 10–11),
+        on ``ax`` when given."""
         from .report.figures import compression_figure
 
-        return compression_figure(self.fit, title=title)
+        return compression_figure(self.fit, title=title, ax=ax)
 
     def _summary(self):
         phi = f"Φ_exp = {self.phi_exp}" if self.phi_exp else f"no Φ_exp ({self.theory_missing})"
@@ -450,11 +452,11 @@ class RelaxationResult(_Inspectable):
                                               if not isinstance(v, dict)}}
                              for name, r in rows.items()])  # fmt: skip
 
-    def plot(self, *, title=""):
-        """P(t)/P(t0) with both fitted laws."""
+    def plot(self, *, title="", ax=None):
+        """P(t)/P(t0) with both fitted laws, on ``ax`` when given."""
         from .report.figures import relaxation_figure
 
-        return relaxation_figure(list(self.fits), title=title)
+        return relaxation_figure(list(self.fits), title=title, ax=ax)
 
     def _summary(self):
         return ", ".join(f"{f.name}: {f.best}" for f in self.fits)

@@ -140,3 +140,15 @@ def test_results_can_be_looked_at_like_lmfit_results(pp1):
     assert list(pp1.shapes.to_dataframe()["q_per_m"]) == list(pp1.tables["spectrum"]["q_per_m"])
     assert len(pp1.stretching.to_dataframe()) == len(pp1.stretching.fits)
     assert str(pp1.shapes.alpha) == model.format_pm(*pp1.shapes.alpha)
+
+
+def test_figures_draw_on_the_callers_axes(pp1):
+    """In a notebook: several results side by side on one figure of the user's."""
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    left, right = fig.subplots(1, 2)
+    assert pp1.shapes.plot(ax=left) is fig
+    assert pp1.compression.plot(ax=right) is fig
+    assert left.get_xscale() == "log" and right.get_yscale() == "log"
+    assert len(fig.axes) == 2

@@ -63,6 +63,14 @@ def _figure(size):
     return Figure(figsize=size, dpi=_DPI, layout="constrained")
 
 
+def _axes(size, ax=None):
+    """(figure, axes): the caller's axes (a notebook's subplot), else a new figure."""
+    if ax is not None:
+        return ax.figure, ax
+    fig = _figure(size)
+    return fig, fig.add_subplot()
+
+
 def _plain_number(x, _pos=None) -> str:
     """A tick label: plain decimals between 0.001 and 10⁴, else the shortest 'g' form."""
     if x == 0:
@@ -108,8 +116,11 @@ def _finish(ax, legend=True):
 
 
 @_styled
-def spectrum_figure(spectrum, fit, *, title=""):
+def spectrum_figure(spectrum, fit, *, title="", ax=None):
     """⟨ζ²_q⟩ vs q on log–log axes with the power-law fit and the noise floor (paper Fig. 5).
+
+    Drawn on ``ax`` when given (e.g. a notebook's subplot), else on a new figure; the
+    figure is returned.
 
     Parameters
     ----------
@@ -118,9 +129,9 @@ def spectrum_figure(spectrum, fit, *, title=""):
     fit : dict
         ``alpha``, ``amplitude`` (z = A q^−α, SI) and ``q_range``; ``alpha`` None (with the
         reason in ``withheld``) when α was withheld: the spectrum is drawn without a law.
+    ax : matplotlib.axes.Axes, optional
     """
-    fig = _figure((5.2, 3.8))
-    ax = fig.add_subplot()
+    fig, ax = _axes((5.2, 3.8), ax)
     q = spectrum["q_per_m"].to_numpy() * 1e-3  # 1/mm for display
     z = spectrum["z_m2"].to_numpy() * 1e6  # mm²
     err = np.nan_to_num(spectrum["z_stderr_m2"].to_numpy() * 1e6)
@@ -168,12 +179,15 @@ def spectrum_figure(spectrum, fit, *, title=""):
 
 
 @_styled
-def compression_figure(fit, *, title=""):
-    """P vs D0/D (log–log): data, ρP_ref, ρP_self, ρΦP_self, P_tot and peer laws (Figs. 10–11)."""
+def compression_figure(fit, *, title="", ax=None):
+    """P vs D0/D (log–log): data, ρP_ref, ρP_self, ρΦP_self, P_tot and peer laws (Figs. 10–11).
+
+    Drawn on ``ax`` when given (e.g. a notebook's subplot), else on a new figure; the
+    figure is returned.
+    """
     t = fit.table
     x = t["D0_over_D"].to_numpy()
-    fig = _figure((5.2, 3.8))
-    ax = fig.add_subplot()
+    fig, ax = _axes((5.2, 3.8), ax)
     m = t["P_Pa"].to_numpy() > 0
     ax.plot(x[m], t["P_Pa"].to_numpy()[m], "o", ms=2.5, color="0.35", label="data")
     c = x > 1
@@ -204,10 +218,13 @@ def compression_figure(fit, *, title=""):
 
 
 @_styled
-def relaxation_figure(fits, *, title=""):
-    """P(t)/P(t0) vs time on a log time axis with both fitted laws (paper's relaxation figure)."""
-    fig = _figure((5.2, 3.6))
-    ax = fig.add_subplot()
+def relaxation_figure(fits, *, title="", ax=None):
+    """P(t)/P(t0) vs time on a log time axis with both fitted laws (paper's relaxation figure).
+
+    Drawn on ``ax`` when given (e.g. a notebook's subplot), else on a new figure; the
+    figure is returned.
+    """
+    fig, ax = _axes((5.2, 3.6), ax)
     for i, f in enumerate(fits):
         m = f.time_s > 0
         ax.plot(
@@ -224,15 +241,16 @@ def relaxation_figure(fits, *, title=""):
 
 
 @_styled
-def phi_alpha_figure(rows, *, simulated=PHI_NUM_SIMULATED):
+def phi_alpha_figure(rows, *, simulated=PHI_NUM_SIMULATED, ax=None):
     """Φ_exp vs α across samples (paper Fig. 15); rows of dicts with alpha(±), phi_exp(±).
+    Drawn on ``ax`` when given (e.g. a notebook's subplot), else on a new figure; the
+    figure is returned.
 
     ``simulated`` (α, Φ_num, its standard error and a label; default
     :data:`PHI_NUM_SIMULATED`, measured values from docs/simulations.md) is drawn as a band,
     mean ± s.e. joined linearly between the simulated α, beside the samples; None: no band.
     """
-    fig = _figure((4.6, 3.4))
-    ax = fig.add_subplot()
+    fig, ax = _axes((4.6, 3.4), ax)
     if simulated:
         a = np.asarray(simulated["alpha"], float)
         phi = np.asarray(simulated["phi"], float)
