@@ -31,6 +31,13 @@ def clamped_roots(n: int) -> np.ndarray:
         β_k = q_k L, dimensionless, solved by Newton iteration on
         cos β − sech β = 0 from the asymptote (k + 3/2)π (exact to machine precision;
         for large k the correction 2(−1)^k e^{−β} falls below one ulp).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fiberlab import clamped_roots
+    >>> np.round(clamped_roots(3), 4)
+    array([ 4.73  ,  7.8532, 10.9956])
     """
     n = _check_n(n)
     k = np.arange(n)
@@ -47,7 +54,17 @@ def clamped_roots(n: int) -> np.ndarray:
 
 
 def wavenumbers(length_m: float, n: int) -> np.ndarray:
-    """Wavenumbers q_k = β_k / L (1/m) of the first ``n`` clamped modes of a fiber of length L."""
+    """Wavenumbers q_k = β_k / L (1/m) of the first ``n`` clamped modes of a fiber of length L.
+
+    Examples
+    --------
+    A 1 cm fiber: q_0 = 4.73/L.
+
+    >>> import numpy as np
+    >>> from fiberlab import wavenumbers
+    >>> np.round(wavenumbers(0.01, 3), 1)
+    array([ 473. ,  785.3, 1099.6])
+    """
     if not np.isfinite(length_m) or length_m <= 0:
         raise ValueError(f"length must be positive and finite, got {length_m!r}")
     return clamped_roots(n) / length_m
@@ -75,6 +92,23 @@ def clamped_modes(s, n: int, derivative: int = 0) -> np.ndarray:
     Φ(s) = cosh βs − cos βs − σ(sinh βs − sin βs), σ = (cosh β − cos β)/(sinh β − sin β),
     evaluated as A e^{−β(1−s)} + C e^{−βs} − cos βs + σ sin βs with
     A = (cos β − sin β − e^{−β})/(1 − e^{−2β} − 2e^{−β} sin β) and C = (1 + σ)/2.
+
+    Examples
+    --------
+    The modes vanish at both ends and are orthonormal on [0, 1]:
+
+    >>> import numpy as np
+    >>> from fiberlab import clamped_modes
+    >>> s = np.linspace(0.0, 1.0, 2001)
+    >>> phi = clamped_modes(s, 3)
+    >>> phi.shape
+    (3, 2001)
+    >>> bool(np.abs(phi[:, [0, -1]]).max() < 1e-12)
+    True
+    >>> np.round(np.trapezoid(phi[:, None] * phi[None, :], s), 6) + 0.0
+    array([[1., 0., 0.],
+           [0., 1., 0.],
+           [0., 0., 1.]])
     """
     s = np.atleast_1d(np.asarray(s, dtype=float))
     if s.ndim != 1:
@@ -153,6 +187,18 @@ def project(x, zeta, n: int, *, spline_degree: int = 5) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n,)
+
+    Examples
+    --------
+    A 2 cm fiber shaped as 100 µm of mode 1 plus 30 µm of mode 3 gives those amplitudes back:
+
+    >>> import numpy as np
+    >>> from fiberlab import clamped_modes, project
+    >>> x = np.linspace(0.0, 0.02, 101)
+    >>> phi = clamped_modes(x / 0.02, 4)
+    >>> zeta = 100e-6 * phi[1] + 30e-6 * phi[3]
+    >>> np.round(project(x, zeta, 4) * 1e6, 3) + 0.0  # µm
+    array([  0., 100.,   0.,  30.])
     """
     x = np.asarray(x, dtype=float)
     zeta = np.asarray(zeta, dtype=float)

@@ -442,6 +442,20 @@ def fiber_modes(
     Returns
     -------
     FiberModes
+
+    Examples
+    --------
+    An 800 px centerline (5 µm pixels) shaped as 20 px of clamped mode 1, its ends held:
+
+    >>> import numpy as np
+    >>> from fiberlab import fiber_modes
+    >>> from fiberlab.synth.images import chord_shape_px
+    >>> x, zeta = chord_shape_px([0.0, 20.0], 800.0, step_px=1.0)
+    >>> fm = fiber_modes(np.column_stack([x, zeta]), np.full(x.size, 0.1), 5e-6, ends="clamped")
+    >>> fm.ends, f"{fm.length_m * 1e3:.3f} mm"
+    ('clamped', '4.000 mm')
+    >>> np.round(np.abs(fm.amplitude_m[:3]) * 1e6, 2) + 0.0  # µm; sign: chord direction
+    array([  0., 100.,   0.])
     """
     pts = np.asarray(points_px, float)
     sig = np.asarray(sigma_px, float).copy()
@@ -556,6 +570,21 @@ def modes_table(fibers) -> pd.DataFrame:
     DataFrame
         Columns ``image, fiber, k, q_per_m, amplitude_m, floor_m2, leakage_m2, resolved,
         in_band, length_m, ends`` — one row per computed mode (resolved or not).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fiberlab import fiber_modes, modes_table
+    >>> from fiberlab.synth.images import chord_shape_px
+    >>> x, zeta = chord_shape_px([0.0, 20.0], 800.0, step_px=1.0)
+    >>> fm = fiber_modes(np.column_stack([x, zeta]), np.full(x.size, 0.1), 5e-6, ends="clamped")
+    >>> table = modes_table([("photo.png", 0, fm), ("photo.png", 1, fm)])
+    >>> len(table) == 2 * fm.k.size
+    True
+    >>> table[["image", "fiber", "k", "ends"]].head(2)
+           image  fiber  k     ends
+    0  photo.png      0  0  clamped
+    1  photo.png      0  1  clamped
     """
     frames = []
     for image, fiber, fm in fibers:
@@ -759,6 +788,27 @@ def fit_spectrum(
     -------
     AlphaFit
         ``spectrum`` gains ``floor_m2`` and ``leakage_m2`` columns (bin means).
+
+    Examples
+    --------
+    Thirty synthetic 800 px fibers (5 µm pixels) with α = 3 and 0.05 px centerline noise:
+
+    >>> import numpy as np
+    >>> from fiberlab import fiber_modes, fit_spectrum, modes_table
+    >>> from fiberlab.synth.images import chord_shape_px, pld_amplitudes_px
+    >>> rng = np.random.default_rng(0)
+    >>> fibers = []
+    >>> for i in range(30):
+    ...     a_px = pld_amplitudes_px(800.0, 3.0, 8.0, n_modes=80, rng=rng)
+    ...     x, zeta = chord_shape_px(a_px, 800.0, step_px=1.0)
+    ...     points = np.column_stack([x, zeta + rng.normal(0.0, 0.05, x.size)])
+    ...     fm = fiber_modes(points, np.full(x.size, 0.05), 5e-6, ends="clamped")
+    ...     fibers.append(("synthetic.png", i, fm))
+    >>> fit = fit_spectrum(modes_table(fibers), n_boot=50, rng=0)
+    >>> fit.verdict, f"{fit.alpha:.1f}"
+    ('ok', '3.0')
+    >>> bool(abs(fit.alpha - 3.0) < 3 * fit.alpha_stderr)
+    True
     """
     if leakage not in ("range", "ignore"):
         raise ValueError(f"leakage must be 'range' or 'ignore', got {leakage!r}")

@@ -68,6 +68,20 @@ def pld_spectrum(L, zeta_rms, alpha, kmin=0, kmax=299, *, exact_q=False):
     -------
     q : ndarray (1/m)
     z : ndarray (m²)
+
+    Examples
+    --------
+    Ten modes of a 2 cm fiber with 50 µm rms roughness and α = 3: z_k ∝ (k + 3/2)^−α, and the
+    ten modes hold nearly all of ⟨ζ0²⟩.
+
+    >>> from fiberlab import pld_spectrum
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=9)
+    >>> len(q), f"{q[0]:.1f}"
+    (10, '235.6')
+    >>> f"{z[0] / z[1]:.4f}", f"{(2.5 / 1.5) ** 3:.4f}"
+    ('4.6296', '4.6296')
+    >>> f"{z.sum() ** 0.5 * 1e6:.2f}"  # µm
+    '49.75'
     """
     L = validate.positive("L", L)
     zeta_rms = validate.positive("zeta_rms", zeta_rms)
@@ -97,6 +111,17 @@ def random_pld_amplitudes(z, n_fibers, rng=None):
     Returns
     -------
     ndarray, shape (n_fibers, K) (m)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fiberlab import pld_spectrum, random_pld_amplitudes
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=9)
+    >>> a = random_pld_amplitudes(z, 4000, rng=1)
+    >>> a.shape
+    (4000, 10)
+    >>> bool(np.allclose(a.var(axis=0) / z, 1.0, atol=0.1))  # variances z_k
+    True
     """
     z = np.asarray(z, dtype=float)
     if z.ndim != 1 or z.size == 0 or np.any(~np.isfinite(z)) or np.any(z < 0):
@@ -125,6 +150,29 @@ def average_spectrum(modes: pd.DataFrame, *, bins=None) -> pd.DataFrame:
     -------
     DataFrame with columns ``q_per_m`` (geometric mean of the contributing q), ``z_m2``,
     ``z_stderr_m2``, ``n_fibers``; empty bins are dropped.
+
+    Examples
+    --------
+    A modes table of 4000 synthetic 2 cm fibers with a known spectrum z_k:
+
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from fiberlab import average_spectrum, pld_spectrum, random_pld_amplitudes, wavenumbers
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=9)
+    >>> a = random_pld_amplitudes(z, 4000, rng=1)
+    >>> modes = pd.DataFrame({
+    ...     "fiber": np.repeat(np.arange(4000), 10),
+    ...     "k": np.tile(np.arange(10), 4000),
+    ...     "q_per_m": np.tile(wavenumbers(0.02, 10), 4000),
+    ...     "amplitude_m": a.ravel(),
+    ... })
+    >>> spectrum = average_spectrum(modes)
+    >>> list(spectrum.columns)
+    ['q_per_m', 'z_m2', 'z_stderr_m2', 'n_fibers']
+    >>> len(spectrum), int(spectrum["n_fibers"].min())
+    (10, 4000)
+    >>> bool(np.allclose(spectrum["z_m2"] / z, 1.0, atol=0.1))
+    True
     """
     missing = [c for c in MODES_COLUMNS if c not in modes.columns]
     if missing:
