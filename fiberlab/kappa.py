@@ -68,6 +68,18 @@ def combine_kappa(results, *, source="oscillation") -> KappaEstimate:
     Returns
     -------
     KappaEstimate
+
+    Examples
+    --------
+    Two recordings that scatter more than their errors (χ²_red = 2): the error of the mean
+    is inflated by √2.
+
+    >>> import pandas as pd
+    >>> from fiberlab import combine_kappa
+    >>> table = pd.DataFrame({"kappa_J_m": [1.0e-9, 1.2e-9], "kappa_stderr_J_m": [1e-10, 1e-10]})
+    >>> e = combine_kappa(table)
+    >>> e.source, e.n, f"{e.kappa_J_m:.3g} ± {e.kappa_stderr_J_m:.2g} J·m"
+    ('oscillation', 2, '1.1e-09 ± 1e-10 J·m')
     """
     if isinstance(results, pd.DataFrame):
         k = results["kappa_J_m"].to_numpy(float)
@@ -154,6 +166,23 @@ def choose_kappa(
     ------
     ValueError
         No source at all.
+
+    Examples
+    --------
+    Oscillation and stretching agree within 2σ: the oscillation value is used.
+
+    >>> from fiberlab import choose_kappa
+    >>> from fiberlab.kappa import KappaEstimate
+    >>> osc = KappaEstimate("oscillation", 1.60e-9, 0.03e-9, 0.05e-9, 3)
+    >>> stretch = KappaEstimate("stretching", 1.50e-9, 0.10e-9, 0.20e-9, 4)
+    >>> choice = choose_kappa(oscillation=osc, stretching=stretch)
+    >>> choice.source, f"{choice.kappa_J_m:.3g}", choice.messages
+    ('oscillation', '1.6e-09', ())
+
+    Without measurements, sample.toml's ``[fiber] kappa`` is the one:
+
+    >>> choose_kappa(config_kappa_J_m=2e-9, config_kappa_stderr_J_m=0.2e-9).source
+    'config'
     """
     measured = [e for e in (oscillation, stretching) if e is not None]
     if measured:

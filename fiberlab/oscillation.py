@@ -347,6 +347,17 @@ def fit_damped_sinusoid(t_s, y, *, drift=True, window_s=None, min_periods=3.0):
     ------
     ValueError
         Too few samples or periods, non-finite or non-increasing input, no oscillation.
+
+    Examples
+    --------
+    A synthetic 400 Hz tip trace, 12 periods at 20 kHz, 2 % damping and 2 % noise:
+
+    >>> from fiberlab import fit_damped_sinusoid
+    >>> from fiberlab.synth.recordings import oscillation_trace
+    >>> trace = oscillation_trace(f0_Hz=400.0, damping_ratio=0.02, sample_rate_Hz=20000.0)
+    >>> fit = fit_damped_sinusoid(trace.time_s, trace.position_m)
+    >>> f"{fit.f0_Hz:.1f} Hz", f"{fit.damping_ratio:.3f}", f"{fit.n_periods:.1f} periods"
+    ('400.0 Hz', '0.020', '12.0 periods')
     """
     t, y = _check_trace(t_s, y)
     if window_s is not None:
@@ -594,6 +605,21 @@ def kappa_from_oscillation(
     -------
     CantileverKappa
         A ``UserWarning`` is issued when the sag correction exceeds 0.5 % of κ.
+
+    Examples
+    --------
+    A 5 mm free length of a fiber of 5 ± 0.1 mg/m oscillating at 400 Hz:
+
+    >>> from fiberlab import fit_damped_sinusoid, kappa_from_oscillation
+    >>> from fiberlab.synth.recordings import oscillation_trace
+    >>> trace = oscillation_trace(f0_Hz=400.0, damping_ratio=0.02, sample_rate_Hz=20000.0)
+    >>> fit = fit_damped_sinusoid(trace.time_s, trace.position_m)
+    >>> r = kappa_from_oscillation(fit, linear_density_kg_per_m=5e-6, length_m=0.005,
+    ...                            linear_density_stderr_kg_per_m=0.1e-6)
+    >>> f"κ = {r.kappa_J_m:.3g} ± {r.kappa_stderr_J_m:.2g} J·m"
+    'κ = 1.6e-09 ± 3.2e-11 J·m'
+    >>> f"γ = {r.gravity_parameter:.4f}", r.sag_warning
+    ('γ = 0.0038', False)
     """
     mu, L = float(linear_density_kg_per_m), float(length_m)
     kappa = float(kappa_from_frequency(fit.f0_Hz, linear_density=mu, length=L))

@@ -17,6 +17,8 @@ MODULES = [
     "fiberlab.modes",
     "fiberlab.spectra",
     "fiberlab.shapes",
+    "fiberlab.oscillation",
+    "fiberlab.kappa",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
