@@ -152,3 +152,17 @@ def test_figures_draw_on_the_callers_axes(pp1):
     assert pp1.compression.plot(ax=right) is fig
     assert left.get_xscale() == "log" and right.get_yscale() == "log"
     assert len(fig.axes) == 2
+
+
+def test_the_report_and_the_results_leave_pyplot_alone():
+    """A notebook's pyplot state (backend, open figures) is the user's: the report modules
+    draw on bare Figures and never import pyplot."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, fiberlab.pipeline, fiberlab.results, fiberlab.report, fiberlab.outputs;"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

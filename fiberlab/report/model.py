@@ -5,8 +5,6 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, field
 
-import matplotlib.pyplot as plt
-
 from .figures import phi_alpha_figure, sample_figures
 from .format import format_pct, format_pm
 
@@ -55,9 +53,9 @@ def table1_row(res):
 
 
 def _png(fig) -> bytes:
+    # the figures are bare matplotlib Figures (no pyplot): nothing to close
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     return buf.getvalue()
 
 
@@ -270,7 +268,6 @@ def build_report(results, *, title, provenance, experiment_notes=()):
             )
             summary = ("Φ_exp vs α across samples (cf. paper Fig. 15)", _png(fig))
         except Exception as exc:  # the tables and the samples' sections still go out
-            plt.close("all")
             notes.append(f"the Φ_exp vs α figure could not be drawn ({_why(exc)})")
     rep = Report(
         title=title,
