@@ -65,6 +65,16 @@ def p_ref_2d(D, *, kappa, d0, wavelength, D0):
     -------
     ndarray
         P^(2d) in N/m (force per unit area of a plane times its thickness).
+
+    Examples
+    --------
+    192 κ d0/λ⁴ = 1.92 mN/m for κ = 1e-9 J·m, d0 = 0.1 mm, λ = 1 cm; zero beyond D0 = 1 mm:
+
+    >>> from fiberlab import p_ref_2d
+    >>> P = p_ref_2d([1.2e-3, 1.0e-3, 0.9e-3, 0.5e-3], kappa=1e-9, d0=1e-4, wavelength=0.01,
+    ...              D0=1e-3)
+    >>> [f"{p:.3g}" for p in P]
+    ['0', '0', '0.000192', '0.00096']
     """
     D = validate.float_array("D", D)
     kappa = validate.positive("kappa", kappa)
@@ -475,6 +485,24 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     Returns
     -------
     SelfConsistentEOS
+
+    Examples
+    --------
+    A PLD spectrum (α = 3, 100 modes of a 2 cm fiber, 50 µm rms), κ = 1e-9 J·m, d0 = 0.2 mm:
+
+    >>> from fiberlab import pld_spectrum, self_consistent_eos
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=99)
+    >>> eos = self_consistent_eos(q, z, kappa=1e-9, d0=2e-4)
+    >>> eos.n_modes, f"B0 = {eos.B0:.4g} N/m²"
+    (100, 'B0 = 0.2324 N/m²')
+    >>> [f"{p:.4g}" for p in eos.pressure([2e-4, 1e-4, 5e-5])]  # N/m
+    ['0', '5.923e-05', '0.0004525']
+
+    Near d0 the stress is linear, P ≈ B0 (d0 − d):
+
+    >>> d = 2e-4 * (1 - 1e-5)
+    >>> f"{eos.pressure(d) / (eos.B0 * (2e-4 - d)):.3f}"
+    '1.000'
     """
     q, z = validate.spectrum(q, z)
     kappa = validate.positive("kappa", kappa)
@@ -546,6 +574,16 @@ def p_self_2d(d, *, q, z, kappa, d0, quality="standard", return_modulus=False):
     Returns
     -------
     P : ndarray, or (P, B) when ``return_modulus``.
+
+    Examples
+    --------
+    The same numbers as :func:`self_consistent_eos`'s example, in one call:
+
+    >>> from fiberlab import p_self_2d, pld_spectrum
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=99)
+    >>> P, B = p_self_2d([1e-4, 5e-5], q=q, z=z, kappa=1e-9, d0=2e-4, return_modulus=True)
+    >>> [f"{p:.4g}" for p in P], bool(B[1] > B[0] > 0)
+    (['5.923e-05', '0.0004525'], True)
     """
     d_arr = validate.float_array("d", d)
     d_min = float(np.min(d_arr)) if d_arr.size and np.min(d_arr) > 0 else None
@@ -565,6 +603,12 @@ def p_tot(P_ref, P_self, *, rho, phi):
         Density of stress planes ρ = √N / L_y (1/m).
     phi : float
         The fitted factor Φ_exp (dimensionless, ≥ 0).
+
+    Examples
+    --------
+    >>> from fiberlab import p_tot
+    >>> [f"{p:.3g}" for p in p_tot([0.0, 1e-3], [2e-3, 4e-3], rho=1e4, phi=0.5)]  # Pa
+    ['10', '30']
     """
     rho = validate.positive("rho", rho)
     phi = float(phi)
@@ -598,6 +642,17 @@ def kappa_from_frequency(f0, *, linear_density, length):
     Returns
     -------
     kappa : ndarray or float, J·m.
+
+    Examples
+    --------
+    A 5 mm free length of 5 mg/m fiber ringing at 400 Hz:
+
+    >>> from fiberlab import frequency_from_kappa, kappa_from_frequency
+    >>> kappa = kappa_from_frequency(400.0, linear_density=5e-6, length=0.005)
+    >>> f"{kappa:.4g} J·m"
+    '1.597e-09 J·m'
+    >>> f"{frequency_from_kappa(kappa, linear_density=5e-6, length=0.005):.6g} Hz"
+    '400 Hz'
     """
     f0 = validate.float_array("f0", f0)
     if np.any(f0 <= 0) or np.any(~np.isfinite(f0)):

@@ -19,6 +19,7 @@ MODULES = [
     "fiberlab.shapes",
     "fiberlab.oscillation",
     "fiberlab.kappa",
+    "fiberlab.theory",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
