@@ -315,7 +315,18 @@ def stack_geometry(
     rho_per_m=None,
     path=None,
 ) -> StackGeometry:
-    """N from ``fiber_count`` or stack mass/(μ L); 𝒩 = √N and ρ = √N/L_y unless overridden."""
+    """N from ``fiber_count`` or stack mass/(μ L); 𝒩 = √N and ρ = √N/L_y unless overridden.
+
+    Examples
+    --------
+    A 2.5 g stack of 5 cm fibers of 5 mg/m between 3 cm × 2 cm plates:
+
+    >>> from fiberlab import stack_geometry
+    >>> g = stack_geometry(Lx_m=0.03, Ly_m=0.02, stack_mass_kg=2.5e-3,
+    ...                    linear_density_kg_per_m=5e-6, fiber_length_m=0.05)
+    >>> f"N = {g.fiber_count:.0f}", f"𝒩 = {g.planes_count:.0f}", f"ρ = {g.rho_per_m:.0f} /m"
+    ('N = 10000', '𝒩 = 100', 'ρ = 5000 /m')
+    """
     if Lx_m is None or Ly_m is None:
         raise StageError("[compression] Lx and Ly are needed for the stress", path)
     if fiber_count is None:

@@ -38,6 +38,16 @@ def read_masses(path, *, columns=None) -> Weighing:
     InputError
         Missing columns, non-numeric cells, fewer than 2 rows, a negative or zero mass or length
         (the message names the file and the line).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from fiberlab import read_masses
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "masses.csv"
+    >>> _ = path.write_text("mass_mg,length_mm\\n0.24,48\\n0.27,50\\n0.23,49\\n")
+    >>> weighing = read_masses(path)
+    >>> [f"{mu:.3g}" for mu in weighing.table["linear_density_kg_per_m"]]  # kg/m
+    ['5e-06', '5.4e-06', '4.69e-06']
     """
     cols = read_log(
         path,
@@ -106,6 +116,23 @@ def weighing_result(
 
     The uncertainty of μ carried into N is the standard error of the mean over the weighed
     fibers (the fiber-to-fiber spread is reported separately as sd).
+
+    Examples
+    --------
+    Three weighed fibers, and a 2.5 g stack of 5 cm fibers 2 cm deep (L_y):
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import read_masses, weighing_result
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "masses.csv"
+    >>> _ = path.write_text("mass_mg,length_mm\\n0.24,48\\n0.27,50\\n0.23,49\\n")
+    >>> r = weighing_result(read_masses(path), stack_mass_kg=2.5e-3, fiber_length_m=0.05,
+    ...                     Ly_m=0.02)
+    >>> f"μ = {r.linear_density_kg_per_m:.3g} ± {r.linear_density_stderr_kg_per_m:.2g} kg/m"
+    'μ = 5.03e-06 ± 2e-07 kg/m'
+    >>> f"N = {r.fiber_count:.0f} ± {r.fiber_count_stderr:.0f}"
+    'N = 9938 ± 404'
+    >>> f"ρ = {r.rho_per_m:.0f} ± {r.rho_stderr_per_m:.0f} /m"
+    'ρ = 4984 ± 101 /m'
     """
     mu_i = weighing.table["linear_density_kg_per_m"].to_numpy()
     n = mu_i.size

@@ -121,6 +121,23 @@ def fit_relaxation(log: RelaxationLog, *, name="") -> RelaxationFit:
 
     Points are weighted by the log-time span they cover, so the long tail (most points) does not
     drown the first seconds.
+
+    Examples
+    --------
+    A synthetic 10 h log of a stretched-exponential relaxation (P∞ = 0.45, τ = 3000 s,
+    β = 0.35, 0.2 % noise); the AIC picks that law:
+
+    >>> from fiberlab import fit_relaxation
+    >>> from fiberlab.relaxation import RelaxationLog
+    >>> from fiberlab.synth.relaxation import synth_relaxation
+    >>> t, force = synth_relaxation(rng=0)
+    >>> fit = fit_relaxation(RelaxationLog(None, t, force), name="held")
+    >>> fit.best
+    'stretched exponential'
+    >>> {k: round(v, 2) for k, (v, err) in fit.params["stretched exponential"].items()}
+    {'p_inf': 0.45, 'tau': 2992.54, 'beta': 0.35}
+    >>> f"{fit.relaxed_at_end:.2f} relaxed after {fit.duration_s / 3600:.0f} h"
+    '0.50 relaxed after 10 h'
     """
     t, y = log.time_s, log.force_N / log.force_N[0]
     if t[-1] <= 0:

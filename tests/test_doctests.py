@@ -20,6 +20,9 @@ MODULES = [
     "fiberlab.oscillation",
     "fiberlab.kappa",
     "fiberlab.theory",
+    "fiberlab.compression",
+    "fiberlab.masses",
+    "fiberlab.relaxation",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
