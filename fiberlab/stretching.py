@@ -444,6 +444,22 @@ def fit_stretching(
     ------
     ValueError
         Fewer than 5 usable points, mismatched arrays, non-finite values.
+
+    Examples
+    --------
+    A synthetic wavy fiber (3 cm chord, RMS slope 0.08) stretched to 3 % strain, with
+    κ = 3e-12 J·m, μ0 = 1 N and 1 % force noise:
+
+    >>> from fiberlab import fit_stretching
+    >>> from fiberlab.synth.recordings import random_reference_shape, stretching_log
+    >>> shape = random_reference_shape(seed=0)
+    >>> log = stretching_log(shape=shape, kappa_J_m=3e-12, mu0_N=1.0,
+    ...                      force_noise_fraction=0.01, seed=0)
+    >>> fit = fit_stretching(log["length_m"], log["force_N"], shape=shape)
+    >>> fit.success, f"κ = {fit.kappa_J_m:.2g} J·m", f"μ0 = {fit.mu0_N:.3f} N"
+    (True, 'κ = 3e-12 J·m', 'μ0 = 1.001 N')
+    >>> bool(abs(fit.kappa_J_m - 3e-12) < 3 * fit.kappa_stderr_J_m)
+    True
     """
     L = np.asarray(length_m, dtype=float).ravel()
     f = np.asarray(force_N, dtype=float).ravel()

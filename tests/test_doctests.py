@@ -21,6 +21,7 @@ MODULES = [
     "fiberlab.kappa",
     "fiberlab.theory",
     "fiberlab.compression",
+    "fiberlab.stretching",
     "fiberlab.masses",
     "fiberlab.relaxation",
 ]
