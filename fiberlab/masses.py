@@ -43,11 +43,13 @@ def read_masses(path, *, columns=None) -> Weighing:
     --------
     >>> import pathlib, tempfile
     >>> from fiberlab import read_masses
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "masses.csv"
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(folder.name) / "masses.csv"
     >>> _ = path.write_text("mass_mg,length_mm\\n0.24,48\\n0.27,50\\n0.23,49\\n")
     >>> weighing = read_masses(path)
     >>> [f"{mu:.3g}" for mu in weighing.table["linear_density_kg_per_m"]]  # kg/m
     ['5e-06', '5.4e-06', '4.69e-06']
+    >>> folder.cleanup()
     """
     cols = read_log(
         path,
@@ -123,7 +125,8 @@ def weighing_result(
 
     >>> import pathlib, tempfile
     >>> from fiberlab import read_masses, weighing_result
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "masses.csv"
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(folder.name) / "masses.csv"
     >>> _ = path.write_text("mass_mg,length_mm\\n0.24,48\\n0.27,50\\n0.23,49\\n")
     >>> r = weighing_result(read_masses(path), stack_mass_kg=2.5e-3, fiber_length_m=0.05,
     ...                     Ly_m=0.02)
@@ -133,6 +136,7 @@ def weighing_result(
     'N = 9938 ± 404'
     >>> f"ρ = {r.rho_per_m:.0f} ± {r.rho_stderr_per_m:.0f} /m"
     'ρ = 4984 ± 101 /m'
+    >>> folder.cleanup()
     """
     mu_i = weighing.table["linear_density_kg_per_m"].to_numpy()
     n = mu_i.size
