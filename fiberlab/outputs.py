@@ -652,7 +652,10 @@ def _write_sample(folder: Path, res):
             (qdir / file).write_bytes(overlays[name])
 
 
-def write_experiment(results, *, out_dir, title, command, settings, notes=(), version="", pdf=True):
+def write_experiment(
+    results, *, out_dir, title="fiberlab report", command="", settings=None, notes=(),
+    version=None, pdf=True,
+):  # fmt: skip
     """Write results.json, per-sample CSVs, report.html and report.pdf into ``out_dir``.
 
     Parameters
@@ -669,6 +672,9 @@ def write_experiment(results, *, out_dir, title, command, settings, notes=(), ve
     from .report.html import overlay_href
     from .report.model import build_report
 
+    if version is None:
+        from . import __version__ as version
+    settings = {} if settings is None else settings
     started = datetime.now(UTC).isoformat(timespec="seconds")
     provenance = [
         ("fiberlab version", version),

@@ -101,16 +101,6 @@ class ShapesResult(_Inspectable):
     def spectrum(self) -> pd.DataFrame:
         return self.fit.spectrum
 
-    def law(self) -> dict:
-        """What the spectrum figure draws of the fit: ``alpha`` (None when withheld),
-        ``amplitude``, ``q_range`` and ``withheld`` (the reason)."""
-        f = self.fit
-        return {
-            "alpha": f.alpha if self.ok else None,
-            "amplitude": f.amplitude,
-            "q_range": [f.q_min_per_m, f.q_max_per_m],
-            "withheld": self.withheld,
-        }
 
     def to_dataframe(self) -> pd.DataFrame:
         """The averaged spectrum (``spectrum.csv``)."""
@@ -119,9 +109,7 @@ class ShapesResult(_Inspectable):
     def plot(self, *, title="", ax=None):
         """The spectrum with its power-law fit and noise floor (paper Fig. 5), on ``ax``
         when given."""
-        from .report.figures import spectrum_figure
-
-        return spectrum_figure(self.spectrum, self.law(), title=title, ax=ax)
+        return self.fit.plot(title=title, ax=ax)
 
     def _summary(self):
         alpha = f"α = {self.alpha}" if self.ok else f"α withheld: {self.withheld}"

@@ -305,6 +305,23 @@ class AlphaFit:
     def ok(self) -> bool:
         return self.verdict == "ok"
 
+    def law(self) -> dict:
+        """What the spectrum figure draws of this fit: ``alpha`` (None when withheld),
+        ``amplitude``, ``q_range`` and ``withheld`` (the reasons, or None)."""
+        return {
+            "alpha": self.alpha if self.ok else None,
+            "amplitude": self.amplitude,
+            "q_range": [self.q_min_per_m, self.q_max_per_m],
+            "withheld": None if self.ok else "; ".join(self.reasons),
+        }
+
+    def plot(self, *, title="", ax=None):
+        """The spectrum with this power-law fit and the noise floor (paper Fig. 5), on
+        ``ax`` when given; returns the figure."""
+        from .report.figures import spectrum_figure
+
+        return spectrum_figure(self.spectrum, self.law(), title=title, ax=ax)
+
 
 @dataclass(frozen=True)
 class AlphaCriteria:
