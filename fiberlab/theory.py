@@ -111,6 +111,19 @@ def p_smd_normalised(r):
     Returns
     -------
     ndarray, same shape as r.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fiberlab import p_smd_normalised
+    >>> np.round(p_smd_normalised([0.5, 1.0, 1.9, 2.0, 3.0]), 5)  # zero from contact, r ≥ 2
+    array([1.10927, 0.43088, 0.00977, 0.     , 0.     ])
+
+    Close to contact it follows the (2√2/3π)(2 − r)^{3/2} asymptote:
+
+    >>> r = 1.9999
+    >>> f"{p_smd_normalised(r) / (2 * np.sqrt(2) / (3 * np.pi) * (2 - r) ** 1.5):.4f}"
+    '1.0000'
     """
     r = validate.float_array("r", r)
     if np.any(r <= 0):
@@ -357,6 +370,18 @@ class SelfConsistentEOS:
         Largest wavenumber kept (1/m): the UV cutoff that P_self depends on for α ≤ 3.
     n_modes : int
     quality : str
+
+    Examples
+    --------
+    A PLD spectrum (α = 3, 20 modes of a 2 cm fiber, 50 µm rms), κ = 1e-9 J·m, d0 = 0.2 mm:
+
+    >>> from fiberlab import pld_spectrum, self_consistent_eos
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=19)
+    >>> eos = self_consistent_eos(q, z, kappa=1e-9, d0=2e-4, quality="fast")
+    >>> eos.n_modes, f"B0 = {eos.B0:.4g} N/m²"
+    (20, 'B0 = 0.1851 N/m²')
+    >>> f"P(0.1 mm) = {eos.pressure(1e-4):.4g} N/m, B(0.1 mm) = {eos.modulus(1e-4):.4g} N/m²"
+    'P(0.1 mm) = 4.401e-05 N/m, B(0.1 mm) = 1.258 N/m²'
     """
 
     d0: float
@@ -663,7 +688,17 @@ def kappa_from_frequency(f0, *, linear_density, length):
 
 
 def frequency_from_kappa(kappa, *, linear_density, length):
-    """Inverse of :func:`kappa_from_frequency`: f0 = (β₁²/2π) √(κ/(μ L⁴)) in Hz."""
+    """Inverse of :func:`kappa_from_frequency`: f0 = (β₁²/2π) √(κ/(μ L⁴)) in Hz.
+
+    Examples
+    --------
+    A 5 mm free length of 5 mg/m fiber; four times stiffer rings twice as fast:
+
+    >>> import numpy as np
+    >>> from fiberlab import frequency_from_kappa
+    >>> np.round(frequency_from_kappa([1e-9, 4e-9], linear_density=5e-6, length=0.005), 1)
+    array([316.6, 633.1])
+    """
     kappa = validate.float_array("kappa", kappa)
     if np.any(kappa <= 0) or np.any(~np.isfinite(kappa)):
         raise ValueError("kappa must be positive and finite")
@@ -716,6 +751,19 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
     Returns
     -------
     ndarray, L/L0 at each force.
+
+    Examples
+    --------
+    Three clamped modes of a 1 cm fiber (50, 20, 10 µm), κ = 1e-9 J·m, μ0 = 1 N: the
+    waviness shortens it at rest, tension pulls it straight, then stretches it:
+
+    >>> import numpy as np
+    >>> from fiberlab import stretching_law
+    >>> q = np.pi * np.array([1, 2, 3]) / 0.01
+    >>> a = np.array([50e-6, 20e-6, 10e-6])
+    >>> ext = stretching_law([0.0, 1e-4, 1e-2], kappa=1e-9, mu0=1.0, q=q, a=a)
+    >>> [f"{e - 1:.3g}" for e in ext]  # L/L0 − 1
+    ['-0.000247', '-1.65e-05', '0.01']
     """
     q = validate.float_array("q", q).ravel()
     a = validate.float_array("a", a).ravel()
