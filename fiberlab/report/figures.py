@@ -39,12 +39,14 @@ _DPI = 110
 #: docs/simulations.md ("Paper size": 20 fibers × 500 beads, ⟨ζ0²⟩^½ = 1.5 σ, k = 1…40,
 #: κ = 2000 ε σ, 5 seeds per α; ``python pipelines/simulate_paper.py --paper --parts pld
 #: --jobs 2``): α, mean, standard error over the seeds.  tests/test_report.py checks that
-#: these are the numbers in that table.
+#: these are the numbers in that table.  Provisional: that window reaches where mean field
+#: fails (P_sim/P_self is not constant there); issue 15 re-measures Φ_num in a deep window.
 PHI_NUM_SIMULATED = {
     "alpha": (2.0, 3.5, 5.0),
     "phi": (0.42, 0.60, 0.77),
     "stderr": (0.02, 0.01, 0.03),
-    "label": "Φ_num, simulation (20 × 500 beads, k ≤ 40;\nmean ± s.e. over 5 seeds)",
+    "label": "Φ_num, simulation (20 × 500 beads, k ≤ 40, D/D0 0.1–0.4;\n"
+    "mean ± s.e. over 5 seeds; provisional, see docs/simulations.md)",
 }
 
 
