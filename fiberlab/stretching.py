@@ -112,6 +112,22 @@ class ReferenceShape:
         Wavenumbers of the modes k = 0 … n−1 on the chord ℓ (β_k/ℓ).
     a_m : ndarray
         Orthonormal clamped amplitudes of the reference shape.
+
+    Examples
+    --------
+    From the clamped modes of a synthetic 4 mm fiber (800 px of 5 µm) shaped as 20 px of
+    mode 1:
+
+    >>> import numpy as np
+    >>> from fiberlab import ReferenceShape, fiber_modes
+    >>> from fiberlab.synth.images import chord_shape_px
+    >>> x, zeta = chord_shape_px([0.0, 20.0], 800.0, step_px=1.0)
+    >>> fm = fiber_modes(np.column_stack([x, zeta]), np.full(x.size, 0.1), 5e-6, ends="clamped")
+    >>> shape = ReferenceShape.from_modes(fm)
+    >>> f"chord {shape.chord_m * 1e3:.3f} mm, L0 {shape.contour_length_m * 1e3:.4f} mm"
+    'chord 4.000 mm, L0 4.0569 mm'
+    >>> np.round(np.abs(shape.a_m) * 1e6, 2) + 0.0  # µm; unresolved modes zeroed
+    array([  0., 100.,   0.,   0.,   0.,   0.])
     """
 
     contour_length_m: float
@@ -600,6 +616,24 @@ def summarize_stretching(fits) -> StretchingSummary:
     Returns
     -------
     StretchingSummary
+
+    Examples
+    --------
+    Three synthetic fibers stretched with κ = 3e-12 J·m, μ0 = 1 N and 1 % force noise:
+
+    >>> from fiberlab import fit_stretching, summarize_stretching
+    >>> from fiberlab.synth.recordings import random_reference_shape, stretching_log
+    >>> fits = []
+    >>> for seed in (0, 1, 2):
+    ...     shape = random_reference_shape(seed=seed)
+    ...     log = stretching_log(shape=shape, kappa_J_m=3e-12, mu0_N=1.0,
+    ...                          force_noise_fraction=0.01, seed=seed)
+    ...     fits.append(fit_stretching(log["length_m"], log["force_N"], shape=shape))
+    >>> s = summarize_stretching(fits)
+    >>> s.n, s.method, f"κ = {s.kappa_mean_J_m:.3g} ± {s.kappa_sd_J_m:.1g} J·m"
+    (3, 'matrix', 'κ = 3.01e-12 ± 2e-14 J·m')
+    >>> f"μ0 = {s.mu0_mean_N:.3f} N"
+    'μ0 = 1.001 N'
     """
     fits = list(fits)
     if not fits:
