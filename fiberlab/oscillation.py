@@ -661,7 +661,9 @@ def oscillation_table(results: Sequence[CantileverKappa]) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- plot
 
 
-def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, title=None):
+def plot_oscillation(
+    t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, title=None, ax=None, spectrum_ax=None
+):
     """Tip trace with the fitted damped sinusoid, and its spectral density beside it (Fig. 6).
 
     Parameters
@@ -673,6 +675,9 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
     y_scale : float
         Factor applied to positions for display (1e3: m → mm).
     title : str, optional
+    ax, spectrum_ax : matplotlib.axes.Axes, optional
+        Draw the trace (and the spectral density) on these, e.g. a notebook's subplots; with
+        ``ax`` alone only the trace is drawn.  Default: a new figure with both panels.
 
     Returns
     -------
@@ -684,9 +689,11 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
 
     t = np.asarray(t_s, float)
     y = np.asarray(y, float)
-    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
-    # the spectrum gets its own panel: as an inset it covered the trace it describes
-    ax, ins = fig.subplots(1, 2, width_ratios=[3, 1])
+    if ax is None:
+        fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+        # the spectrum gets its own panel: as an inset it covered the trace it describes
+        ax, spectrum_ax = fig.subplots(1, 2, width_ratios=[3, 1])
+    fig = ax.figure
     ax.plot(t, y * y_scale, ".", ms=2, color="0.4", label="tip")
     tt = np.linspace(t[0], t[-1], max(2000, 20 * int(fit.n_periods + 1)))
     ax.plot(tt, fit.model(tt) * y_scale, "-", lw=1, color="C3", label="damped-sinusoid fit")
@@ -697,6 +704,9 @@ def plot_oscillation(t_s, y, fit, *, y_label="tip position (mm)", y_scale=1e3, t
         title or f"f0 = {format_pm(fit.f0_Hz, fit.f0_stderr_Hz)} Hz, Q = {fit.q_factor:.3g}",
         fontsize=9,
     )
+    if spectrum_ax is None:
+        return fig
+    ins = spectrum_ax
     f, psd = spectral_density(t, y)
     sel = f > 0
     ins.semilogy(f[sel], psd[sel], lw=0.8, color="C0")

@@ -188,9 +188,9 @@ class OscillationResult(_Inspectable):
 
         return oscillation_table(self.recordings)
 
-    def plot(self, name=None, *, title=""):
+    def plot(self, name=None, *, title="", ax=None, spectrum_ax=None):
         """The trace of recording ``name`` (default: the first) with its fit and spectral
-        density (paper Fig. 6)."""
+        density (paper Fig. 6), on the axes when given."""
         from .oscillation import plot_oscillation
         from .text import plain
 
@@ -198,8 +198,9 @@ class OscillationResult(_Inspectable):
         tr = self.traces[name]
         # the label holds a column name from the user's file: never mathtext
         return plot_oscillation(
-            tr["t"], tr["y"], tr["fit"], y_label=plain(tr["label"]), y_scale=1.0, title=title
-        )
+            tr["t"], tr["y"], tr["fit"], y_label=plain(tr["label"]), y_scale=1.0, title=title,
+            ax=ax, spectrum_ax=spectrum_ax,
+        )  # fmt: skip
 
     def _summary(self):
         k = Estimate(self.kappa.kappa_J_m, self.kappa.kappa_stderr_J_m)

@@ -351,6 +351,14 @@ def test_plot_oscillation_returns_a_figure():
     assert spectrum.get_xlabel() == "f (Hz)" and len(spectrum.lines) == 2  # density, f0
     err = ax.get_title().split("± ")[1].split(" Hz")[0]  # the error to 2 significant digits
     assert len(err.replace(".", "").lstrip("0")) == 2, ax.get_title()
+    # on a notebook's own axes: the trace alone, or both panels
+    from matplotlib.figure import Figure
+
+    mine = Figure()
+    a, b = mine.subplots(1, 2)
+    assert plot_oscillation(tr.time_s, tr.position_m, fit, ax=a) is mine and not b.lines
+    assert plot_oscillation(tr.time_s, tr.position_m, fit, ax=a, spectrum_ax=b) is mine
+    assert b.get_yscale() == "log" and len(b.lines) == 2
 
 
 # ----------------------------------------------------------------------------- video
