@@ -270,6 +270,22 @@ def read_compression_log(
     ------
     InputError
         As :func:`read_compression_ramps`, or no such cycle.
+
+    Examples
+    --------
+    A gap in µm and a load in mN, recognised from the headers and converted to SI:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import read_compression_log
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(folder.name) / "compression.csv"
+    >>> loads = [0, 0, 0, 1, 3, 7, 14, 25, 41, 63, 92]
+    >>> rows = "".join(f"{g},{f}\\n" for g, f in zip(range(2000, 900, -100), loads))
+    >>> _ = path.write_text("Gap (um),Load (mN)\\n" + rows)
+    >>> log = read_compression_log(path)
+    >>> log.n_cycles, log.gap_m[[0, -1]], log.force_N[-3:]  # m; N
+    (1, array([0.002, 0.001]), array([0.041, 0.063, 0.092]))
+    >>> folder.cleanup()
     """
     ramps = read_compression_ramps(path, D0_m=D0_m, gap_start_m=gap_start_m, columns=columns)
     if not 1 <= cycle <= ramps.n_cycles:
@@ -492,6 +508,29 @@ def fit_compression(
         λ of P_ref; default 2π/q of the first spectrum row.
     quality : str
         Quadrature preset of P_self.
+
+    Examples
+    --------
+    A synthetic 40-point log of 10 000 fibers between 3 cm × 2 cm plates (PLD spectrum,
+    κ = 1e-9 J·m, D0 = 2 mm, Φ_exp = 0.5, 3 % noise), D0 fitted too:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import fit_compression, pld_spectrum, read_compression_log, stack_geometry
+    >>> from fiberlab.synth.compression import synth_compression_log, write_compression_csv
+    >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=19)
+    >>> gap, force, t, truth = synth_compression_log(
+    ...     q_per_m=q, z_m2=z, kappa_J_m=1e-9, fiber_count=10000, Lx_m=0.03, Ly_m=0.02,
+    ...     D0_m=2e-3, phi_exp=0.5, n_points=40, force_noise_N=1e-4, rng=0)
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = write_compression_csv(pathlib.Path(folder.name) / "log.csv", gap, force, t)
+    >>> fit = fit_compression(read_compression_log(path),
+    ...                       geometry=stack_geometry(Lx_m=0.03, Ly_m=0.02, fiber_count=10000),
+    ...                       q_per_m=q, z_m2=z, kappa_J_m=1e-9, quality="fast")
+    >>> f"Φ_exp = {fit.phi_exp:.3f} ± {fit.phi_exp_stderr:.3f}", f"D0 = {fit.D0_m * 1e3:.2f} mm"
+    ('Φ_exp = 0.494 ± 0.003', 'D0 = 1.99 mm')
+    >>> bool(abs(fit.phi_exp - truth.phi_exp) < 3 * fit.phi_exp_stderr)
+    True
+    >>> folder.cleanup()
     """
     args = dict(
         geometry=geometry,
