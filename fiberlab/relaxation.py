@@ -55,6 +55,21 @@ def read_relaxation_log(path, *, columns=None) -> RelaxationLog:
     InputError
         Missing columns, non-numeric cells, < 10 rows, time not increasing (names the line),
         no positive force.
+
+    Examples
+    --------
+    Time in minutes and a compressive load logged as negative:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import read_relaxation_log
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(folder.name) / "relaxation.csv"
+    >>> rows = "".join(f"{t},{-10 * 0.98 ** t:.4f}\\n" for t in range(0, 60, 5))
+    >>> _ = path.write_text("Time (min),Load (N)\\n" + rows)
+    >>> log = read_relaxation_log(path)
+    >>> log.time_s[:3], log.force_N[:3]  # s, N
+    (array([  0., 300., 600.]), array([10.    ,  9.0392,  8.1707]))
+    >>> folder.cleanup()
     """
     cols = read_log(
         path,
@@ -192,6 +207,25 @@ def strain_rate_check(fit: RelaxationFit, *, time_s, gap_m, D0_m) -> StrainRateC
     The run lasts from first contact (the last row with gap ≥ D0) to the end of the log; the
     strain is (D0 − D_min)/D0.  The sample's best relaxation law gives the stress lost over that
     duration; more than :data:`MAX_RELAXATION` makes the run invalid.
+
+    Examples
+    --------
+    A stack that relaxes as the synthetic stretched exponential (P∞ = 0.45, τ = 3000 s,
+    β = 0.35), compressed from 2.2 mm to 1 mm with D0 = 2 mm, in 6 s and in 10 min:
+
+    >>> import numpy as np
+    >>> from fiberlab import fit_relaxation, strain_rate_check
+    >>> from fiberlab.relaxation import RelaxationLog
+    >>> from fiberlab.synth.relaxation import synth_relaxation
+    >>> t, force = synth_relaxation(rng=0)
+    >>> fit = fit_relaxation(RelaxationLog(None, t, force))
+    >>> gap = np.linspace(2.2e-3, 1e-3, 61)
+    >>> for total_s in (6, 600):
+    ...     c = strain_rate_check(fit, time_s=np.linspace(0, total_s, 61), gap_m=gap, D0_m=2e-3)
+    ...     print(f"{c.duration_s:g} s, strain {c.strain:.2f}, "
+    ...           f"{c.predicted_relaxation:.1%} relaxed, valid: {c.valid}")
+    5 s, strain 0.50, 5.6% relaxed, valid: True
+    500 s, strain 0.50, 22.8% relaxed, valid: False
     """
     time_s = np.asarray(time_s, float)
     gap_m = np.asarray(gap_m, float)
