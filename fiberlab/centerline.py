@@ -1199,6 +1199,23 @@ def extract_centerlines(
         One per entry of ``detection.fibers`` (same order); a fiber whose profile fits fail
         is moved to ``detection.excluded`` with the reason instead of raising.
     detection : Detection
+
+    Examples
+    --------
+    A synthetic 8-bit photo of one 500 px dark fiber, 4 px wide, scaled to [0, 1]:
+
+    >>> import numpy as np
+    >>> from fiberlab import extract_centerlines
+    >>> from fiberlab.synth.images import synth_image
+    >>> photo = synth_image(shape=(200, 600), length_px=500.0, n_modes=20, seed=0)
+    >>> centerlines, detection = extract_centerlines(photo.image / 255.0)
+    >>> len(centerlines), len(detection.excluded)
+    (1, 0)
+    >>> cl = centerlines[0]
+    >>> cl.model, f"{cl.arc_length_px:.0f} px long", f"contrast {cl.contrast:.2f}"
+    ('bar', '500 px long', 'contrast 0.50')
+    >>> bool(np.abs(photo.fibers[0].perpendicular_distance(cl.points_px)).max() < 0.1)  # px
+    True
     """
     det = detect_fibers(
         image,

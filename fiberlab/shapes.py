@@ -877,6 +877,26 @@ def measure_image(
     InputError
         Unreadable file (see :func:`fiberlab.io.images.read_image`), no fiber-like object at
         all, or no measurable fiber (the message lists the exclusion reasons).
+
+    Examples
+    --------
+    A synthetic photo (5 µm pixels) of one 500 px fiber, compared with its true modes:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab.synth.images import synth_image
+    >>> photo = synth_image(shape=(200, 600), length_px=500.0, n_modes=20, seed=0)
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = photo.save(pathlib.Path(folder.name) / "photo.png")
+    >>> import numpy as np
+    >>> from fiberlab import measure_image
+    >>> modes, centerlines, detection = measure_image(path, 5e-6)
+    >>> len(modes), f"{modes[0].length_m * 1e3:.2f} mm", len(detection.excluded)
+    (1, '2.50 mm', 0)
+    >>> np.round(np.abs(modes[0].amplitude_m[:4]) * 1e6, 1)  # µm
+    array([1.6, 3.7, 0.4, 1.3])
+    >>> np.round(np.abs(photo.fibers[0].amplitudes_m[:4]) * 1e6, 1)  # the truth
+    array([1.6, 3.7, 0.4, 1.3])
+    >>> folder.cleanup()
     """
     from .io.images import read_image
 

@@ -122,6 +122,23 @@ def read_image(
         Missing, empty, unknown-format, truncated or corrupt file, undecodable data, an image
         above the pixel budget (or a file above the matching byte limit), or a dynamic range
         too small to measure.
+
+    Examples
+    --------
+    A synthetic 8-bit photo (200 × 600 px, one dark fiber) written as PNG:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab.synth.images import synth_image
+    >>> photo = synth_image(shape=(200, 600), length_px=500.0, n_modes=20, seed=0)
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> path = photo.save(pathlib.Path(folder.name) / "photo.png")
+    >>> from fiberlab import read_image
+    >>> image, meta = read_image(path)
+    >>> meta.format, meta.dtype, meta.shape, meta.full_scale
+    ('png', 'uint8', (200, 600), 255.0)
+    >>> image.dtype, f"{image.mean():.3f}"
+    (dtype('float64'), '0.719')
+    >>> folder.cleanup()
     """
     path = Path(path)
     if max_megapixels is not None and not max_megapixels > 0:
