@@ -530,7 +530,27 @@ def read_toml(path, *, max_bytes: int = MAX_CONFIG_BYTES, what: str = "configura
 
 
 def load_sample_config(path) -> SampleConfig:
-    """Read and validate ``sample.toml``; the sample name defaults to the folder name."""
+    """Read and validate ``sample.toml``; the sample name defaults to the folder name.
+
+    Examples
+    --------
+    Values are converted to SI; a pixel size may be given as a dpi:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import load_sample_config
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> sample = pathlib.Path(folder.name) / "PP2"
+    >>> sample.mkdir()
+    >>> _ = (sample / "sample.toml").write_text(
+    ...     'material = "polypropylene"\\n[fiber]\\nlinear_density = "71 ug/cm"\\n'
+    ...     '[shapes]\\ndpi = 1200\\n[compression]\\nLx = "60 mm"\\nLy = "12 mm"\\n')
+    >>> cfg = load_sample_config(sample / "sample.toml")
+    >>> cfg.name, cfg.material, cfg.get("fiber", "linear_density")  # kg/m
+    ('PP2', 'polypropylene', 7.1e-06)
+    >>> f"{cfg.pixel_size_m('shapes') * 1e6:.2f} µm", cfg.get("compression", "Lx")
+    ('21.17 µm', 0.06)
+    >>> folder.cleanup()
+    """
     path = Path(path)
     data = read_toml(path, what="sample.toml")
     return parse_sample_config(data, path=path, default_name=path.parent.name)

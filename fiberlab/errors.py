@@ -11,7 +11,21 @@ __all__ = ["FiberlabError", "InputError", "ConfigError", "StageError", "UsageErr
 
 
 class FiberlabError(Exception):
-    """Base class: ``path`` (may be None) and a human-readable ``reason``."""
+    """Base class: ``path`` (may be None) and a human-readable ``reason``.
+
+    Examples
+    --------
+    Every error a user can cause is one of these, so one ``except`` catches them all:
+
+    >>> from fiberlab import FiberlabError, read_image
+    >>> try:
+    ...     read_image("no_such_photo.png")
+    ... except FiberlabError as error:
+    ...     print(type(error).__name__, error.path, "|", error.reason)
+    ...     print(error)
+    InputError no_such_photo.png | file does not exist
+    no_such_photo.png: file does not exist
+    """
 
     def __init__(self, reason: str, path: str | Path | None = None):
         self.reason = str(reason)

@@ -861,6 +861,27 @@ def analyse_sample(
     Symbolic links are followed only while they stay inside ``root`` (the experiment
     folder; default: the sample folder itself).
     ``on_stage(sample_folder_name, stage)`` is called after each stage (progress display).
+
+    Examples
+    --------
+    A tiny synthetic sample (two 200 × 600 px photos of one fiber each and a compression
+    log; κ from sample.toml), made with the demo generator:
+
+    >>> import pathlib, tempfile
+    >>> from fiberlab import analyse_sample
+    >>> from fiberlab.synth.demo import DEMO_SAMPLES, make_demo
+    >>> folder = tempfile.TemporaryDirectory()
+    >>> tiny = {"TINY": {**DEMO_SAMPLES["DEN"], "n_images": 2, "fibers_per_image": 1,
+    ...                  "jpeg": None}}
+    >>> root = make_demo(folder.name, samples=tiny, image_shape=(200, 600), length_px=500.0)
+    >>> res = analyse_sample(root / "TINY", quality="fast")
+    >>> res.status, res.errors, res.values["n_fibers"], res.values["kappa_source"]
+    ('ok', {}, 2, 'config')
+    >>> f"D0 = {res.values['D0_m'] * 1e3:.1f} mm"  # the truth: 20 mm
+    'D0 = 19.8 mm'
+    >>> sorted(res.skipped)  # no data for these; too few fibers for α, so no Φ_exp
+    ['oscillation', 'relaxation', 'stretching', 'weighing', 'Φ_exp (P_self)']
+    >>> folder.cleanup()
     """
     folder = Path(folder)
     root = Path(root if root is not None else folder).resolve()

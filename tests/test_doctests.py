@@ -24,6 +24,11 @@ MODULES = [
     "fiberlab.stretching",
     "fiberlab.masses",
     "fiberlab.relaxation",
+    "fiberlab.config",
+    "fiberlab.io.images",
+    "fiberlab.centerline",
+    "fiberlab.pipeline",
+    "fiberlab.errors",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
