@@ -51,6 +51,7 @@ __all__ = [
     "refine_centerline",
     "extract_centerlines",
     "qc_overlay",
+    "qc_figure",
     "short_reason",
     "infer_quantum",
 ]
@@ -1380,3 +1381,32 @@ def _draw_labels(out, notes, f):
         out[y0:y1, x0:x1] = (0.35 * region + 0.65 * veil).astype(np.uint8)
         ink = colour if bright else tuple(min(255, v + 140) for v in colour)
         cv2.putText(out, text, (x, y), font, scale, ink, tw, cv2.LINE_AA)
+
+
+def qc_figure(image, centerlines, detection, *, ax=None, max_side_px=1600, **overlay_kwargs):
+    """The QC picture of :func:`qc_overlay` as a matplotlib figure (for a notebook).
+
+    Parameters
+    ----------
+    image, centerlines, detection
+        As for :func:`qc_overlay`.
+    ax : matplotlib.axes.Axes, optional
+        Draw there; default a new figure sized to the picture.
+    max_side_px : int
+        Longer side of the picture drawn.
+    **overlay_kwargs
+        ``labels``, ``excluded`` of :func:`qc_overlay`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    picture = qc_overlay(image, centerlines, detection, max_side_px=max_side_px, **overlay_kwargs)
+    if ax is None:
+        h, w = picture.shape[:2]
+        ax = Figure(figsize=(8.0, max(2.0, 8.0 * h / w)), layout="constrained").add_subplot()
+    ax.imshow(picture[..., ::-1])  # OpenCV's BGR → RGB
+    ax.set_axis_off()
+    return ax.figure

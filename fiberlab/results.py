@@ -237,11 +237,11 @@ class StretchingResult(_Inspectable):
 
         return stretching_table(self.fits)
 
-    def plot(self, *, title=""):
-        """The stretching curves with their fits (paper Fig. 8)."""
+    def plot(self, *, title="", ax=None):
+        """The stretching curves with their fits (paper Fig. 8), on ``ax`` when given."""
         from .stretching import plot_stretching
 
-        return plot_stretching(list(self.fits), title=title)
+        return plot_stretching(list(self.fits), title=title, ax=ax)
 
     def _summary(self):
         k = self.kappa

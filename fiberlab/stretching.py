@@ -663,13 +663,15 @@ def stretching_table(fits) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- plot
 
 
-def plot_stretching(fits, *, title=None):
+def plot_stretching(fits, *, title=None, ax=None):
     """Force against L/L0 per fiber, data and fitted law (paper Fig. 8).
 
     Parameters
     ----------
     fits : sequence of StretchingFit
     title : str, optional
+    ax : matplotlib.axes.Axes, optional
+        Draw there (e.g. a notebook's subplot); default a new figure.
 
     Returns
     -------
@@ -679,8 +681,9 @@ def plot_stretching(fits, *, title=None):
 
     from .text import plain
 
-    fig = Figure(figsize=(6.0, 4.2), layout="constrained")
-    ax = fig.add_subplot()
+    if ax is None:
+        ax = Figure(figsize=(6.0, 4.2), layout="constrained").add_subplot()
+    fig = ax.figure
     for i, ft in enumerate(fits):
         col = f"C{i % 10}"
         ax.semilogy(ft.length_ratio, ft.force_N, "o", ms=3, color=col, label=plain(ft.name) or None)
@@ -695,7 +698,7 @@ def plot_stretching(fits, *, title=None):
     return fig
 
 
-def plot_reference_shape(shape, *, x_m=None, zeta_m=None, title=None):
+def plot_reference_shape(shape, *, x_m=None, zeta_m=None, title=None, ax=None):
     """Reference shape of a stretched fiber: measured centerline and its mode reconstruction.
 
     Parameters
@@ -705,6 +708,8 @@ def plot_reference_shape(shape, *, x_m=None, zeta_m=None, title=None):
     x_m, zeta_m : array_like, optional
         The measured centerline in the chord frame (m), drawn as points.
     title : str, optional
+    ax : matplotlib.axes.Axes, optional
+        Draw there (e.g. a notebook's subplot); default a new figure.
 
     Returns
     -------
@@ -712,8 +717,9 @@ def plot_reference_shape(shape, *, x_m=None, zeta_m=None, title=None):
     """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6.4, 2.6), layout="constrained")
-    ax = fig.add_subplot()
+    if ax is None:
+        ax = Figure(figsize=(6.4, 2.6), layout="constrained").add_subplot()
+    fig = ax.figure
     if x_m is not None and zeta_m is not None:
         ax.plot(
             np.asarray(x_m) * 1e3,

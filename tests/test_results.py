@@ -152,6 +152,8 @@ def test_figures_draw_on_the_callers_axes(pp1):
     assert pp1.compression.plot(ax=right) is fig
     assert left.get_xscale() == "log" and right.get_yscale() == "log"
     assert len(fig.axes) == 2
+    other = Figure()
+    assert pp1.stretching.plot(ax=other.add_subplot()) is other and other.axes[0].lines
 
 
 def test_the_report_and_the_results_leave_pyplot_alone():
