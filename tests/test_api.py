@@ -30,7 +30,9 @@ def _modules_after(statement):
     return set(out.stdout.split())
 
 
-@pytest.mark.parametrize("statement", ["import fiberlab.theory", "import fiberlab.cli"])
+@pytest.mark.parametrize(
+    "statement", ["import fiberlab", "import fiberlab.theory", "import fiberlab.cli"]
+)
 def test_importing_one_module_does_not_load_every_stage(statement):
     loaded = _modules_after(statement)
     heavy = {"lmfit", "cv2", "skimage", "pandas", "matplotlib", "pint", "fiberlab.pipeline"}
