@@ -128,3 +128,15 @@ def test_pld_small_run_against_self_consistent_theory():
     # Φ_num is O(1) at α = 2 (paper Fig. 15).  This 6-fiber stack is far too small for the
     # mean-field law to hold closely (measured rms 0.38 in ln P); pipelines/ has the real check
     assert 0.3 < fit.phi < 3 and fit.rms_log < 0.5
+
+
+def test_fit_phi_keeps_the_window_edges_despite_rounding():
+    """D/D0 = 0.1 stored as 0.09999999999999999 is inside the window [0.1, 0.4]."""
+    r = np.array([0.09999999999999999, 0.2, 0.4000000000000001, 0.5])
+    P_ref, P_self = np.full(4, 1.0), np.full(4, 2.0)
+    table = pd.DataFrame({"status": "converged", "D_over_D0": r, "d": 10.0 * r,
+                          "P_ref": P_ref, "P_self": P_self,
+                          "P2d": P_ref + 0.5 * P_self})  # fmt: skip
+    fit = fit_phi(table)
+    assert fit.n_points == 3
+    assert fit.phi == pytest.approx(0.5, rel=1e-6)

@@ -201,7 +201,10 @@ def fit_phi(table: pd.DataFrame, *, d_over_d0=(0.1, 0.4)) -> PhiFit:
     t = _converged(table)
     r = t["D_over_D0"].to_numpy(float)
     lo, hi = d_over_d0
-    m = (r >= lo) & (r <= hi) & (t["P2d"].to_numpy(float) > 0)
+    # the edges are inclusive up to rounding: a protocol step at D/D0 = 0.1 is stored as
+    # 0.09999999999999999 and was dropped (Φ 0.484 instead of 0.516 on one run)
+    tol = 1e-9
+    m = (r >= lo * (1 - tol)) & (r <= hi * (1 + tol)) & (t["P2d"].to_numpy(float) > 0)
     m &= np.isfinite(t["P_self"].to_numpy(float)) & (t["P_self"].to_numpy(float) > 0)
     if m.sum() < 2:
         raise ValueError(f"fewer than 2 converged points with d/d0 in {d_over_d0}")
