@@ -79,3 +79,26 @@ def test_make_stack_reports_settings_as_input_errors():
         make_stack("pld", n_fibers=2, n_beads=100, alpha=2.0, zeta_rms=1.0, colour="red")
     with pytest.raises(InputError, match="slope"):
         make_stack("pld", n_fibers=2, n_beads=100, alpha=2.0, zeta_rms=5.0, kmin=1, kmax=20)
+
+
+@pytest.mark.parametrize("n_fibers", [16, 32])
+def test_smd_neighbours_never_share_a_wavelength_and_first_touch_near_2a(n_fibers):
+    """Two neighbours with one λ touch at 2A|sin(Δφ/2)| < 2A; with distinct λ a pair's phase
+    runs through every value, and the stack first touches where the integral does, at 2A."""
+    from fiberlab.sim.forces import CONTACT_DIAMETER
+    from fiberlab.sim.protocol import contact_positions
+
+    for seed in range(8):
+        st = smd_stack(n_fibers, 500, n_waves=10, amplitude=1.0, seed=seed,
+                       wavelength_spread=0.1)  # fmt: skip
+        z = st.zeta0
+        waves = np.rint(np.abs(np.fft.rfft(z, axis=1)).argmax(axis=1))
+        assert np.all(np.diff(waves) != 0), seed
+        _, gap = contact_positions(st)
+        assert (gap - n_fibers * CONTACT_DIAMETER) / n_fibers >= 1.97, seed
+
+
+def test_smd_with_a_spread_too_narrow_to_differ_still_steps_off():
+    st = smd_stack(4, 400, n_waves=10, amplitude=1.0, seed=0, wavelength_spread=1e-4)
+    waves = np.abs(np.fft.rfft(st.zeta0, axis=1)).argmax(axis=1)
+    assert np.all(np.diff(waves) != 0)

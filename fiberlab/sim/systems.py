@@ -170,7 +170,11 @@ def smd_stack(
     wavelength_spread : float
         Relative standard deviation of λ_i.  Periodicity needs an integer number of waves per
         box, so the spread is realised by drawing n_waves_i = round(n_waves (1 + s g_i)),
-        g_i standard normal, clipped to ≥ 1: it is quantised in steps of 1/n_waves.
+        g_i standard normal, clipped to ≥ 1: it is quantised in steps of 1/n_waves.  Two
+        neighbours never share a wave number (a fiber equal to the one below is drawn
+        again): a pair with the same λ keeps one phase difference along the whole box and
+        touches at 2A|sin(Δφ/2)| < 2A, before the integral's first contact at 2A (with
+        n_waves = 10 a quarter of the pairs did, and first contact fell to 1.8A).
     """
     n_fibers = validate.integer("n_fibers", n_fibers, 1)
     n_beads, n_waves = _waves(n_beads, n_waves)
@@ -185,6 +189,7 @@ def smd_stack(
     if spread > 0:
         # λ_i = L/m_i: a relative spread s of λ is (to first order) a spread s of m_i
         m = np.maximum(1, np.rint(n_waves * (1 + spread * rng.standard_normal(n_fibers))))
+        m = _distinct_neighbours(m, n_waves, spread, rng)
         if np.any(n_beads / m < 8):
             raise ValueError("wavelength_spread gives fewer than 8 beads per wavelength")
     u = np.arange(n_beads) / n_beads
@@ -200,6 +205,19 @@ def smd_stack(
         wavelength_spread=spread,
     )
     return _finish("smd", zeta0, kappa, params, n_beads / n_waves)
+
+
+def _distinct_neighbours(m, n_waves, spread, rng, max_draws=1000):
+    """Wave numbers with m[i] ≠ m[i−1]: a repeat is drawn again from the same law."""
+    m = m.copy()
+    for i in range(1, m.size):
+        for _ in range(max_draws):
+            if m[i] != m[i - 1]:
+                break
+            m[i] = max(1.0, np.rint(n_waves * (1 + spread * rng.standard_normal())))
+        else:  # a spread so narrow that the law gives one value: step off it
+            m[i] = m[i - 1] + 1
+    return m
 
 
 def pld_stack(
