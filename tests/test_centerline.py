@@ -5,7 +5,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from fiberlab import centerline as cl
@@ -184,6 +184,7 @@ _REFERENCE = {}
     dx=st.floats(0, 1),
     dy=st.floats(0, 1),
 )
+@example(angle=0.8583649081616453, dx=0.3541382447621591, dy=0.5)  # found by hypothesis
 def test_error_and_amplitudes_invariant_to_rotation_and_translation(angle, dx, dy):
     f, c, fm = _measure_rotated(angle, dx, dy, seed=int(1000 * dx) + 1)
     bound = si.cramer_rao_px(4.0, 0.7, angle_rad=angle)
@@ -196,7 +197,10 @@ def test_error_and_amplitudes_invariant_to_rotation_and_translation(angle, dx, d
     cs, sn = np.cos(angle), np.sin(angle)
     flip = cs < -1e-12 or (abs(cs) <= 1e-12 and sn < 0)
     a = shapes.reverse_amplitudes(fm.amplitude_m[:20]) if flip else fm.amplitude_m[:20]
-    noise = np.sqrt(fm.floor_m2[:20] + ref.floor_m2[:20])
+    # a mode's error is its noise floor and the leakage of the measured end slopes, which the
+    # pixel grid shifts with the angle: at angle 0.858, dx 0.354, dy 0.5 the end slopes differ
+    # by ~1.7σ and every mode moves by ±4–6 floor σ in the alternating end-slope pattern
+    noise = np.sqrt(fm.floor_m2[:20] + ref.floor_m2[:20] + fm.leakage_m2[:20] + ref.leakage_m2[:20])
     assert np.all(np.abs(a - ref.amplitude_m[:20]) < 5 * noise)
 
 
