@@ -487,9 +487,11 @@ def _elongation(length_px, area_px) -> float:
     (The bounding-box diagonal, used before, is short for a wavy or curled fiber: a 5 px wide,
     250 px long wavy hair came out as a "blob".)
     """
-    if not length_px > 0:
-        return 0.0
-    return float(length_px * length_px / max(area_px, 1))
+    # an object is at least as long as it is wide: a compact blob whose skeleton is one pixel
+    # is length/width ≈ 1, not 0 (the report said "length/width 0.0")
+    area = max(area_px, 1)
+    length = max(float(length_px) if length_px > 0 else 0.0, float(np.sqrt(area)))
+    return float(length * length / area)
 
 
 def _border_run(path_img, width, shape) -> float:
