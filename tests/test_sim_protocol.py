@@ -140,3 +140,30 @@ def test_fit_phi_keeps_the_window_edges_despite_rounding():
     fit = fit_phi(table)
     assert fit.n_points == 3
     assert fit.phi == pytest.approx(0.5, rel=1e-6)
+
+
+def _run_with_local_phi(r, phi_local):
+    P_ref, P_self = 0.5 / r, 2.0 / r**2
+    return pd.DataFrame({"status": "converged", "D_over_D0": r, "d": 10.0 * r, "P_ref": P_ref,
+                         "P_self": P_self, "P2d": P_ref + phi_local * P_self})  # fmt: skip
+
+
+def test_phi_profile_and_the_mean_field_window():
+    """Deep in the compression Φ is constant (0.9); towards first contact it climbs, as the
+    paper-size runs do: the window is where one Φ holds, and Φ fitted there is the deep one."""
+    from fiberlab.sim.analysis import mean_field_window, phi_profile
+
+    r = np.geomspace(0.02, 0.6, 30)
+    phi_local = np.where(r <= 0.1, 0.9, 0.9 * (r / 0.1) ** 0.8)
+    run = _run_with_local_phi(r, phi_local)
+    prof = phi_profile(run)
+    assert prof["D_over_D0"].is_monotonic_decreasing
+    np.testing.assert_allclose(prof["phi_local"].to_numpy()[::-1], phi_local, rtol=1e-12)
+    lo, hi = mean_field_window(run, max_rms_log=0.02)
+    assert lo == pytest.approx(0.02) and 0.1 <= hi < 0.13
+    fit = fit_phi(run, d_over_d0=(lo, hi))
+    assert fit.phi == pytest.approx(0.9, rel=0.01) and fit.rms_log <= 0.02
+    # the paper's window (0.1–0.4) would mix in the climb
+    assert fit_phi(run).phi > 1.2
+    # nothing constant: no window
+    assert mean_field_window(_run_with_local_phi(r, 0.1 / r**2), max_rms_log=0.02) is None

@@ -27,6 +27,8 @@ __all__ = [
     "compare_pld",
     "fit_phi",
     "PhiFit",
+    "phi_profile",
+    "mean_field_window",
     "energy_check",
 ]
 
@@ -220,6 +222,63 @@ def fit_phi(table: pd.DataFrame, *, d_over_d0=(0.1, 0.4)) -> PhiFit:
     d = t["d"].to_numpy(float)[m]
     return PhiFit(phi=float(np.exp(res.x)), rms_log=float(np.sqrt(res.fun / m.sum())),
                   n_points=int(m.sum()), d_range=(float(d.min()), float(d.max())))  # fmt: skip
+
+
+def phi_profile(table: pd.DataFrame) -> pd.DataFrame:
+    """The local Φ along the whole compression: (P_sim − P_ref)/P_self per converged row.
+
+    Mean field holds where this is constant; it climbs near first contact, where the
+    distance between fibers is of the order of ⟨ζ0²⟩^½ (issue 15: 0.21 → 0.72 over
+    D/D0 ∈ [0.1, 0.4] at α = 2).
+
+    Returns
+    -------
+    DataFrame
+        ``D_over_D0``, ``d`` and ``phi_local``, by decreasing D/D0.
+    """
+    t = _converged(table)
+    Ps = t["P_self"].to_numpy(float)
+    ok = np.isfinite(Ps) & (Ps > 0)
+    out = pd.DataFrame(
+        {
+            "D_over_D0": t["D_over_D0"].to_numpy(float)[ok],
+            "d": t["d"].to_numpy(float)[ok],
+            "phi_local": (t["P2d"].to_numpy(float)[ok] - t["P_ref"].to_numpy(float)[ok]) / Ps[ok],
+        }
+    )
+    return out.sort_values("D_over_D0", ascending=False).reset_index(drop=True)
+
+
+def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4):
+    """The widest range of D/D0 where one Φ describes the run: the stated criterion of
+    issue 15 for fitting Φ_num only where mean field applies.
+
+    Every contiguous run of converged rows is fitted (:func:`fit_phi`); the widest one in
+    ln D/D0 whose rms ln residual is at most ``max_rms_log`` wins.
+
+    Returns
+    -------
+    (float, float) or None
+        (lowest, highest) D/D0 of the window; None when no run of ``min_points`` rows
+        meets the criterion.
+    """
+    r = np.sort(_converged(table)["D_over_D0"].to_numpy(float))
+    best, span = None, -1.0
+    for i in range(r.size):
+        for j in range(i + min_points - 1, r.size):
+            lo, hi = float(r[i]), float(r[j])
+            if lo <= 0:  # d ≤ 0: the excluded-volume regime, not mean field
+                break
+            width = np.log(hi / lo)
+            if width <= span:
+                continue
+            try:
+                fit = fit_phi(table, d_over_d0=(lo, hi))
+            except ValueError:
+                continue
+            if fit.n_points >= min_points and fit.rms_log <= max_rms_log:
+                best, span = (lo, hi), width
+    return best
 
 
 def energy_check(run: pd.DataFrame) -> pd.Series:
