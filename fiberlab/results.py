@@ -95,7 +95,7 @@ class ShapesResult(_Inspectable):
     @property
     def withheld(self) -> str | None:
         """Why α is not a result (None when it is)."""
-        return None if self.ok else "; ".join(self.fit.reasons)
+        return self.fit.withheld
 
     @property
     def spectrum(self) -> pd.DataFrame:

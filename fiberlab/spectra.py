@@ -305,6 +305,11 @@ class AlphaFit:
     def ok(self) -> bool:
         return self.verdict == "ok"
 
+    @property
+    def withheld(self) -> str | None:
+        """Why α is not a result (None when it is)."""
+        return None if self.ok else "; ".join(self.reasons)
+
     def law(self) -> dict:
         """What the spectrum figure draws of this fit: ``alpha`` (None when withheld),
         ``amplitude``, ``q_range`` and ``withheld`` (the reasons, or None)."""
@@ -312,7 +317,7 @@ class AlphaFit:
             "alpha": self.alpha if self.ok else None,
             "amplitude": self.amplitude,
             "q_range": [self.q_min_per_m, self.q_max_per_m],
-            "withheld": None if self.ok else "; ".join(self.reasons),
+            "withheld": self.withheld,
         }
 
     def plot(self, *, title="", ax=None):
