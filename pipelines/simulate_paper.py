@@ -3,6 +3,9 @@
     python pipelines/simulate_paper.py [--out DIR] [--jobs N] [--paper]
                                        [--parts ref-smd pld] [--seeds N]
 
+Φ_num(α) as fiberlab ships it (bead-artefact scale test, k_max 20/30/40, the window
+criterion) is measured by ``pipelines/phi_num.py``; this script draws the paper's figures.
+
 The default settings are small (78 s on 2 cores, measured); ``--paper`` uses paper-size
 stacks (κ = 2000 ε σ, PLD 20 fibers × 500 beads, 5 realisations per α: 14 min on 2 cores for
 ``--parts pld``; SMD 32 × 1000 beads, 8 seeds, not timed — use a Dask cluster through
@@ -51,6 +54,8 @@ SMALL = dict(
              seeds=[0, 1, 2, 3]),
     pld=dict(n_fibers=8, n_beads=256, zeta_rms=1.5, kmin=1, kmax=16, seeds=[0, 1, 2]),
     protocol=dict(D_end_ratio=0.1, n_steps=12),
+    # deep enough for the window criterion (Φ_num is fitted where one Φ holds)
+    pld_protocol=dict(D_end_ratio=0.03, n_steps=16),
     ref_protocol=dict(D_end_ratio=-0.03, n_steps=12),
 )
 PAPER = dict(
@@ -65,6 +70,7 @@ PAPER = dict(
     # small-slope model (and the stack builder) accepts
     pld=dict(n_fibers=20, n_beads=500, zeta_rms=1.5, kmin=1, kmax=40, seeds=[0, 1, 2, 3, 4]),
     protocol=dict(D_end_ratio=0.05, n_steps=30),
+    pld_protocol=dict(D_end_ratio=0.03, n_steps=16),
     ref_protocol=dict(D_end_ratio=-0.02, n_steps=30),
 )
 ALPHAS = [2.0, 3.5, 5.0]
@@ -80,12 +86,15 @@ def _toml_value(v):
     return repr(v)
 
 
-def _write_sweep(path: Path, name, system: dict, protocol: dict, seeds=(0,), max_iter=300_000):
+def _write_sweep(path: Path, name, system: dict, protocol: dict, seeds=(0,), max_iter=300_000,
+                 analysis=None):
     lines = ["[sweep]", f'name = "{name}"', f"seeds = {_toml_value(list(seeds))}", "",
              "[system]"]  # fmt: skip
     lines += [f"{k} = {_toml_value(v)}" for k, v in system.items()]
     lines += ["", "[protocol]"] + [f"{k} = {_toml_value(v)}" for k, v in protocol.items()]
     lines += ["", "[fire]", f"max_iter = {max_iter}", ""]
+    if analysis:
+        lines += ["[analysis]"] + [f"{k} = {_toml_value(v)}" for k, v in analysis.items()] + [""]
     path.write_text("\n".join(lines))
     return path
 
@@ -183,8 +192,14 @@ def _run_pld(out, settings, jobs, progress):
     seeds = pld.pop("seeds")
     p = _write_sweep(sweeps / "pld.toml", "pld",
                      dict(kind="pld", kappa=kappa, alpha=ALPHAS, **pld),
-                     settings["protocol"], seeds)  # fmt: skip
+                     settings.get("pld_protocol", settings["protocol"]), seeds,
+                     analysis=settings.get("analysis"))  # fmt: skip
     s = run_sweep(p, out_dir=out / "runs" / "pld", jobs=jobs, progress=progress)
+    if "phi" not in s:
+        s["phi"] = np.nan
+    for _, r in s[s["phi"].isna()].iterrows():
+        print(f"task {r['task']}: Φ_num withheld ({r.get('phi_withheld', r.get('error'))})",
+              file=sys.stderr)
     tables = []
     for i in range(len(s)):
         t = _task_table(s, i)

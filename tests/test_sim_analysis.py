@@ -76,3 +76,25 @@ def test_on_common_grid_unconverged_steps_are_unknown_not_zero():
     assert out[0] == 0.0 and np.isnan(out[1])
     np.testing.assert_allclose(out[2:], [15.0, 35.0])
     assert np.isnan(on_common_grid(x, P, np.zeros(4, bool), [1.0, 0.5])).all()
+
+
+def test_interface_contacts_counts_touching_runs():
+    """Two flat fibers one contact diameter apart touch everywhere (one contact); a fiber
+    with two bumps down onto a flat one touches in two runs."""
+    from fiberlab.sim.analysis import interface_contacts
+    from fiberlab.sim.forces import CONTACT_DIAMETER
+
+    nb, lx = 100, 100.0
+    x = np.arange(nb, dtype=float)
+    flat = np.stack([x, np.zeros(nb)], axis=1)
+    pos = np.stack([flat, flat + [0.0, 1.0], flat + [0.0, 3.0]])
+    t = interface_contacts(pos, lx)
+    assert list(t["contacts"]) == [1, 0]
+    assert t["touching_fraction"].tolist() == [1.0, 0.0]
+    np.testing.assert_allclose(t["gap"], [1.0 - CONTACT_DIAMETER, 2.0 - CONTACT_DIAMETER])
+    bumps = np.stack([x, 1.05 + 2.0 * (1 + np.cos(4 * np.pi * x / lx))], axis=1)
+    t = interface_contacts(np.stack([flat, bumps]), lx)
+    assert t["contacts"].iloc[0] == 2 and 0 < t["touching_fraction"].iloc[0] < 0.2
+    # periodic in x: a run across the seam is one contact
+    seam = np.stack([x, 1.05 + 2.0 * (1 - np.cos(2 * np.pi * x / lx))], axis=1)
+    assert interface_contacts(np.stack([flat, seam]), lx)["contacts"].iloc[0] == 1

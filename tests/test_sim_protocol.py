@@ -167,3 +167,27 @@ def test_phi_profile_and_the_mean_field_window():
     assert fit_phi(run).phi > 1.2
     # nothing constant: no window
     assert mean_field_window(_run_with_local_phi(r, 0.1 / r**2), max_rms_log=0.02) is None
+
+
+def test_the_window_stays_above_the_bead_scale():
+    """A run whose deep steps are pulled down (as bead nesting does below d ≈ 0.9 σ) has a
+    wider constant stretch there; min_gap keeps the window above it, and fit_phi_window
+    states the criterion it used."""
+    from fiberlab.sim.analysis import PhiWindow, fit_phi_window, mean_field_window
+
+    r = np.geomspace(0.02, 0.6, 30)  # d = 10 r: from 0.2 σ to 6 σ
+    phi_local = np.where(r >= 0.1, 0.9, 0.6)
+    phi_local = np.where(r > 0.3, 0.9 * (r / 0.3) ** -2, phi_local)
+    run = _run_with_local_phi(r, phi_local)
+    lo, hi = mean_field_window(run, max_rms_log=0.02)
+    assert hi < 0.1  # without a bound the artefact plateau (0.6, 13 steps) wins
+    lo, hi = mean_field_window(run, max_rms_log=0.02, min_gap=1.0)
+    assert lo == pytest.approx(0.1, rel=0.05) and 0.29 < hi <= 0.3
+    fit = fit_phi_window(run, PhiWindow(max_rms_log=0.02, min_gap=1.0))
+    assert fit.phi == pytest.approx(0.9, rel=1e-3) and fit.window == (lo, hi)
+    assert fit.d_range[0] >= 1.0
+    assert fit.criterion == "widest window with rms ln P ≤ 0.02, d ≥ 1 σ, ≥ 4 steps"
+    fixed = fit_phi_window(run, PhiWindow(fixed=(0.1, 0.4)))
+    assert fixed.criterion == "fixed window D/D0 0.1–0.4" and fixed.phi < 0.9
+    with pytest.raises(ValueError, match="no mean-field window: no widest window"):
+        fit_phi_window(_run_with_local_phi(r, 0.1 / r**2), PhiWindow(max_rms_log=0.02))

@@ -187,3 +187,65 @@ def test_summary_figure_leaves_the_backend_alone(tmp_path, monkeypatch):
     )
     _summary_figure(summary, tmp_path / "summary.png")
     assert (tmp_path / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+PLD_SWEEP = """
+[sweep]
+name = "pld"
+seeds = [0]
+
+[system]
+kind = "pld"
+n_fibers = 4
+n_beads = 128
+alpha = 3.0
+zeta_rms = 1.0
+kmax = 8
+kappa = 1000.0
+
+[protocol]
+D_end_ratio = 0.1
+n_steps = 8
+save_snapshots = false
+
+[fire]
+max_iter = 100000
+"""
+
+
+@pytest.mark.parametrize(
+    "analysis, match",
+    [
+        ("phi_range = [0.4, 0.1]", "phi_range must be two increasing"),
+        ("phi_range = [0.1, 0.4]\nmin_gap = 1.0", "phi_range fixes the window; min_gap"),
+        ("max_rms_log = 0", "max_rms_log must be a number in"),
+        ("min_points = 2.5", "min_points must be an integer"),
+        ("min_gap = -1", "min_gap must be a number in"),
+        ("width = 3", "unknown key 'width' in \\[analysis\\]"),
+    ],
+)
+def test_bad_analysis_keys(tmp_path, analysis, match):
+    with pytest.raises(ConfigError, match=match):
+        load_sweep(_write(tmp_path, PLD_SWEEP + "\n[analysis]\n" + analysis + "\n"))
+
+
+def test_pld_task_records_its_window_and_draws_its_profile(tmp_path):
+    from fiberlab.sim.analysis import PhiWindow
+
+    p = _write(tmp_path, PLD_SWEEP + "\n[analysis]\nmax_rms_log = 0.3\nmin_gap = 0.2\n")
+    assert load_sweep(p)["phi_window"] == PhiWindow(max_rms_log=0.3, min_gap=0.2)
+    s = run_sweep(p, out_dir=tmp_path / "out", jobs=1, progress=False)
+    row = s.iloc[0]
+    assert row["phi_window"] == "widest window with rms ln P ≤ 0.3, d ≥ 0.2 σ, ≥ 4 steps"
+    assert row["phi_rms_log"] <= 0.3 and row["phi_n_points"] >= 4 and row["phi_d_lo"] >= 0.2
+    assert row["phi_D_over_D0_lo"] < row["phi_D_over_D0_hi"]
+    task = tmp_path / "out" / "tasks" / row["task"]
+    assert (task / "phi_profile.png").read_bytes()[:4] == b"\x89PNG"
+    t = pd.read_csv(task / "compare.csv")
+    conv = t[(t["status"] == "converged") & (t["P_self"] > 0)]
+    assert conv["phi_local"].notna().all()
+    # a criterion no run can meet: Φ withheld with the reason, the profile still drawn
+    q = _write(tmp_path, PLD_SWEEP + "\n[analysis]\nmax_rms_log = 0.001\nmin_points = 9\n")
+    w = run_sweep(q, out_dir=tmp_path / "out2", jobs=1, progress=False).iloc[0]
+    assert pd.isna(w.get("phi")) and "no mean-field window" in w["phi_withheld"]
+    assert (tmp_path / "out2" / "tasks" / w["task"] / "phi_profile.png").exists()

@@ -24,6 +24,7 @@ TINY = dict(
     pld=dict(n_fibers=3, n_beads=64, zeta_rms=0.8, kmin=1, kmax=4, seeds=[0, 1]),
     protocol=dict(D_end_ratio=0.2, n_steps=5),
     ref_protocol=dict(D_end_ratio=0.2, n_steps=5),
+    analysis=dict(phi_range=[0.2, 1.0]),  # 5 steps: too few for the window criterion
 )
 
 

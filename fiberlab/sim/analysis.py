@@ -8,7 +8,7 @@ with σ as the length unit and ε as the energy unit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -27,8 +27,11 @@ __all__ = [
     "compare_pld",
     "fit_phi",
     "PhiFit",
+    "PhiWindow",
+    "fit_phi_window",
     "phi_profile",
     "mean_field_window",
+    "interface_contacts",
     "energy_check",
 ]
 
@@ -185,20 +188,59 @@ class PhiFit:
     n_points : int
     d_range : (float, float)
         Smallest and largest d used (σ).
+    window : (float, float)
+        Smallest and largest D/D0 used.
+    criterion : str
+        How the window was chosen (:meth:`PhiWindow.describe`); empty for a plain
+        :func:`fit_phi` call.
     """
 
     phi: float
     rms_log: float
     n_points: int
     d_range: tuple
+    window: tuple = (np.nan, np.nan)
+    criterion: str = ""
+
+
+@dataclass(frozen=True)
+class PhiWindow:
+    """How the D/D0 window of a Φ_num fit is chosen.
+
+    By default by the mean-field criterion (:func:`mean_field_window`): the widest range of
+    consecutive converged steps, all with d ≥ ``min_gap``, where one Φ fits to an rms ln P
+    residual of at most ``max_rms_log``.  ``fixed`` = (lo, hi) instead fits every step with
+    lo ≤ D/D0 ≤ hi.
+
+    Attributes
+    ----------
+    max_rms_log : float
+    min_gap : float
+        Smallest thin-fiber gap per layer d (σ) a window may reach.  Below about one bead
+        size the bead chain's own corrugation changes the contact thickness (neighbouring
+        beads nest into each other's grooves), which the thin-fiber theory does not have.
+    min_points : int
+    fixed : (float, float) or None
+    """
+
+    max_rms_log: float = 0.1
+    min_gap: float = 0.0
+    min_points: int = 4
+    fixed: tuple | None = None
+
+    def describe(self) -> str:
+        """One line for tables and figures, e.g. ``widest window with rms ln P ≤ 0.1, d ≥ 1 σ``."""
+        if self.fixed is not None:
+            return f"fixed window D/D0 {self.fixed[0]:g}–{self.fixed[1]:g}"
+        gap = f", d ≥ {self.min_gap:g} σ" if self.min_gap > 0 else ""
+        return f"widest window with rms ln P ≤ {self.max_rms_log:g}{gap}, ≥ {self.min_points} steps"
 
 
 def fit_phi(table: pd.DataFrame, *, d_over_d0=(0.1, 0.4)) -> PhiFit:
     """Fit Φ_num on a :func:`compare_pld` table over d/d0 in ``d_over_d0`` (converged rows).
 
-    The default range leaves out the first contacts (few touching fibers: the mean-field
-    theory is not meant to hold there, as the paper notes) and the excluded-volume regime
-    (d ≤ 0).
+    A fixed window; :func:`fit_phi_window` chooses it by the mean-field criterion instead.
+    Steps with d ≤ 0 (the excluded-volume regime) have no P_self and are never used.
     """
     t = _converged(table)
     r = t["D_over_D0"].to_numpy(float)
@@ -221,7 +263,8 @@ def fit_phi(table: pd.DataFrame, *, d_over_d0=(0.1, 0.4)) -> PhiFit:
                           options={"xatol": 1e-10})  # fmt: skip
     d = t["d"].to_numpy(float)[m]
     return PhiFit(phi=float(np.exp(res.x)), rms_log=float(np.sqrt(res.fun / m.sum())),
-                  n_points=int(m.sum()), d_range=(float(d.min()), float(d.max())))  # fmt: skip
+                  n_points=int(m.sum()), d_range=(float(d.min()), float(d.max())),
+                  window=(float(r[m].min()), float(r[m].max())))  # fmt: skip
 
 
 def phi_profile(table: pd.DataFrame) -> pd.DataFrame:
@@ -249,12 +292,13 @@ def phi_profile(table: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values("D_over_D0", ascending=False).reset_index(drop=True)
 
 
-def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4):
-    """The widest range of D/D0 where one Φ describes the run: the stated criterion of
-    issue 15 for fitting Φ_num only where mean field applies.
+def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min_gap=0.0):
+    """The widest range of D/D0 where one Φ describes the run: the stated criterion for
+    fitting Φ_num only where mean field applies.
 
-    Every contiguous run of converged rows is fitted (:func:`fit_phi`); the widest one in
-    ln D/D0 whose rms ln residual is at most ``max_rms_log`` wins.
+    Every range of consecutive converged steps with d ≥ ``min_gap`` (σ) is fitted
+    (:func:`fit_phi`); the widest one in ln D/D0 whose rms ln residual is at most
+    ``max_rms_log`` wins.
 
     Returns
     -------
@@ -262,7 +306,9 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4):
         (lowest, highest) D/D0 of the window; None when no run of ``min_points`` rows
         meets the criterion.
     """
-    r = np.sort(_converged(table)["D_over_D0"].to_numpy(float))
+    t = _converged(table)
+    t = t[t["d"].to_numpy(float) >= min_gap]
+    r = np.sort(t["D_over_D0"].to_numpy(float))
     best, span = None, -1.0
     for i in range(r.size):
         for j in range(i + min_points - 1, r.size):
@@ -279,6 +325,70 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4):
             if fit.n_points >= min_points and fit.rms_log <= max_rms_log:
                 best, span = (lo, hi), width
     return best
+
+
+def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None) -> PhiFit:
+    """Φ_num of a :func:`compare_pld` table in the window ``window`` chooses.
+
+    Raises
+    ------
+    ValueError
+        When no window meets the criterion (the message says which), or a fixed window
+        holds fewer than 2 converged steps.
+    """
+    window = PhiWindow() if window is None else window
+    if window.fixed is not None:
+        rng = window.fixed
+    else:
+        rng = mean_field_window(table, max_rms_log=window.max_rms_log,
+                                min_points=window.min_points, min_gap=window.min_gap)  # fmt: skip
+        if rng is None:
+            raise ValueError(f"no mean-field window: no {window.describe()} in this run")
+    fit = fit_phi(table, d_over_d0=rng)
+    return replace(fit, criterion=window.describe())
+
+
+def interface_contacts(positions, lx, *, cutoff=None, reach=2) -> pd.DataFrame:
+    """Where neighbouring fibers touch in one configuration: one row per interface.
+
+    Bead j of fiber n touches fiber n−1 when one of that fiber's beads j−reach … j+reach
+    (periodic in x) lies within ``cutoff`` (default: the WCA range 2^(1/6) σ, where the
+    contact force starts).  A run of touching beads is one contact.
+
+    Parameters
+    ----------
+    positions : array (n_fibers, n_beads, 2)
+        Bead positions (σ), fibers ordered from the lower wall up, beads on the same x grid.
+    lx : float
+        Box length (σ).
+
+    Returns
+    -------
+    DataFrame
+        ``interface`` (n, between fibers n−1 and n), ``contacts`` (number of touching runs),
+        ``touching_fraction`` (of the beads of fiber n), ``gap`` (mean height difference of
+        the two fibers minus σ_c: that interface's share of D).
+    """
+    from .forces import CONTACT_DIAMETER
+
+    pos = np.asarray(positions, float)
+    cut = CONTACT_DIAMETER if cutoff is None else float(cutoff)
+    n_f, n_b = pos.shape[:2]
+    rows = []
+    for n in range(1, n_f):
+        upper, lower = pos[n], pos[n - 1]
+        near = np.zeros(n_b, bool)
+        for s in range(-reach, reach + 1):
+            other = np.roll(lower, -s, axis=0)
+            dx = upper[:, 0] - other[:, 0]
+            dx -= lx * np.round(dx / lx)
+            near |= dx * dx + (upper[:, 1] - other[:, 1]) ** 2 < cut * cut
+        starts = int(np.count_nonzero(near & ~np.roll(near, 1)))
+        if near.all():
+            starts = 1
+        rows.append(dict(interface=n, contacts=starts, touching_fraction=float(near.mean()),
+                         gap=float(upper[:, 1].mean() - lower[:, 1].mean() - CONTACT_DIAMETER)))
+    return pd.DataFrame(rows)
 
 
 def energy_check(run: pd.DataFrame) -> pd.Series:

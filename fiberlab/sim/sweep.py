@@ -26,6 +26,7 @@ import sys
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -36,6 +37,9 @@ from ..outputs import atomic_write_file
 from ..text import one_line, show_value
 from .minimize import FireParams
 from .protocol import Protocol
+
+if TYPE_CHECKING:
+    from .analysis import PhiWindow
 
 __all__ = ["load_sweep", "run_sweep", "run_task", "task_id_value", "SWEEP_KEYS", "SWEEP_RULES"]
 
@@ -52,7 +56,7 @@ _REQUIRED = {
 _PROTOCOL_KEYS = {"D_end_ratio", "n_steps", "spacing", "save_snapshots"}
 _FIRE_KEYS = {f.name for f in fields(FireParams)}
 _SWEEP_KEYS = {"name", "out_dir", "seeds", "jobs"}
-_ANALYSIS_KEYS = {"phi_range"}
+_ANALYSIS_KEYS = {"phi_range", "max_rms_log", "min_gap", "min_points"}
 #: Allowed tables and keys of SWEEP.toml.
 SWEEP_KEYS = {
     "sweep": _SWEEP_KEYS,
@@ -456,18 +460,7 @@ def load_sweep(path, *, memory_available: int | None = -1, build_stacks: bool = 
     ):
         raise ConfigError(f"[sweep] out_dir must be a folder path, got {show_value(out_dir)}", path)
     analysis = data.get("analysis", {})
-    phi_range = analysis.get("phi_range", [0.1, 0.4])
-    if not (
-        isinstance(phi_range, list) and len(phi_range) == 2
-        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in phi_range)
-        and 0 < phi_range[0] < phi_range[1] <= 1
-    ):  # fmt: skip
-        raise ConfigError(
-            "[analysis] phi_range must be two increasing numbers in (0, 1], got "
-            f"{show_value(phi_range)}",
-            path,
-        )
-    phi_range = (float(phi_range[0]), float(phi_range[1]))
+    phi_window = _phi_window(analysis, path)
     try:
         fire = FireParams(**data.get("fire", {}))
         protocol = Protocol(fire=fire, **data.get("protocol", {}))
@@ -524,8 +517,52 @@ def load_sweep(path, *, memory_available: int | None = -1, build_stacks: bool = 
     checked = _check_stacks(tasks, protocol, path) if build_stacks else False
     out_dir = (path.parent / out_dir) if out_dir else (path.parent / f"{name}-runs")
     return dict(tasks=tasks, protocol=protocol, out_dir=Path(out_dir), jobs=sweep.get("jobs"),
-                phi_range=phi_range, name=name, task_bytes=task_bytes, task_seconds=seconds,
+                phi_window=phi_window, name=name, task_bytes=task_bytes, task_seconds=seconds,
                 max_seconds=max_seconds, stacks_checked=checked)  # fmt: skip
+
+
+def _phi_window(analysis: dict, path: Path) -> PhiWindow:
+    """The [analysis] table as a :class:`~fiberlab.sim.analysis.PhiWindow`.
+
+    ``phi_range`` = [lo, hi] fixes the window; otherwise the mean-field criterion chooses it
+    (``max_rms_log``, ``min_gap`` in σ, ``min_points``).  The two are exclusive.
+    """
+    from .analysis import PhiWindow
+
+    def number(key, lo, hi, default, *, integer=False):
+        v = analysis.get(key, default)
+        kind = int if integer else (int, float)
+        if not isinstance(v, kind) or isinstance(v, bool) or not (lo <= v <= hi):
+            what = "an integer" if integer else "a number"
+            raise ConfigError(f"[analysis] {key} must be {what} in [{lo}, {hi}], got "
+                              f"{show_value(v)}", path)  # fmt: skip
+        return v
+
+    if "phi_range" in analysis:
+        rng = analysis["phi_range"]
+        if not (
+            isinstance(rng, list) and len(rng) == 2
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in rng)
+            and 0 < rng[0] < rng[1] <= 1
+        ):  # fmt: skip
+            raise ConfigError(
+                "[analysis] phi_range must be two increasing numbers in (0, 1], got "
+                f"{show_value(rng)}",
+                path,
+            )
+        given = sorted({"max_rms_log", "min_gap", "min_points"} & set(analysis))
+        if given:
+            raise ConfigError(
+                f"[analysis] phi_range fixes the window; {', '.join(given)} choose it by the "
+                "mean-field criterion: give one or the other",
+                path,
+            )
+        return PhiWindow(fixed=(float(rng[0]), float(rng[1])))
+    return PhiWindow(
+        max_rms_log=float(number("max_rms_log", 0.001, 10.0, PhiWindow.max_rms_log)),
+        min_gap=float(number("min_gap", 0.0, 1000.0, PhiWindow.min_gap)),
+        min_points=int(number("min_points", 2, 10_000, PhiWindow.min_points, integer=True)),
+    )
 
 
 def _single_thread_env():
@@ -551,7 +588,7 @@ def _error_text(exc: BaseException) -> str:
     return one_line(f"{exc.__class__.__name__}: {exc}", 300)
 
 
-def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_range=(0.1, 0.4)) -> dict:
+def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_window=None) -> dict:
     """Run (or read back) one task and return its summary row; safe to call in a worker.
 
     Every failure of the task (a FiberlabError, or anything else the engine raises, out of
@@ -559,9 +596,18 @@ def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_range=(0.1, 0.4)
     the others.  It writes only inside ``out_dir/tasks/<id>/``.
     """
     _single_thread_env()
-    from .analysis import compare_pld, compare_ref, compare_smd, fit_phi
+    from .analysis import (
+        PhiWindow,
+        compare_pld,
+        compare_ref,
+        compare_smd,
+        fit_phi_window,
+        phi_profile,
+    )
     from .protocol import run_compression
     from .systems import make_stack
+
+    phi_window = PhiWindow() if phi_window is None else phi_window
 
     params = dict(task["params"])
     if task["kind"] != "ref":
@@ -593,10 +639,23 @@ def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_range=(0.1, 0.4)
         else:
             table = (compare_ref if task["kind"] == "ref" else compare_smd)(run, stack)
         table.insert(0, "task", task["id"])
+        if task["kind"] == "pld":
+            prof = phi_profile(table).set_index("D_over_D0")["phi_local"]
+            table["phi_local"] = table["D_over_D0"].map(prof)
         atomic_write_file(folder / "compare.csv", lambda t: table.to_csv(t, index=False))
         if task["kind"] == "pld":
-            fit = fit_phi(table, d_over_d0=phi_range)
-            row.update(phi=fit.phi, phi_rms_log=fit.rms_log, zeta_rms=table["zeta_rms"].iloc[0])
+            row.update(zeta_rms=table["zeta_rms"].iloc[0], phi_window=phi_window.describe())
+            try:
+                fit = fit_phi_window(table, phi_window)
+            except ValueError as exc:  # no window: Φ withheld, the profile still drawn
+                row["phi_withheld"] = str(exc)
+                fit = None
+            if fit is not None:
+                row.update(phi=fit.phi, phi_rms_log=fit.rms_log, phi_n_points=fit.n_points,
+                           phi_D_over_D0_lo=fit.window[0], phi_D_over_D0_hi=fit.window[1],
+                           phi_d_lo=fit.d_range[0], phi_d_hi=fit.d_range[1])  # fmt: skip
+            atomic_write_file(folder / "phi_profile.png",
+                              lambda t: _profile_figure(table, fit, task["id"], t))  # fmt: skip
         else:
             lin = table[(table["D_over_D0"] < 1) & (table["D_over_D0"] >= 0.3)]
             dev = np.abs(lin["ratio"] - 1)
@@ -745,7 +804,7 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     try:
         run_all(
             run_task,
-            [(t, proto, str(out), cfg["phi_range"]) for t in tasks],
+            [(t, proto, str(out), cfg["phi_window"]) for t in tasks],
             done=done,
             lost=failed,
             jobs=n_jobs,
@@ -774,6 +833,33 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     except Exception as exc:  # noqa: BLE001 - the figure is a view of summary.csv
         print(f"note: summary.png not written: {_error_text(exc)}", file=sys.stderr)
     return summary
+
+
+def _profile_figure(table: pd.DataFrame, fit, title: str, path):
+    """The local Φ, (P_sim − P_ref)/P_self, over the whole compression of one PLD task, with
+    the fit window shaded and its Φ_num drawn across it (PNG at ``path``)."""
+    from matplotlib.figure import Figure
+
+    from .analysis import phi_profile
+
+    prof = phi_profile(table)
+    fig = Figure(figsize=(5.0, 3.4))
+    ax = fig.subplots()
+    ax.semilogx(prof["D_over_D0"], prof["phi_local"], "o-", ms=3, lw=0.8, color="C0",
+                label="(P_sim − P_ref)/P_self")  # fmt: skip
+    if fit is not None:
+        lo, hi = fit.window
+        ax.axvspan(lo, hi, color="0.85", lw=0, zorder=0)
+        ax.plot([lo, hi], [fit.phi, fit.phi], "-", color="C3", lw=1.5,
+                label=f"Φ_num = {fit.phi:.3f} (rms ln P {fit.rms_log:.3f})")  # fmt: skip
+        ax.set_title(f"{title}\n{fit.criterion}", fontsize=8)
+    else:
+        ax.set_title(f"{title}\nno mean-field window: Φ_num withheld", fontsize=8)
+    ax.set_xlabel("D/D0")
+    ax.set_ylabel("local Φ")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png")
 
 
 def _summary_figure(summary: pd.DataFrame, path):
