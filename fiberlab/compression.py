@@ -583,16 +583,10 @@ def _fit_compression(
     g_fit, logP = gap[window], np.log(P[window])
 
     def model_parts(D0):
-        d0 = D0 / n_pl
-        c = gap < D0
-        pr = np.zeros_like(gap)
-        ps = np.zeros_like(gap)
-        pr[c] = p_ref_2d(gap[c], kappa=kappa_J_m, d0=d0, wavelength=lam, D0=D0)
-        eos = self_consistent_eos(
-            q, z, kappa=kappa_J_m, d0=d0, quality=quality, d_min=float(gap.min() / n_pl)
-        )
-        ps[c] = eos.pressure(gap[c] / n_pl)
-        return rho * pr, rho * ps, eos
+        return stack_stress(
+            gap, q_per_m=q, z_m2=z, kappa_J_m=kappa_J_m, D0_m=D0, planes=n_pl, rho_per_m=rho,
+            wavelength_m=lam, quality=quality,
+        )  # fmt: skip
 
     # Log-stress residuals are weighted by their expected scatter: the additive force noise
     # (known from the pre-contact baseline) dominates at low stress, a relative scatter r
@@ -680,6 +674,59 @@ def _fit_compression(
         peers=peers,
         notes=tuple(notes),
     )
+
+
+def stack_stress(
+    gap_m, *, q_per_m, z_m2, kappa_J_m, D0_m, planes, rho_per_m, wavelength_m=None,
+    quality="standard",
+):
+    """The mean-field equation of state of a stack, by parts: ρ P_ref^(2d)(D) and
+    ρ P_self^(2d)(D/𝒩) in Pa, both zero for D ≥ D0; P_tot = P_ref + Φ P_self.
+
+    The model :func:`fit_compression` fits and ``fiberlab design`` inverts.
+
+    Parameters
+    ----------
+    gap_m : array_like
+        Plate gaps D (m).
+    q_per_m, z_m2 : array_like
+        Spectrum of the fibers' intrinsic shapes.
+    kappa_J_m : float
+    D0_m : float
+        Gap at first contact; d0 = D0/𝒩.
+    planes, rho_per_m : float
+        𝒩 and ρ (:func:`stack_geometry`).
+    wavelength_m : float, optional
+        λ of P_ref; default 2π/q of the first mode.
+    quality : {"fast", "standard", "precise"}
+
+    Returns
+    -------
+    (P_ref_Pa, P_self_Pa, eos) : ndarray, ndarray, SelfConsistentEOS
+
+    Examples
+    --------
+    >>> from fiberlab import pld_spectrum
+    >>> from fiberlab.compression import stack_stress
+    >>> q, z = pld_spectrum(0.05, 1e-4, 3.0, kmax=40)
+    >>> pr, ps, _ = stack_stress([6e-3, 4e-3, 2e-3], q_per_m=q, z_m2=z, kappa_J_m=1e-9,
+    ...                          D0_m=5e-3, planes=100, rho_per_m=5000)
+    >>> [f"{p:.3g}" for p in pr], [f"{p:.3g}" for p in ps]
+    (['0', '0.000486', '0.00146'], ['0', '0.632', '4.09'])
+    """
+    gap = np.atleast_1d(np.asarray(gap_m, float))
+    q = np.asarray(q_per_m, float)
+    lam = float(wavelength_m) if wavelength_m is not None else 2 * np.pi / q[0]
+    d0 = float(D0_m) / planes
+    c = gap < D0_m
+    pr = np.zeros_like(gap)
+    ps = np.zeros_like(gap)
+    pr[c] = p_ref_2d(gap[c], kappa=kappa_J_m, d0=d0, wavelength=lam, D0=D0_m)
+    eos = self_consistent_eos(
+        q, z_m2, kappa=kappa_J_m, d0=d0, quality=quality, d_min=float(gap.min() / planes)
+    )
+    ps[c] = eos.pressure(gap[c] / planes)
+    return rho_per_m * pr, rho_per_m * ps, eos
 
 
 def fit_stress(
