@@ -47,6 +47,8 @@ _MORE_MODULES = [
     "units",
     "validate",
     "results",
+    "design",
+    "phi_num",
     "parallel",
     "outputs",
     "report",

@@ -1,4 +1,4 @@
-"""``fiberlab`` command line: run (the main job), simulate, synth-demo.
+"""``fiberlab`` command line: run (the main job), simulate, design, synth-demo.
 
 Thin on purpose: parse, call the library, print one line per problem.  Exit codes: 0 every
 sample ``ok``, 1 some sample ``partial`` or ``failed`` (the others are still reported), 2 a
@@ -16,7 +16,7 @@ import threading
 from pathlib import Path
 
 from . import __version__
-from .errors import FiberlabError
+from .errors import FiberlabError, UsageError
 from .text import printable
 
 __all__ = ["main"]
@@ -118,6 +118,52 @@ def _cmd_simulate(args) -> int:
     return 1 if len(bad) else 0
 
 
+def _cmd_design(args) -> int:
+    import json
+
+    from .design import load_design, solve_design
+    from .outputs import OutputFolder, atomic_write_file, to_jsonable
+    from .report.design import corner_figure, eos_figure, render_design_html
+
+    target = Path(args.target)
+    if (args.calibration is None) != (args.sample is None):
+        raise UsageError("--calibration and --sample go together")
+    if args.samples < 16:
+        raise UsageError("--samples must be >= 16")
+    problem = load_design(target, calibration=args.calibration, sample=args.sample)
+    out_path = args.out if args.out is not None else target.with_name(target.stem + "-design")
+    out = OutputFolder(out_path, protect=[target], version=__version__)
+    out.reserve()
+    try:
+        res = solve_design(problem, n_samples=args.samples, seed=args.seed)
+        tmp = out.tmp
+        summary = dict(res.to_dict(), target=str(target), command=" ".join(sys.argv),
+                       fiberlab_version=__version__)  # fmt: skip
+        atomic_write_file(tmp / "design.json", lambda t: Path(t).write_text(
+            json.dumps(to_jsonable(summary), indent=1), encoding="utf-8"))  # fmt: skip
+        res.samples.to_csv(tmp / "samples.csv", index=False)
+        eos_figure(problem, res).savefig(tmp / "eos.png", dpi=120)
+        if len(problem.free) > 1:
+            corner_figure(problem, res).savefig(tmp / "corner.png", dpi=110)
+        page = render_design_html(problem, res, title=f"fiberlab design: {target.name}",
+                                  provenance=summary["command"])  # fmt: skip
+        (tmp / "design.html").write_text(page, encoding="utf-8")
+        out.commit()
+    finally:
+        out.abort()
+    _say(f"{'feasible' if res.feasible else 'no feasible design'}: best misfit "
+         f"{res.best_misfit:.3g} (≤ 1 meets every target item); {res.evaluations} EOS "
+         f"evaluations, {res.seconds:.1f} s")  # fmt: skip
+    for name, (lo, hi) in res.ranges.items():
+        _say(f"  {name}: best {res.best[name]:.4g}, feasible {lo:.4g} – {hi:.4g}")
+    for d in res.degenerate:
+        _say(f"  not pinned by the target: {d['exponents']} (sensitivity {d['sensitivity']:.2g})")
+    for t in res.tradeoffs:
+        _say(f"  trade-off along {t['direction']} ({t['extent']:.0%} of the bounds)")
+    _say(f"design page: {out.target / 'design.html'}")
+    return 0 if res.feasible else 1
+
+
 def _cmd_synth_demo(args) -> int:
     from .synth.demo import make_demo
 
@@ -163,6 +209,18 @@ def build_parser():
     sim.add_argument("--scheduler")
     sim.add_argument("--quiet", action="store_true")
     sim.set_defaults(func=_cmd_simulate)
+
+    des = sub.add_parser(
+        "design", parents=[common],
+        help="find the fiber populations whose stack EOS meets a target (TARGET.toml)",
+    )  # fmt: skip
+    des.add_argument("target")
+    des.add_argument("--out", help="output folder (default: <target>-design next to it)")
+    des.add_argument("--calibration", help="results.json of fiberlab run: Φ from a sample")
+    des.add_argument("--sample", help="the sample of --calibration whose Φ_exp is used")
+    des.add_argument("--samples", type=int, default=512, help="Sobol points per round")
+    des.add_argument("--seed", type=int, default=0)
+    des.set_defaults(func=_cmd_design)
 
     demo = sub.add_parser(
         "synth-demo", parents=[common], help="regenerate the synthetic demo experiment"

@@ -21,6 +21,8 @@ MODULES = [
     "fiberlab.kappa",
     "fiberlab.theory",
     "fiberlab.compression",
+    "fiberlab.design",
+    "fiberlab.phi_num",
     "fiberlab.stretching",
     "fiberlab.masses",
     "fiberlab.relaxation",

@@ -17,6 +17,7 @@ from pathlib import Path
 import cv2
 import matplotlib as mpl
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -24,7 +25,7 @@ from hypothesis import strategies as st
 from fiberlab.outputs import qc_file_names, write_experiment
 from fiberlab.pipeline import analyse_sample
 from fiberlab.report import render_html, render_pdf
-from fiberlab.report.figures import PHI_NUM_SIMULATED, phi_alpha_figure
+from fiberlab.report.figures import phi_alpha_figure
 from fiberlab.report.format import MAX_VALUE_DIGITS, format_pm
 from fiberlab.report.html import THUMB_MAX_PX
 from fiberlab.report.model import build_report
@@ -242,14 +243,44 @@ def test_report_modules_import_without_touching_matplotlib_and_draw_headless(tmp
     assert r.returncode == 0, r.stderr
 
 
-def test_simulated_phi_band_is_the_committed_table():
-    """PHI_NUM_SIMULATED holds the 'Paper size' table of docs/simulations.md."""
+def test_simulated_phi_band_is_the_shipped_table():
+    """The Φ vs α figure draws fiberlab/data/phi_num.csv, whose k_max 40 rows are the table
+    of docs/simulations.md ("Φ_num(α): the shipped table"), to the printed digits (— where
+    one seed gives no standard error)."""
+    import math
+
+    from fiberlab.phi_num import curve
+    from fiberlab.report.figures import _simulated_curves
+
     doc = (ROOT / "docs" / "simulations.md").read_text(encoding="utf-8")
-    part = doc[doc.index("**Paper size**") :]
-    rows = re.findall(r"^\s*\| ([\d.]+) \| ([\d.]+) ± ([\d.]+) \|", part, re.M)[:3]
-    assert [tuple(map(float, r)) for r in rows] == list(
-        zip(*(PHI_NUM_SIMULATED[k] for k in ("alpha", "phi", "stderr")), strict=True)
-    )
+    part = doc[doc.index("### Φ_num(α): the shipped table") :]
+    part = part[part.index("k_max = 40:") :]
+    part = part[: part.index("\n\n", part.index("|---"))]
+    rows = re.findall(r"^\| ([\d.]+) \| ([\d.]+) ± ([\d.]+|—) \|", part, re.M)
+    c = curve(40)
+    assert len(rows) == len(c) > 0
+    for (a, phi, se), r in zip(rows, c.itertuples(), strict=True):
+        assert float(a) == r.alpha
+        assert float(phi) == pytest.approx(r.phi, abs=0.006)
+        if se == "—":
+            assert math.isnan(r.phi_stderr)
+        else:
+            assert float(se) == pytest.approx(r.phi_stderr, abs=0.006)
+    curves, label = _simulated_curves("shipped")
+    assert 40 in [k for k, *_ in curves] and "beads" in label
+
+
+def test_phi_band_marks_flagged_values_and_takes_a_table():
+    t = pd.DataFrame({"alpha": [2.0, 3.0, 4.0], "kmax": 40, "phi": [0.9, 1.0, 1.1],
+                      "phi_stderr": 0.05, "n_seeds": 4, "n_fibers": 20, "n_beads": 1000,
+                      "zeta_rms_design": 3.0,
+                      "verdict": ["ok", "bead-limited: x", "ok"]})  # fmt: skip
+    fig = phi_alpha_figure([{"name": "x", "alpha": 3.0, "phi_exp": 5.0}], simulated=t)
+    ax = fig.axes[0]
+    hollow = [ln for ln in ax.get_lines() if ln.get_markerfacecolor() == "white"]
+    assert len(hollow) == 1 and list(hollow[0].get_xdata()) == [3.0]
+    assert any("flagged" in t.get_text() for t in ax.texts)
+    assert len(phi_alpha_figure([], simulated=None).axes[0].collections) == 0
 
 
 # --- format_pm --------------------------------------------------------------------------

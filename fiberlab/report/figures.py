@@ -25,7 +25,7 @@ __all__ = [
     "relaxation_figure",
     "phi_alpha_figure",
     "sample_figures",
-    "PHI_NUM_SIMULATED",
+    "SHIPPED",
 ]
 
 #: The report's style, applied inside each plotting function only.
@@ -35,19 +35,38 @@ SAMPLE_STYLE = {**STYLE, "axes.grid": True, "grid.alpha": 0.3}
 _TICK_SIZE = 8
 _DPI = 110
 
-#: Φ_num(α) measured with fiberlab's own simulation at the paper's size, as committed in
-#: docs/simulations.md ("Paper size": 20 fibers × 500 beads, ⟨ζ0²⟩^½ = 1.5 σ, k = 1…40,
-#: κ = 2000 ε σ, 5 seeds per α; ``python pipelines/simulate_paper.py --paper --parts pld
-#: --jobs 2``): α, mean, standard error over the seeds.  tests/test_report.py checks that
-#: these are the numbers in that table.  Provisional: that window reaches where mean field
-#: fails (P_sim/P_self is not constant there); issue 15 re-measures Φ_num in a deep window.
-PHI_NUM_SIMULATED = {
-    "alpha": (2.0, 3.5, 5.0),
-    "phi": (0.42, 0.60, 0.77),
-    "stderr": (0.02, 0.01, 0.03),
-    "label": "Φ_num, simulation (20 × 500 beads, k ≤ 40, D/D0 0.1–0.4;\n"
-    "mean ± s.e. over 5 seeds; provisional, see docs/simulations.md)",
-}
+#: ``simulated=`` value of :func:`phi_alpha_figure` meaning "the table fiberlab ships"
+#: (:mod:`fiberlab.phi_num`, written by ``python pipelines/phi_num.py --ship``).
+SHIPPED = "shipped"
+
+
+def _simulated_curves(simulated):
+    """(k_max, α, Φ, s.e., trusted) per k_max of a Φ_num table, and its settings line;
+    ``trusted`` is False where the table's verdict is not "ok" (e.g. bead-limited)."""
+    import pandas as pd
+
+    from .. import phi_num
+
+    t = phi_num.load_table() if isinstance(simulated, str) else pd.DataFrame(simulated)
+    t = t[t["phi"].notna()]
+    if "verdict" not in t:
+        t = t.assign(verdict="ok")
+    curves = [
+        (int(k), g["alpha"].to_numpy(float), g["phi"].to_numpy(float),
+         g["phi_stderr"].fillna(0).to_numpy(float), g["verdict"].str.startswith("ok").to_numpy())
+        for k, g in t.sort_values("alpha").groupby("kmax")
+    ]  # fmt: skip
+    if t.empty:
+        return curves, ""
+    r = t.iloc[0]
+    unchecked = (~t["verdict"].str.startswith("ok")).any()
+    flagged = "; open: flagged (see the table)" if unchecked else ""
+    label = (
+        f"Φ_num, fiberlab simulation ({int(r['n_fibers'])} × {int(r['n_beads'])} beads, "
+        f"⟨ζ0²⟩^½ {r['zeta_rms_design']:g} σ;\nmean ± s.e. over {int(t['n_seeds'].min())}–"
+        f"{int(t['n_seeds'].max())} seeds, mean-field window{flagged};\ndocs/simulations.md)"
+    )
+    return curves, label
 
 
 def _styled(fn):
@@ -243,33 +262,33 @@ def relaxation_figure(fits, *, title="", ax=None):
 
 
 @_styled
-def phi_alpha_figure(rows, *, simulated=PHI_NUM_SIMULATED, ax=None):
+def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
     """Φ_exp vs α across samples (paper Fig. 15); rows of dicts with alpha(±), phi_exp(±).
     Drawn on ``ax`` when given (e.g. a notebook's subplot), else on a new figure; the
     figure is returned.
 
-    ``simulated`` (α, Φ_num, its standard error and a label; default
-    :data:`PHI_NUM_SIMULATED`, measured values from docs/simulations.md) is drawn as a band,
-    mean ± s.e. joined linearly between the simulated α, beside the samples; None: no band.
+    ``simulated`` is a Φ_num table (columns alpha, kmax, phi, phi_stderr, n_seeds, n_fibers,
+    n_beads, zeta_rms_design), by default the one fiberlab ships (:mod:`fiberlab.phi_num`);
+    each k_max is drawn as a band, mean ± s.e. joined linearly between the simulated α,
+    beside the samples; a value whose verdict is not "ok" (e.g. bead-limited) is an open
+    marker.  None: no band.
     """
     fig, ax = _axes((4.6, 3.4), ax)
-    if simulated:
-        a = np.asarray(simulated["alpha"], float)
-        phi = np.asarray(simulated["phi"], float)
-        se = np.asarray(simulated["stderr"], float)
-        ax.fill_between(a, phi - se, phi + se, color="0.75", alpha=0.6, lw=0)
-        ax.plot(a, phi, "-", color="0.45", lw=1, marker="s", ms=3)
-        # labelled where it is drawn: a legend entry would crowd the samples' legend
-        ax.annotate(
-            simulated["label"],
-            (a[-1], phi[-1] + se[-1]),
-            xytext=(0, 4),
-            textcoords="offset points",
-            ha="right",
-            va="bottom",
-            fontsize=6,
-            color="0.3",
-        )
+    if simulated is not None:
+        curves, label = _simulated_curves(simulated)
+        shades = ("0.35", "0.55", "0.7") * len(curves)
+        for (kmax, a, phi, se, ok), shade in zip(sorted(curves, key=lambda c: -c[0]), shades,
+                                                 strict=False):  # fmt: skip
+            ax.fill_between(a, phi - se, phi + se, color=shade, alpha=0.35, lw=0)
+            ax.plot(a, phi, "-", color=shade, lw=1)
+            ax.plot(a[ok], phi[ok], "s", color=shade, ms=3)
+            ax.plot(a[~ok], phi[~ok], "s", mfc="white", mec=shade, ms=3.5)
+            ax.annotate(f"k_max {kmax}", (a[-1], phi[-1]), xytext=(3, 0),
+                        textcoords="offset points", va="center", fontsize=6, color="0.3")
+        if curves:
+            # labelled where it is drawn: a legend entry would crowd the samples' legend
+            ax.annotate(label, (0.02, 0.98), xycoords="axes fraction", ha="left", va="top",
+                        fontsize=5.5, color="0.3")  # fmt: skip
     for r in rows:
         ax.errorbar(
             r["alpha"],

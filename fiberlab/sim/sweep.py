@@ -839,6 +839,7 @@ def _profile_figure(table: pd.DataFrame, fit, title: str, path):
     """The local Φ, (P_sim − P_ref)/P_self, over the whole compression of one PLD task, with
     the fit window shaded and its Φ_num drawn across it (PNG at ``path``)."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     from .analysis import phi_profile
 
@@ -857,6 +858,7 @@ def _profile_figure(table: pd.DataFrame, fit, title: str, path):
         ax.set_title(f"{title}\nno mean-field window: Φ_num withheld", fontsize=8)
     ax.set_xlabel("D/D0")
     ax.set_ylabel("local Φ")
+    ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels of a short log axis collide
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110, format="png")

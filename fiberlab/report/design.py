@@ -1,0 +1,220 @@
+"""The ``fiberlab design`` page: target, feasible ranges, identifiability, the EOS of the designs.
+
+Same style as the ``fiberlab run`` report (one self-contained HTML file, figures embedded as
+PNG data URIs); figures are drawn on bare :class:`matplotlib.figure.Figure` objects, so the
+caller's backend is left alone.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+
+import numpy as np
+
+from .figures import _axes, _finish, _log_ticks, _styled
+from .html import _CSS, _data_uri, _table
+from .model import _png
+
+__all__ = ["eos_figure", "corner_figure", "render_design_html", "UNITS"]
+
+#: How each variable is shown: (label, unit text, factor from SI).
+UNITS = {
+    "alpha": ("α", "", 1.0),
+    "zeta_rms_m": ("⟨ζ0²⟩^½", "µm", 1e6),
+    "length_m": ("L", "mm", 1e3),
+    "kmin": ("k_min", "", 1.0),
+    "kmax": ("k_max", "", 1.0),
+    "kappa_J_m": ("κ", "N·m²", 1.0),
+    "fiber_count": ("N", "", 1.0),
+    "D0_m": ("D0", "mm", 1e3),
+    "Ly_m": ("L_y", "mm", 1e3),
+}
+
+
+def _shown(name, v):
+    label, unit, f = UNITS[name]
+    return f"{v * f:.4g}" + (f" {unit}" if unit else "")
+
+
+def _feasible_params(problem, result, n=24):
+    """Up to ``n`` feasible designs (all variables), spread over the feasible samples."""
+    ok = result.samples[result.samples["feasible"]]
+    if ok.empty:
+        return []
+    pick = ok.iloc[np.unique(np.linspace(0, len(ok) - 1, min(n, len(ok))).astype(int))]
+    names = [v.name for v in problem.free]
+    return [problem.params([row[k] for k in names]) for _, row in pick.iterrows()]
+
+
+@_styled
+def eos_figure(problem, result, *, simulated=None, ax=None):
+    """Target points (± tolerance) and features, the best design's P(D0/D), the envelope of
+    the feasible designs, and a simulated stack's stress when ``simulated`` = (x, P_Pa)."""
+    from ..design import design_pressure
+
+    fig, ax = _axes((5.2, 3.8), ax)
+    t = problem.target
+    xs = np.geomspace(1.02, max(4.0, float(t.x.max()) * 1.1 if t.x.size else 4.0), 80)
+    feas = _feasible_params(problem, result)
+    if feas:
+        curves = np.array([design_pressure(xs, p, phi=problem.phi(p["alpha"]).value,
+                                           quality=problem.quality) for p in feas])  # fmt: skip
+        ax.fill_between(xs, curves.min(axis=0), curves.max(axis=0), color="C0", alpha=0.2,
+                        lw=0, label=f"feasible designs ({len(feas)} shown)")  # fmt: skip
+    best = result.best
+    P = design_pressure(xs, best, phi=result.phi.value, quality=problem.quality)
+    ax.plot(xs, P, "-", color="C0", lw=1.5, label="best design")
+    if t.x.size:
+        err = np.vstack([t.P_Pa * (1 - 1 / (1 + t.tolerance)), t.P_Pa * t.tolerance])
+        ax.errorbar(t.x, t.P_Pa, yerr=err, fmt="o", ms=3, color="k", capsize=2,
+                    label=f"target (± {t.tolerance:.0%})")  # fmt: skip
+    for f in t.features:
+        if f.kind == "compression":
+            ax.plot([f.value], [f.at], "D", color="C3", ms=5)
+            ax.errorbar([f.value], [f.at], xerr=[[f.value * (1 - 1 / (1 + f.tolerance))],
+                                                 [f.value * f.tolerance]], color="C3")  # fmt: skip
+        elif f.kind == "pressure":
+            ax.errorbar([f.at], [f.value], yerr=[[f.value * (1 - 1 / (1 + f.tolerance))],
+                                                 [f.value * f.tolerance]], fmt="D", color="C3",
+                        ms=5)  # fmt: skip
+        else:
+            ax.annotate(f"K({f.at:g}) = {f.value:.3g} Pa", (f.at, float(np.interp(f.at, xs, P))),
+                        fontsize=6, color="C3")  # fmt: skip
+    if simulated is not None:
+        ax.plot(simulated[0], simulated[1], "s", ms=4, mfc="white", color="C2",
+                label="simulated stack (no fit)")  # fmt: skip
+    ax.set(xscale="log", yscale="log", xlabel="D0/D", ylabel="P (Pa)",
+           title="Target and designs")  # fmt: skip
+    ok = P > 0
+    if ok.any():
+        ax.set_ylim(bottom=float(P[ok].min()) * 0.5)
+    _finish(ax)
+    return fig
+
+
+@_styled
+def corner_figure(problem, result):
+    """Pairs of free variables over every evaluated design: feasible ones coloured by their
+    worst misfit, the others grey; the best design starred.  Ridges show combinations the
+    target does not pin."""
+    from matplotlib.figure import Figure
+
+    free = problem.free
+    n = len(free)
+    fig = Figure(figsize=(1.9 * n + 1, 1.9 * n + 0.6))
+    axes = fig.subplots(n, n, squeeze=False)
+    s = result.samples
+    ok = s["feasible"].to_numpy()
+
+    def coord(v):
+        label, unit, f = UNITS[v.name]
+        return s[v.name].to_numpy(float) * f, (v.spec.log and not v.spec.integer), (
+            f"{label} ({unit})" if unit else label)
+
+    for i, vi in enumerate(free):
+        yi, logi, labi = coord(vi)
+        for j, vj in enumerate(free):
+            ax = axes[i, j]
+            xj, logj, labj = coord(vj)
+            if j > i:
+                ax.set_visible(False)
+                continue
+            if i == j:
+                if ok.any():
+                    data = np.log10(xj[ok]) if logj else xj[ok]
+                    ax.hist(data, bins=20, color="C0")
+                ax.set_yticks([])
+                ax.set_xlabel(("log₁₀ " if logj else "") + labj, fontsize=7)
+            else:
+                ax.scatter(xj[~ok], yi[~ok], s=2, color="0.8", lw=0)
+                if ok.any():
+                    ax.scatter(xj[ok], yi[ok], s=5, c=s["misfit"][ok], cmap="viridis", vmin=0,
+                               vmax=1, lw=0)  # fmt: skip
+                bx = result.best[vj.name] * UNITS[vj.name][2]
+                by = result.best[vi.name] * UNITS[vi.name][2]
+                ax.plot([bx], [by], "*", color="C3", ms=8)
+                if logj:
+                    ax.set_xscale("log")
+                    _log_ticks(ax.xaxis, max_labels=3)
+                if logi:
+                    ax.set_yscale("log")
+                    _log_ticks(ax.yaxis, max_labels=3)
+                if j == 0:
+                    ax.set_ylabel(labi, fontsize=7)
+                if i == n - 1:
+                    ax.set_xlabel(labj, fontsize=7)
+            ax.tick_params(labelsize=6)
+    fig.suptitle("Feasible designs (coloured by worst misfit, ≤ 1 tolerance); ★ best",
+                 fontsize=8)  # fmt: skip
+    fig.tight_layout()
+    return fig
+
+
+def _combination(d):
+    parts = []
+    for name, e in d["exponents"].items():
+        label = UNITS[name][0]
+        parts.append(label if abs(e - 1) < 1e-3 else f"{label}^{e:.3g}")
+    return " · ".join(parts)
+
+
+def render_design_html(problem, result, *, title="fiberlab design", provenance="",
+                       loop=None, loop_figure=None) -> str:
+    """The design page (self-contained HTML)."""
+    esc = html.escape
+    figs = [("Target and the designs that meet it", _png(eos_figure(problem, result)))]
+    if len(problem.free) > 1:
+        figs.append(("Feasible set, pairs of free variables", _png(corner_figure(problem, result))))
+    if loop_figure is not None:
+        figs.append(("Closed loop: the simulated stack of the best design", loop_figure))
+    status = (
+        ("status-ok", "feasible") if result.feasible else ("status-failed", "no feasible design")
+    )
+    rows = []
+    for v in problem.variables.values():
+        name = UNITS[v.name][0]
+        if v.free:
+            lo, hi = result.ranges[v.name]
+            rng = "—" if math.isnan(lo) else f"{_shown(v.name, lo)} – {_shown(v.name, hi)}"
+            bounds = f"{_shown(v.name, v.bounds[0])} – {_shown(v.name, v.bounds[1])}"
+            rows.append([name, "free", bounds, _shown(v.name, result.best[v.name]), rng])
+        else:
+            rows.append([name, "fixed", "", _shown(v.name, v.value), ""])
+    deg = [
+        [_combination(d), f"{d['sensitivity']:.2g}"] for d in result.degenerate
+    ] or [["none: every log-combination of the free scale variables changes the EOS", ""]]
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'>",
+        f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{esc(title)}</h1>",
+        f"<p><span class='status {status[0]}'>{status[1]}</span> "
+        f"best worst-item misfit {result.best_misfit:.3g} tolerance units; "
+        f"{int(result.samples['feasible'].sum())} feasible of {len(result.samples)} designs "
+        f"evaluated; {result.evaluations} EOS evaluations in {result.seconds:.1f} s.</p>",
+        f"<p>{esc(provenance)}</p>" if provenance else "",
+        f"<p>Φ: {esc(result.phi_source)}; at the best design Φ = {esc(str(result.phi))}. "
+        "Φ's own error is not inside the tolerance: the designs' stresses scale with it.</p>",
+        "<h2>Variables</h2>",
+        _table(["variable", "", "bounds", "best design", "range over the feasible designs"], rows),
+        "<h2>What the target does not pin</h2>",
+        "<p>Combinations Π xᵢ^eᵢ of the free scale variables along which the misfit changes by "
+        "less than the given sensitivity (tolerance units per e-fold) at the best design:</p>",
+        _table(["combination (free to change)", "sensitivity"], deg),
+        "<p>Long axes of the whole feasible set (a trade-off the target cannot resolve): the "
+        "change of each coordinate per step along the axis, and the axis' length as a "
+        "fraction of the bounds' diagonal.</p>",
+        _table(["direction", "extent"], [
+            [", ".join(f"{k} {v:+.3g}" for k, v in t["direction"].items()), f"{t['extent']:.0%}"]
+            for t in result.tradeoffs
+        ] or [["the feasible set is compact (no axis longer than 10 % of the bounds)", ""]]),
+    ]
+    if loop is not None:
+        parts += ["<h2>Closed loop</h2>", f"<p>{esc(loop)}</p>"]
+    parts.append("<h2>Figures</h2>")
+    for cap, png in figs:
+        parts.append(f"<div class='fig'><img src='{_data_uri('image/png', png)}' "
+                     f"alt='{esc(cap)}'><p>{esc(cap)}</p></div>")  # fmt: skip
+    parts.append("</body></html>")
+    return "\n".join(p for p in parts if p)
+
