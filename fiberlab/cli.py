@@ -125,6 +125,12 @@ def _cmd_design(args) -> int:
     from .outputs import OutputFolder, atomic_write_file, to_jsonable
     from .report.design import corner_figure, eos_figure, render_design_html
 
+    if args.from_results is not None:
+        return _cmd_what_if(args)
+    if args.target is None:
+        raise UsageError("give a TARGET.toml, or --from results.json --sample NAME --change …")
+    if args.change:
+        raise UsageError("--change goes with --from (a what-if from a measured sample)")
     target = Path(args.target)
     if (args.calibration is None) != (args.sample is None):
         raise UsageError("--calibration and --sample go together")
@@ -162,6 +168,75 @@ def _cmd_design(args) -> int:
         _say(f"  trade-off along {t['direction']} ({t['extent']:.0%} of the bounds)")
     _say(f"design page: {out.target / 'design.html'}")
     return 0 if res.feasible else 1
+
+
+def _parse_changes(items) -> dict:
+    """``--change KEY=VALUE`` items → {key: SI value}; a length or κ needs its unit."""
+    import math
+
+    from .config import parse_quantity
+    from .design import WHAT_IF_KEYS
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or key not in WHAT_IF_KEYS:
+            raise UsageError(f"--change {item!r}: expected KEY=VALUE with KEY one of "
+                             f"{sorted(WHAT_IF_KEYS)}")  # fmt: skip
+        unit = WHAT_IF_KEYS[key]
+        if unit:
+            out[key] = parse_quantity(value, unit, where=f"--change {key}")
+            continue
+        try:
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"--change {item!r}: {key} is a number") from None
+        if not math.isfinite(number) or number <= 0:
+            raise UsageError(f"--change {item!r}: {key} must be a positive number")
+        out[key] = number
+    return out
+
+
+def _cmd_what_if(args) -> int:
+    import json
+
+    from .design import what_if
+    from .outputs import OutputFolder, to_jsonable
+    from .report.design import what_if_figure
+
+    if args.sample is None:
+        raise UsageError("--from needs --sample NAME")
+    changes = _parse_changes(args.change or [])
+    if not changes:
+        raise UsageError("--from needs at least one --change KEY=VALUE")
+    src = Path(args.from_results)
+    res = what_if(src, args.sample, changes, seed=args.seed)
+    out_path = args.out if args.out is not None else src.with_name(f"what-if-{args.sample}")
+    out = OutputFolder(out_path, protect=[src.parent], version=__version__)
+    out.reserve()
+    try:
+        tmp = out.tmp
+        doc = dict(res.to_dict(), results=str(src), command=" ".join(sys.argv),
+                   fiberlab_version=__version__)  # fmt: skip
+        (tmp / "whatif.json").write_text(json.dumps(to_jsonable(doc), indent=1), encoding="utf-8")
+        res.table.to_csv(tmp / "whatif.csv", index=False)
+        what_if_figure(res).savefig(tmp / "whatif.png", dpi=120)
+        out.commit()
+    finally:
+        out.abort()
+    t = res.table
+    for x0 in (1.5, 2.0, 3.0):
+        if t["D0_over_D"].max() >= x0:
+            i = int((t["D0_over_D"] - x0).abs().idxmin())
+            r = t.loc[i]
+            band = f"16–84 %: {r['ratio_lo']:.3g}–{r['ratio_hi']:.3g}"
+            _say(f"  D0/D = {r['D0_over_D']:.3g}: P {r['P_base_Pa']:.4g} → {r['P_new_Pa']:.4g} "
+                 f"Pa (× {r['ratio']:.3g}, {band})")  # fmt: skip
+    for n in res.notes:
+        _say(f"  note: {n}")
+    _say(f"what-if: {out.target / 'whatif.png'}")
+    return 0
 
 
 def _cmd_synth_demo(args) -> int:
@@ -214,12 +289,17 @@ def build_parser():
         "design", parents=[common],
         help="find the fiber populations whose stack EOS meets a target (TARGET.toml)",
     )  # fmt: skip
-    des.add_argument("target")
+    des.add_argument("target", nargs="?", help="target file (not with --from)")
     des.add_argument("--out", help="output folder (default: <target>-design next to it)")
     des.add_argument("--calibration", help="results.json of fiberlab run: Φ from a sample")
     des.add_argument("--sample", help="the sample of --calibration whose Φ_exp is used")
     des.add_argument("--samples", type=int, default=512, help="Sobol points per round")
     des.add_argument("--seed", type=int, default=0)
+    des.add_argument("--from", dest="from_results", metavar="RESULTS",
+                     help="what-if: a results.json of fiberlab run (with --sample, --change)")
+    des.add_argument("--change", action="append", metavar="KEY=VALUE",
+                     help="what-if change: alpha=2.2, zeta_rms='50 um', kappa='2e-9 N*m**2', "
+                     "fiber_count=2000, D0='1 cm', phi=1.0 (repeatable)")
     des.set_defaults(func=_cmd_design)
 
     demo = sub.add_parser(

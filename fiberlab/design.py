@@ -50,6 +50,9 @@ __all__ = [
     "misfit",
     "solve_design",
     "load_design",
+    "WHAT_IF_KEYS",
+    "WhatIfResult",
+    "what_if",
 ]
 
 
@@ -793,3 +796,183 @@ def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
         raise ConfigError(f"[phi] kmax_table = {want}: the Φ_num table has k_max {have}; "
                           "give kmax_table", path)  # fmt: skip
     return PhiModel(source="simulation", kmax_table=want)
+
+
+# ----------------------------------------------------------------------------- what-if
+
+
+#: What ``--change`` may set, with its unit: the spectrum's exponent and amplitude, κ, the
+#: stack's fiber count and first contact, and Φ.
+WHAT_IF_KEYS = {"alpha": "", "zeta_rms": "m", "kappa": "J*m", "fiber_count": "",
+                "D0": "m", "phi": ""}  # fmt: skip
+
+
+@dataclass(frozen=True, repr=False)
+class WhatIfResult:
+    """How a measured sample's EOS moves when some of its properties change.
+
+    ``table`` has per compression x = D0/D: ``P_Pa`` (the measured stress, where measured),
+    ``P_base_Pa`` (the sample's fitted EOS, rebuilt), ``P_new_Pa`` (with the changes) and
+    ``ratio`` = P_new/P_base with its 16th–84th percentiles over ``n_draws`` draws of the
+    inputs' errors (``ratio_lo``, ``ratio_hi``; the errors the two share largely cancel);
+    ``P_new_lo_Pa``/``_hi_Pa`` are the base times that band (the base is fitted to the
+    measured stress, so the prediction's error is the ratio's).
+    """
+
+    sample: str
+    changes: dict
+    base: dict
+    new: dict
+    table: pd.DataFrame
+    n_draws: int
+    notes: tuple
+
+    def to_dict(self) -> dict:
+        return {"sample": self.sample, "changes": self.changes, "base": self.base,
+                "new": self.new, "n_draws": self.n_draws, "notes": list(self.notes)}  # fmt: skip
+
+
+def _changed_spectrum(q, z, alpha0, zeta0, changes):
+    """z of a measured spectrum with the exponent and/or amplitude changed: z·q^(α0 − α'),
+    renormalised to the (new) ⟨ζ0²⟩^½ — the measured departures from a power law are kept."""
+    z = np.asarray(z, float)
+    if "alpha" in changes:
+        z = z * (np.asarray(q, float) / q[0]) ** (alpha0 - changes["alpha"])
+        z *= zeta0**2 / z.sum()
+    if "zeta_rms" in changes:
+        z = z * changes["zeta_rms"] ** 2 / z.sum()
+    return z
+
+
+def _phi_note(alpha0, alpha1) -> str:
+    """What the shipped Φ_num(α) says about keeping Φ_exp when α changes."""
+    from .phi_num import phi_num
+
+    text = "Φ_exp is kept (give --change phi=… to change it)"
+    try:
+        a, b = phi_num(alpha0), phi_num(alpha1)
+    except (ValueError, OSError):
+        return text + "; α is outside the range of the shipped Φ_num table"
+    return (f"{text}; the shipped Φ_num is {a} at α = {alpha0:.3g} and {b} at {alpha1:.3g} "
+            f"(× {b.value / a.value:.3g})")  # fmt: skip
+
+
+def what_if(results_path, sample: str, changes: dict, *, n_draws=200, seed=0,
+            quality="standard") -> WhatIfResult:
+    """Predict how sample ``sample`` of a ``fiberlab run`` results.json would compress with
+    ``changes`` (keys of :data:`WHAT_IF_KEYS`, SI values).
+
+    The base is the sample's own fitted EOS, rebuilt from what the run wrote: the spectrum
+    P_self was built from (``<sample>/theory_spectrum.csv``), κ, D0, 𝒩, ρ, λ and Φ_exp.
+    Errors are propagated by drawing κ, Φ_exp and the fiber count from their standard
+    errors and each spectrum bin from its own (log-normal), the same draws for the base and
+    the changed stack; a changed quantity is exact.
+
+    Raises
+    ------
+    ConfigError
+        Unknown change, a sample without Φ_exp or without its spectrum file (a run before
+        fiberlab wrote it: run it again).
+    """
+    import json
+
+    from .compression import stack_stress
+    from .outputs import sample_folders
+
+    path = Path(results_path)
+    try:
+        res = json.loads(path.read_text(encoding="utf-8"))
+        samples = res["samples"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"cannot read the results: {exc}", path) from None
+    if sample not in samples:
+        raise ConfigError(f"no sample {show_value(sample)} in the results (it has "
+                          f"{sorted(samples)[:20]})", path)  # fmt: skip
+    bad = sorted(set(changes) - set(WHAT_IF_KEYS))
+    if bad:
+        raise ConfigError(f"--change {bad[0]}: can change only {sorted(WHAT_IF_KEYS)}")
+    v = samples[sample]
+    need = ("phi_exp", "kappa_J_m", "D0_m", "planes_count", "rho_per_m", "alpha", "zeta_rms_m",
+            "fiber_count")  # fmt: skip
+    missing = [k for k in need if not isinstance(v.get(k), int | float)]
+    if missing:
+        raise ConfigError(f"sample {sample} has no {', '.join(missing)} (its compression or "
+                          "shapes stage did not give them): nothing to start a what-if from",
+                          path)  # fmt: skip
+    folder = path.parent / sample_folders(list(samples))[sample]
+    spec_path = folder / "theory_spectrum.csv"
+    comp_path = folder / "compression.csv"
+    if not spec_path.exists() or not comp_path.exists():
+        raise ConfigError(
+            f"{spec_path.name} or {comp_path.name} is missing in {folder} (fiberlab run "
+            "writes them since this version: run the experiment again)",
+            path,
+        )
+    spec = pd.read_csv(spec_path)
+    comp = pd.read_csv(comp_path)
+    q = spec["q_per_m"].to_numpy(float)
+    z = spec["z_m2"].to_numpy(float)
+    z_err = spec["z_stderr_m2"].to_numpy(float) if "z_stderr_m2" in spec else np.zeros_like(z)
+    N0 = float(v["fiber_count"])
+    Ly = math.sqrt(N0) / float(v["rho_per_m"])
+    base = {"alpha": float(v["alpha"]), "zeta_rms": float(v["zeta_rms_m"]),
+            "kappa": float(v["kappa_J_m"]), "fiber_count": N0, "D0": float(v["D0_m"]),
+            "phi": float(v["phi_exp"])}  # fmt: skip
+    new = dict(base, **{k: float(x) for k, x in changes.items()})
+    lam = v.get("wavelength_m")
+    x = comp["D0_over_D"].to_numpy(float)
+    x = np.unique(np.concatenate([x[x > 1], np.geomspace(1.02, max(2.0, x.max()), 40)]))
+
+    def eos(p, zz, kappa, phi, n):
+        planes = math.sqrt(n) * float(v["planes_count"]) / math.sqrt(N0)
+        pr, ps, _ = stack_stress(p["D0"] / x, q_per_m=q, z_m2=zz, kappa_J_m=kappa,
+                                 D0_m=p["D0"], planes=planes, rho_per_m=math.sqrt(n) / Ly,
+                                 wavelength_m=lam, quality=quality)  # fmt: skip
+        return pr + phi * ps
+
+    def err(key, default=0.0):
+        e = v.get(key)
+        return float(e) if isinstance(e, int | float) and math.isfinite(e) else default
+
+    rng = np.random.default_rng(seed)
+    draws_b, draws_n = [], []
+    for _ in range(n_draws):
+        k_f = rng.normal(1.0, err("kappa_stderr_J_m") / base["kappa"])
+        p_f = rng.normal(1.0, err("phi_exp_stderr") / base["phi"])
+        n_f = rng.normal(1.0, err("fiber_count_stderr") / N0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_ln = np.where(z > 0, np.log1p(np.nan_to_num(z_err / z)), 0.0)
+        zz = z * np.exp(rng.normal(0.0, 1.0, z.size) * s_ln)
+        zb = zz * (base["zeta_rms"] ** 2 / z.sum())
+        draws_b.append(eos(base, zb, base["kappa"] * k_f, base["phi"] * p_f, N0 * n_f))
+        zn = _changed_spectrum(q, zb, base["alpha"], base["zeta_rms"], changes)
+        kn = new["kappa"] * (k_f if "kappa" not in changes else 1.0)
+        pn = new["phi"] * (p_f if "phi" not in changes else 1.0)
+        nn = new["fiber_count"] * (n_f if "fiber_count" not in changes else 1.0)
+        draws_n.append(eos(new, zn, kn, pn, nn))
+    zb0 = z * (base["zeta_rms"] ** 2 / z.sum())
+    P_b = eos(base, zb0, base["kappa"], base["phi"], N0)
+    P_n = eos(new, _changed_spectrum(q, zb0, base["alpha"], base["zeta_rms"], changes),
+              new["kappa"], new["phi"], new["fiber_count"])  # fmt: skip
+    B, Nw = np.array(draws_b), np.array(draws_n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = Nw / B
+        ratio = P_n / P_b
+    measured = dict(zip(comp["D0_over_D"], comp["P_Pa"], strict=True))
+    r_lo, r_hi = np.nanpercentile(R, 16, axis=0), np.nanpercentile(R, 84, axis=0)
+    # the base is fitted to the measured stress, so the prediction's error is the ratio's
+    table = pd.DataFrame({
+        "D0_over_D": x, "P_Pa": [measured.get(xi, np.nan) for xi in x],
+        "P_base_Pa": P_b, "P_new_Pa": P_n, "P_new_lo_Pa": P_b * r_lo, "P_new_hi_Pa": P_b * r_hi,
+        "ratio": ratio, "ratio_lo": r_lo, "ratio_hi": r_hi,
+    })  # fmt: skip
+    notes = [
+        "the base is the sample's fitted EOS rebuilt from its spectrum, κ, D0, 𝒩, ρ and Φ_exp",
+        _phi_note(base["alpha"], new["alpha"]) if "alpha" in changes and "phi" not in changes
+        else "",
+        "a changed α tilts the measured spectrum about its first bin, keeping ⟨ζ0²⟩^½ and the "
+        "measured departures from a power law" if "alpha" in changes else "",
+    ]  # fmt: skip
+    return WhatIfResult(sample=sample, changes={k: float(c) for k, c in changes.items()},
+                        base=base, new=new, table=table, n_draws=n_draws,
+                        notes=tuple(n for n in notes if n))  # fmt: skip

@@ -585,12 +585,18 @@ def _unique(names) -> dict:
     return out
 
 
+def sample_folders(names) -> dict:
+    """Each sample name (in results.json's order) → its folder beside results.json."""
+    return _unique(names)
+
+
 def _to_csv(table: pd.DataFrame, path: Path, **kw):
     table.to_csv(path, index=False, errors="backslashreplace", **kw)
 
 
 _CSV_NAMES = {
     "spectrum": ["q_per_m", "z_m2", "z_stderr_m2", "n_fibers"],
+    "theory_spectrum": ["q_per_m", "z_m2", "z_stderr_m2", "n_fibers"],
     "modes": ["image", "fiber", "k", "q_per_m", "amplitude_m"],
     "compression": ["gap_m", "D0_over_D", "P_Pa", "P_ref_Pa", "P_self_Pa", "P_tot_Pa"],
 }

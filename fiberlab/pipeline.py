@@ -664,6 +664,8 @@ def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
         "fit_max_D0_over_D": cfg.get("compression", "fit_max_D0_over_D"),
     }
     theory_spec = None if theory_missing else theory_spectrum(shapes.theory_modes)
+    if theory_spec is not None:  # the (q, z) P_self is built from: what-ifs start from it
+        res.tables["theory_spectrum"] = theory_spec
     lam = cfg.get("compression", "wavelength")
     if lam is None and theory_spec is not None:
         lam = default_wavelength_m(theory_spec)

@@ -257,3 +257,68 @@ def test_the_documented_example_runs_with_the_shipped_phi():
         lo, hi = res.ranges[v.name]
         assert v.bounds[0] * (1 - 1e-9) <= lo <= hi <= v.bounds[1] * (1 + 1e-9)
     assert "Φ_num(α) of fiberlab's simulations" in res.phi_source
+
+
+# ------------------------------------------------------------------------- what-if
+
+
+@pytest.fixture(scope="module")
+def pp1_results(tmp_path_factory):
+    """``fiberlab run`` (fast) on the demo's PP1 alone: results.json and its sample folder."""
+    import shutil
+
+    from fiberlab.cli import main
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    tmp = tmp_path_factory.mktemp("whatif")
+    shutil.copytree(root / "sample_images" / "PP1", tmp / "exp" / "PP1")
+    assert main(["run", str(tmp / "exp"), "--out", str(tmp / "out"), "--quality", "fast",
+                 "--no-pdf", "--quiet"]) == 0  # fmt: skip
+    return tmp / "out" / "results.json"
+
+
+def test_what_if_rebuilds_the_fitted_eos_and_moves_it(pp1_results):
+    import pandas as pd
+
+    from fiberlab.design import what_if
+
+    same = what_if(pp1_results, "PP1", {}, n_draws=20)
+    comp = pd.read_csv(pp1_results.parent / "PP1" / "compression.csv")
+    m = same.table.merge(comp, on="D0_over_D")
+    m = m[m["P_tot_Pa"] > 0]
+    assert len(m) > 10
+    np.testing.assert_allclose(m["P_base_Pa"], m["P_tot_Pa"], rtol=1e-5)
+    np.testing.assert_allclose(same.table["ratio"], 1.0)
+    np.testing.assert_allclose(same.table["ratio_hi"] - same.table["ratio_lo"], 0.0, atol=1e-12)
+    # P ∝ κ: twice κ is twice the stress at every compression
+    k2 = what_if(pp1_results, "PP1", {"kappa": 2 * same.base["kappa"]}, n_draws=20)
+    pos = k2.table["P_base_Pa"] > 0
+    np.testing.assert_allclose(k2.table["ratio"][pos], 2.0, rtol=1e-9)
+    # a rougher spectrum at the same amplitude (lower α) stiffens the stack, more deeply
+    rough = what_if(pp1_results, "PP1", {"alpha": same.base["alpha"] - 0.5}, n_draws=20)
+    r = rough.table["ratio"][pos].to_numpy()
+    assert r[-1] > r[0] > 1.0
+    assert (rough.table["ratio_lo"][pos] <= rough.table["ratio"][pos] + 1e-12).all()
+    assert any("Φ_exp is kept" in n for n in rough.notes)
+
+
+def test_cli_what_if(pp1_results, tmp_path, capsys):
+    from fiberlab.cli import main
+
+    out = tmp_path / "wi"
+    assert main(["design", "--from", str(pp1_results), "--sample", "PP1", "--change",
+                 "alpha=2.5", "--change", "zeta_rms=50 um", "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "D0/D = 2" in text and "what-if:" in text
+    for f in ("whatif.json", "whatif.csv", "whatif.png"):
+        assert (out / f).stat().st_size > 0
+    for args, msg in (
+        (["--change", "alpha=2.5"], "--sample"),
+        (["--sample", "PP1"], "at least one --change"),
+        (["--sample", "PP1", "--change", "colour=1"], "KEY=VALUE"),
+        (["--sample", "PP1", "--change", "kappa=5e-9"], "has no unit"),
+        (["--sample", "XX", "--change", "alpha=2"], "no sample 'XX'"),
+    ):
+        assert main(["design", "--from", str(pp1_results), *args]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error:") and msg in err and "\n" not in err, err

@@ -16,7 +16,7 @@ from .figures import _axes, _finish, _log_ticks, _styled
 from .html import _CSS, _data_uri, _table
 from .model import _png
 
-__all__ = ["eos_figure", "corner_figure", "render_design_html", "UNITS"]
+__all__ = ["eos_figure", "corner_figure", "render_design_html", "what_if_figure", "UNITS"]
 
 #: How each variable is shown: (label, unit text, factor from SI).
 UNITS = {
@@ -218,3 +218,33 @@ def render_design_html(problem, result, *, title="fiberlab design", provenance="
     parts.append("</body></html>")
     return "\n".join(p for p in parts if p)
 
+
+
+@_styled
+def what_if_figure(result):
+    """A sample's measured stress, its fitted EOS and the changed one (band: 16–84 % of the
+    propagated errors of the ratio), and their ratio below."""
+    from matplotlib.figure import Figure
+
+    t = result.table
+    fig = Figure(figsize=(5.2, 5.2))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    x = t["D0_over_D"]
+    m = t["P_Pa"].notna() & (t["P_Pa"] > 0)
+    top.plot(x[m], t["P_Pa"][m], ".", ms=2, color="0.5", label="measured")
+    top.plot(x, t["P_base_Pa"], "-", color="C0", label=f"{result.sample} (fitted EOS)")
+    change = ", ".join(f"{k} = {v:.4g}" for k, v in result.changes.items()) or "no change"
+    top.fill_between(x, t["P_new_lo_Pa"], t["P_new_hi_Pa"], color="C3", alpha=0.25, lw=0)
+    top.plot(x, t["P_new_Pa"], "-", color="C3", label=change)
+    top.set(xscale="log", yscale="log", ylabel="P (Pa)", title=f"What if: {result.sample}")
+    pos = t["P_base_Pa"] > 0
+    if pos.any():
+        top.set_ylim(bottom=float(t["P_base_Pa"][pos].quantile(0.05)) * 0.3)
+    _finish(top)
+    bottom.fill_between(x, t["ratio_lo"], t["ratio_hi"], color="C3", alpha=0.25, lw=0)
+    bottom.plot(x, t["ratio"], "-", color="C3")
+    bottom.axhline(1.0, color="0.5", lw=0.8)
+    bottom.set(xscale="log", xlabel="D0/D", ylabel="P_new / P")
+    _finish(bottom, legend=False)
+    fig.tight_layout()
+    return fig
