@@ -212,7 +212,10 @@ def _cmd_what_if(args) -> int:
         raise UsageError("--from needs at least one --change KEY=VALUE")
     src = Path(args.from_results)
     res = what_if(src, args.sample, changes, seed=args.seed)
-    out_path = args.out if args.out is not None else src.with_name(f"what-if-{args.sample}")
+    # beside the report folder, not in it: that folder is fiberlab run's, guarded by its manifest
+    default = src.resolve().parent
+    out_path = args.out if args.out is not None else default.with_name(
+        f"{default.name}-what-if-{args.sample}")  # fmt: skip
     out = OutputFolder(out_path, protect=[src.parent], version=__version__)
     out.reserve()
     try:

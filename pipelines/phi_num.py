@@ -170,33 +170,6 @@ def scale_test(out: Path, jobs=None, large=False, run=True) -> pd.DataFrame:
     return table
 
 
-def extrapolate(big: pd.DataFrame, small: pd.DataFrame) -> pd.DataFrame:
-    """The run ``big`` extrapolated to infinite bead resolution from its half-size copy.
-
-    The bead chain shifts the stress by an amount that falls as 1/(size in beads) (checked
-    against a 2000-bead copy: :func:`extrapolation_check`), so the local Φ of the continuum
-    is 2 Φ_big − Φ_small at each step (first-order Richardson).  Returns ``big``'s table on
-    the steps both runs converged, with P2d replaced by P_ref + Φ_∞ P_self, so that
-    :func:`fiberlab.sim.analysis.fit_phi_window` fits Φ_∞.
-    """
-    from fiberlab.sim.analysis import phi_profile
-
-    pb = phi_profile(big).set_index("D_over_D0")["phi_local"]
-    ps = phi_profile(small)
-    ps = pd.Series(ps["phi_local"].to_numpy(), index=ps["D_over_D0"].to_numpy())
-    t = big[big["status"] == "converged"].copy()
-    x = t["D_over_D0"].to_numpy(float)
-    # the same protocol gives the same D/D0 steps; matched to rounding
-    sx = ps.index.to_numpy(float)
-    j = np.array([np.argmin(np.abs(sx - v)) if sx.size else -1 for v in x])
-    ok = (j >= 0) & (np.abs(sx[j] - x) <= 1e-9 * x) & t["D_over_D0"].isin(pb.index).to_numpy()
-    t = t[ok]
-    phi_inf = 2 * pb.loc[t["D_over_D0"]].to_numpy() - ps.to_numpy()[j[ok]]
-    t["phi_local_inf"] = phi_inf
-    t["P2d"] = t["P_ref"] + phi_inf * t["P_self"]
-    return t
-
-
 def extrapolation_check(out: Path) -> pd.DataFrame:
     """At LARGE_ALPHAS: the 2000-bead copy's local Φ against the one the (500, 1000) pair
     predicts for it under the 1/size law, (3 Φ_1000 − Φ_500)/2, per step."""
@@ -234,14 +207,15 @@ def _runs_by_key(out: Path, name: str) -> dict:
 
 def collect(out: Path, kmaxes) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Every finished production run at ``kmaxes``: Φ fitted by the window criterion on the
-    run extrapolated with its half-size copy (``phi``…, :func:`extrapolate`), and on the
+    run extrapolated with its half-size copy (``phi``…,
+    :func:`fiberlab.sim.analysis.extrapolate_resolution`), and on the
     1000-bead run alone (``phi_1000``…).
 
     Returns (one row per run, the runs' compare tables stacked, with ``phi_local_inf``).
     Reads the run folders, not the sweeps' summaries, so that it also tabulates a production
     that is still running.
     """
-    from fiberlab.sim.analysis import PhiWindow, fit_phi_window
+    from fiberlab.sim.analysis import PhiWindow, extrapolate_resolution, fit_phi_window
 
     window = PhiWindow(**ANALYSIS)
     rows, tables = [], []
@@ -256,7 +230,7 @@ def collect(out: Path, kmaxes) -> tuple[pd.DataFrame, pd.DataFrame]:
                        criterion=window.describe())  # fmt: skip
             fits = {"1000": t}
             if key in copies:
-                ext = extrapolate(t, pd.read_csv(copies[key][0] / "compare.csv"))
+                ext = extrapolate_resolution(t, pd.read_csv(copies[key][0] / "compare.csv"))
                 fits[""] = ext
                 t = t.merge(ext[["step", "phi_local_inf"]], on="step", how="left")
             else:

@@ -63,22 +63,22 @@ def _compare(x, phi_local, status="converged"):
                          "P2d": P_ref + phi_local * P_self})  # fmt: skip
 
 
-def test_extrapolation_is_first_order_richardson(pn):
+def test_extrapolation_is_first_order_richardson():
     """A stress error that falls as 1/size: the half-size copy has twice the error, and
     2 Φ_big − Φ_small is the exact Φ."""
-    from fiberlab.sim.analysis import fit_phi_window
+    from fiberlab.sim.analysis import extrapolate_resolution, fit_phi_window
 
     x = np.geomspace(0.03, 0.8, 16)
     true = np.where(x < 0.15, 1.2, 1.2 * (0.15 / x) ** 1.5)
     err = 0.2 * np.exp(-x / 0.05)  # large deep, as bead nesting is
     big, small = _compare(x, true - err), _compare(x, true - 2 * err)
-    ext = pn.extrapolate(big, small)
+    ext = extrapolate_resolution(big, small)
     np.testing.assert_allclose(ext["phi_local_inf"], true, rtol=1e-12)
     fit = fit_phi_window(ext)  # the plateau, with the foot of the climb that rms ≤ 0.1 admits
     assert fit.phi == pytest.approx(1.2, rel=0.05) and fit.window[1] >= 0.14
     # an unconverged step of either run is left out
     small.loc[3, "status"] = "max_iter"
-    assert len(pn.extrapolate(big, small)) == x.size - 1
+    assert len(extrapolate_resolution(big, small)) == x.size - 1
 
 
 def test_verdicts(pn):

@@ -32,6 +32,7 @@ __all__ = [
     "phi_profile",
     "mean_field_window",
     "interface_contacts",
+    "extrapolate_resolution",
     "energy_check",
 ]
 
@@ -401,6 +402,34 @@ def interface_contacts(positions, lx, *, cutoff=None, reach=2) -> pd.DataFrame:
         rows.append(dict(interface=n, contacts=starts, touching_fraction=float(near.mean()),
                          gap=float(upper[:, 1].mean() - lower[:, 1].mean() - CONTACT_DIAMETER)))
     return pd.DataFrame(rows)
+
+
+def extrapolate_resolution(big: pd.DataFrame, small: pd.DataFrame) -> pd.DataFrame:
+    """A PLD run extrapolated to infinite bead resolution from its half-size copy.
+
+    ``big`` and ``small`` are :func:`compare_pld` tables of the same shapes, ``small`` with
+    every length halved (half the beads, half ⟨ζ0²⟩^½, same seed) and the same protocol (so
+    the same D/D0 steps).  The bead chain changes the stress by an amount that falls as
+    1/(size in beads) (docs/simulations.md: a 2000-bead copy checks it), so the local Φ of
+    the continuum is 2 Φ_big − Φ_small at each step (first-order Richardson).
+
+    Returns ``big``'s table on the steps both runs converged, with ``phi_local_inf`` and P2d
+    replaced by P_ref + Φ_∞ P_self, so that :func:`fit_phi_window` fits Φ_∞.
+    """
+    pb = phi_profile(big).set_index("D_over_D0")["phi_local"]
+    ps = phi_profile(small)
+    ps = pd.Series(ps["phi_local"].to_numpy(), index=ps["D_over_D0"].to_numpy())
+    t = big[big["status"] == "converged"].copy()
+    x = t["D_over_D0"].to_numpy(float)
+    # the same protocol gives the same D/D0 steps; matched to rounding
+    sx = ps.index.to_numpy(float)
+    j = np.array([np.argmin(np.abs(sx - v)) if sx.size else -1 for v in x])
+    ok = (j >= 0) & (np.abs(sx[j] - x) <= 1e-9 * x) & t["D_over_D0"].isin(pb.index).to_numpy()
+    t = t[ok]
+    phi_inf = 2 * pb.loc[t["D_over_D0"]].to_numpy() - ps.to_numpy()[j[ok]]
+    t["phi_local_inf"] = phi_inf
+    t["P2d"] = t["P_ref"] + phi_inf * t["P_self"]
+    return t
 
 
 def energy_check(run: pd.DataFrame) -> pd.Series:
