@@ -50,6 +50,8 @@ __all__ = [
     "misfit",
     "solve_design",
     "load_design",
+    "materials",
+    "material_kappa_bounds",
     "WHAT_IF_KEYS",
     "WhatIfResult",
     "what_if",
@@ -669,6 +671,37 @@ def _variable(name, raw, path) -> Variable:
 
 _DEFAULTS = {"kmin": 1, "kmax": 40}
 
+#: The fibers of the paper's Table 1 (μ, κ, μ0 with their errors), package data.
+MATERIALS = "data/materials.csv"
+
+
+def materials() -> pd.DataFrame:
+    """The material table: one row per sample of the paper's Table 1, with its kind."""
+    from importlib import resources
+
+    with resources.files("fiberlab").joinpath(MATERIALS).open("rb") as f:
+        return pd.read_csv(f)
+
+
+def material_kappa_bounds(name: str) -> tuple:
+    """κ bounds (J·m) of a material: a sample of the table (``"PP1"``) or a kind
+    (``"polypropylene"``, ``"steel wool"``, ``"denim"``): from the lowest κ − σ to the highest
+    κ + σ over its rows.
+
+    Examples
+    --------
+    >>> [f"{k:.3g}" for k in material_kappa_bounds("polypropylene")]
+    ['1.3e-13', '5.3e-12']
+    """
+    t = materials()
+    rows = t[(t["material"].str.lower() == name.lower()) | (t["kind"].str.lower() == name.lower())]
+    if rows.empty:
+        raise ValueError(f"unknown material {name!r}: the table has "
+                         f"{sorted(set(t['material']) | set(t['kind']))}")  # fmt: skip
+    lo = (rows["kappa_J_m"] - rows["kappa_stderr_J_m"]).min()
+    hi = (rows["kappa_J_m"] + rows["kappa_stderr_J_m"]).max()
+    return float(max(lo, 0.1 * rows["kappa_J_m"].min())), float(hi)
+
 
 def load_design(path, *, calibration=None, sample=None) -> DesignProblem:
     """Read a design target file (TOML); see docs/design.md for the schema.
@@ -685,8 +718,19 @@ def load_design(path, *, calibration=None, sample=None) -> DesignProblem:
         raise ConfigError(f"unknown table(s) {sorted(unknown)} (allowed: target, fibers, "
                           "stack, phi, design)", path)  # fmt: skip
     variables = {}
+    fibers = data.get("fibers", {})
+    if "material" in fibers:
+        if "kappa" in fibers:
+            raise ConfigError("[fibers] give kappa or material, not both", path)
+        try:
+            bounds = material_kappa_bounds(str(fibers["material"]))
+        except ValueError as exc:
+            raise ConfigError(f"[fibers] material: {exc}", path) from None
+        variables["kappa_J_m"] = Variable("kappa_J_m", bounds=bounds)
     for name, spec in VARIABLES.items():
         table = data.get(spec.table, {})
+        if name in variables:
+            continue
         if spec.key in table:
             variables[name] = _variable(name, table[spec.key], path)
         elif name in _DEFAULTS:
@@ -696,6 +740,7 @@ def load_design(path, *, calibration=None, sample=None) -> DesignProblem:
                               "[lowest, highest]", path)  # fmt: skip
     for table in ("fibers", "stack"):
         known = {s.key for s in VARIABLES.values() if s.table == table}
+        known |= {"material"} if table == "fibers" else set()
         extra = set(data.get(table, {})) - known
         if extra:
             raise ConfigError(f"unknown key(s) {sorted(extra)} in [{table}] (allowed: "

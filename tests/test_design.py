@@ -322,3 +322,24 @@ def test_cli_what_if(pp1_results, tmp_path, capsys):
         assert main(["design", "--from", str(pp1_results), *args]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("error:") and msg in err and "\n" not in err, err
+
+
+def test_a_material_sets_the_kappa_bounds(tmp_path):
+    """[fibers] material = a sample or a kind of the paper's Table 1: κ free between the
+    lowest κ − σ and the highest κ + σ of its rows."""
+    from fiberlab.design import material_kappa_bounds, materials
+
+    t = materials()
+    assert set(t["kind"]) == {"polypropylene", "steel wool", "denim"} and len(t) == 6
+    assert material_kappa_bounds("PP1") == pytest.approx((1.5e-12, 4.9e-12))
+    assert material_kappa_bounds("Steel Wool") == pytest.approx((3.6e-11, 2.3e-10))
+    p = tmp_path / "t.toml"
+    p.write_text(TOML.replace('kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]', 'material = "denim"'))
+    prob = load_design(p)
+    assert prob.variables["kappa_J_m"].bounds == pytest.approx((6e-10, 7e-09))
+    p.write_text(TOML.replace("kmax = 40", 'kmax = 40\nmaterial = "PP1"'))
+    with pytest.raises(ConfigError, match="kappa or material, not both"):
+        load_design(p)
+    p.write_text(TOML.replace('kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]', 'material = "wool"'))
+    with pytest.raises(ConfigError, match="unknown material 'wool'"):
+        load_design(p)
