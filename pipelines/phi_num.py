@@ -83,23 +83,13 @@ def _run(out: Path, name: str, system: dict, seeds, jobs) -> pd.DataFrame:
     return s
 
 
-def _compare(row) -> pd.DataFrame | None:
-    f = Path(str(row.get("folder", ""))) / "compare.csv"
-    return pd.read_csv(f) if row.get("status") != "error" and f.exists() else None
-
-
 def _tables(out: Path, name: str, kmax=40, seed=0) -> dict:
     """α → compare table of the finished seed-``seed`` runs at ``kmax`` in ``out/runs/name``."""
-    import json
-
-    found = {}
-    for task in sorted((out / "runs" / name / "tasks").glob("*")):
-        if not (task / "final.npz").exists() or not (task / "compare.csv").exists():
-            continue
-        system = json.loads((task / "meta.json").read_text())["system"]
-        if system["kmax"] == kmax and system["seed"] == seed:
-            found[float(system["alpha"])] = pd.read_csv(task / "compare.csv")
-    return found
+    return {
+        a: pd.read_csv(task / "compare.csv")
+        for (a, k, s), (task, _) in _runs_by_key(out, name).items()
+        if k == kmax and s == seed
+    }
 
 
 def _pair(small: dict, big: dict, sizes: str) -> pd.DataFrame:
