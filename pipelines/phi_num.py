@@ -1,23 +1,28 @@
 """Measure Φ_num(α) with fiberlab.sim: the scale test, the production runs, the shipped table.
 
-    python pipelines/phi_num.py --out sim-phi-num --jobs 2 [--stage scale|production|all]
-                                [--seeds N] [--ship]
+    python pipelines/phi_num.py --out sim-phi-num --jobs 2 [--stage scale|production|table|all]
+                                [--large] [--seeds N] [--ship] [--docs docs/simulations.md]
 
-Every Φ_num is fitted in the window the mean-field criterion chooses (``fiberlab.sim.analysis.
-PhiWindow``: the widest range of steps where one Φ fits to rms ln P ≤ 0.1, with every step's
-gap per layer d ≥ ``min_gap``), and quoted with its k_max, k_min, ⟨ζ0²⟩^½, N_b, 𝒩 and seeds.
+Every Φ_num is fitted in the window the mean-field criterion chooses
+(``fiberlab.sim.analysis.PhiWindow``: the widest range of steps where one Φ fits to
+rms ln P ≤ 0.1) on the run extrapolated to infinite bead resolution with its half-size copy
+(``fiberlab.sim.analysis.extrapolate_resolution``), and quoted with its k_max, k_min,
+⟨ζ0²⟩^½, N_b, 𝒩, seeds and a verdict (docs/simulations.md, "Φ_num(α)").
 
 Stages (all resumable: a rerun reads back the runs already finished in OUT):
 
 * ``scale``: each α at k_max = 40, seed 0, as (N_b, ζ) = (500, 1.5 σ) and its exact 2× copy
-  (1000, 3 σ): same random amplitudes, every length doubled.  In the continuum both have the
-  same Φ; the bead chain does not scale.  Writes ``scale.csv`` (local Φ of both, per step) and
-  ``scale.png``.
-* ``production``: 20 × 1000 beads, ζ = 3 σ, α ∈ ALPHAS × k_max ∈ KMAX × seeds.  Writes
-  ``phi_num.csv`` (one row per α and k_max: mean, s.d., s.e. over seeds, the fit residuals,
-  windows and the settings), ``runs.csv`` (one row per run), ``profiles.png`` (local Φ of every
-  run) and ``phi_alpha.png``.  ``--ship`` copies ``phi_num.csv`` to
-  ``fiberlab/data/phi_num.csv``, the table the report draws beside Φ_exp.
+  (1000, 3 σ): same random amplitudes, every length halved.  In the continuum both have the
+  same Φ; the bead chain does not scale.  ``--large`` adds (2000, 6 σ) copies at
+  LARGE_ALPHAS, which check the extrapolation.  Writes ``scale.csv`` and ``scale.png``.
+* ``production``: 20 × 1000 beads, ζ = 3 σ, α ∈ ALPHAS × k_max ∈ KMAX × seeds, each with its
+  500-bead copy.  Writes ``phi_num.csv`` (one row per α and k_max), ``phi_num.md`` (the doc's
+  tables), ``runs.csv`` (one row per run), ``extrapolation_check.csv``, ``profiles.png`` and
+  ``phi_alpha.png``.
+* ``table``: the same tables from the runs already finished, running none.
+
+``--ship`` copies ``phi_num.csv`` to ``fiberlab/data/phi_num.csv`` (the table the report and
+``fiberlab design`` use); ``--docs`` writes the tables into the marked blocks of a markdown file.
 """
 
 from __future__ import annotations
