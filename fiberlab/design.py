@@ -810,19 +810,24 @@ def _target(t: dict, path) -> Target:
     return Target(x=x, P_Pa=P, tolerance=tol, features=tuple(feats))
 
 
+def _results_sample(path, sample, what):
+    """(every sample's values, this sample's) from a results.json of ``fiberlab run``;
+    ``what`` names the file in the messages ("calibration", "results")."""
+    import json
+
+    try:
+        samples = json.loads(Path(path).read_text(encoding="utf-8"))["samples"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"cannot read the {what}: {exc}", path) from None
+    if sample not in samples:
+        raise ConfigError(f"no sample {show_value(sample)} in the {what} (it has "
+                          f"{sorted(samples)[:20]})", path)  # fmt: skip
+    return samples, samples[sample]
+
+
 def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
     if calibration is not None:
-        import json
-
-        try:
-            res = json.loads(Path(calibration).read_text(encoding="utf-8"))
-            samples = res["samples"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise ConfigError(f"cannot read the calibration: {exc}", calibration) from None
-        if sample not in samples:
-            raise ConfigError(f"no sample {show_value(sample)} in the calibration (it has "
-                              f"{sorted(samples)[:20]})", calibration)  # fmt: skip
-        v = samples[sample]
+        _, v = _results_sample(calibration, sample, "calibration")
         phi, err = v.get("phi_exp"), v.get("phi_exp_stderr")
         if not isinstance(phi, int | float) or not math.isfinite(phi) or phi <= 0:
             raise ConfigError(f"sample {sample} has no Φ_exp ({v.get('phi_exp_withheld', '')})",
@@ -919,24 +924,14 @@ def what_if(results_path, sample: str, changes: dict, *, n_draws=200, seed=0,
         Unknown change, a sample without Φ_exp or without its spectrum file (a run before
         fiberlab wrote it: run it again).
     """
-    import json
-
     from .compression import stack_stress
     from .outputs import sample_folders
 
     path = Path(results_path)
-    try:
-        res = json.loads(path.read_text(encoding="utf-8"))
-        samples = res["samples"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ConfigError(f"cannot read the results: {exc}", path) from None
-    if sample not in samples:
-        raise ConfigError(f"no sample {show_value(sample)} in the results (it has "
-                          f"{sorted(samples)[:20]})", path)  # fmt: skip
+    samples, v = _results_sample(path, sample, "results")
     bad = sorted(set(changes) - set(WHAT_IF_KEYS))
     if bad:
         raise ConfigError(f"--change {bad[0]}: can change only {sorted(WHAT_IF_KEYS)}")
-    v = samples[sample]
     need = ("phi_exp", "kappa_J_m", "D0_m", "planes_count", "rho_per_m", "alpha", "zeta_rms_m",
             "fiber_count")  # fmt: skip
     missing = [k for k in need if not isinstance(v.get(k), int | float)]

@@ -222,24 +222,18 @@ class PhiWindow:
         beads nest into each other's grooves), which the thin-fiber theory does not have.
     min_points : int
     fixed : (float, float) or None
-    within : (float, float) or None
-        Only steps with lo ≤ D/D0 ≤ hi may be in the window (e.g. the range where a scale
-        test shows the bead chain does not matter).
     """
 
     max_rms_log: float = 0.1
     min_gap: float = 0.0
     min_points: int = 4
     fixed: tuple | None = None
-    within: tuple | None = None
 
     def describe(self) -> str:
         """One line for tables and figures, e.g. ``widest window with rms ln P ≤ 0.1, d ≥ 1 σ``."""
         if self.fixed is not None:
             return f"fixed window D/D0 {self.fixed[0]:g}–{self.fixed[1]:g}"
         gap = f", d ≥ {self.min_gap:g} σ" if self.min_gap > 0 else ""
-        if self.within is not None:
-            gap += f", inside D/D0 {self.within[0]:.3g}–{self.within[1]:.3g}"
         return f"widest window with rms ln P ≤ {self.max_rms_log:g}{gap}, ≥ {self.min_points} steps"
 
 
@@ -299,15 +293,13 @@ def phi_profile(table: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values("D_over_D0", ascending=False).reset_index(drop=True)
 
 
-def mean_field_window(
-    table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min_gap=0.0, within=None
-):
+def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min_gap=0.0):
     """The widest range of D/D0 where one Φ describes the run: the stated criterion for
     fitting Φ_num only where mean field applies.
 
-    Every range of consecutive converged steps with d ≥ ``min_gap`` (σ), and D/D0 inside
-    ``within`` = (lo, hi) when given, is fitted (:func:`fit_phi`); the widest one in ln D/D0
-    whose rms ln residual is at most ``max_rms_log`` wins.
+    Every range of consecutive converged steps with d ≥ ``min_gap`` (σ) is fitted
+    (:func:`fit_phi`); the widest one in ln D/D0 whose rms ln residual is at most
+    ``max_rms_log`` wins.
 
     Returns
     -------
@@ -317,9 +309,6 @@ def mean_field_window(
     """
     t = _converged(table)
     t = t[t["d"].to_numpy(float) >= min_gap]
-    if within is not None:
-        x = t["D_over_D0"].to_numpy(float)
-        t = t[(x >= within[0] * (1 - 1e-9)) & (x <= within[1] * (1 + 1e-9))]
     r = np.sort(t["D_over_D0"].to_numpy(float))
     best, span = None, -1.0
     for i in range(r.size):
@@ -353,8 +342,7 @@ def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None) -> PhiF
         rng = window.fixed
     else:
         rng = mean_field_window(table, max_rms_log=window.max_rms_log,
-                                min_points=window.min_points, min_gap=window.min_gap,
-                                within=window.within)  # fmt: skip
+                                min_points=window.min_points, min_gap=window.min_gap)  # fmt: skip
         if rng is None:
             raise ValueError(f"no mean-field window: no {window.describe()} in this run")
     fit = fit_phi(table, d_over_d0=rng)
