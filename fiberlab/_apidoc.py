@@ -48,6 +48,7 @@ _MORE_MODULES = [
     "validate",
     "results",
     "design",
+    "closed_loop",
     "phi_num",
     "parallel",
     "outputs",

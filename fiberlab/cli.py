@@ -136,6 +136,7 @@ def _cmd_design(args) -> int:
         raise UsageError("--calibration and --sample go together")
     if args.samples < 16:
         raise UsageError("--samples must be >= 16")
+    loop_settings = _loop_settings(args) if args.close_loop else None
     problem = load_design(target, calibration=args.calibration, sample=args.sample)
     out_path = args.out if args.out is not None else target.with_name(target.stem + "-design")
     out = OutputFolder(out_path, protect=[target], version=__version__)
@@ -145,14 +146,23 @@ def _cmd_design(args) -> int:
         tmp = out.tmp
         summary = dict(res.to_dict(), target=str(target), command=" ".join(sys.argv),
                        fiberlab_version=__version__)  # fmt: skip
+        res.samples.to_csv(tmp / "samples.csv", index=False)
+        loop = loop_text = loop_png = None
+        if loop_settings is not None and res.feasible:
+            loop, loop_text, loop_png = _close_loop(problem, res, loop_settings, tmp, args)
+            summary["closed_loop"] = loop.to_dict()
+        elif loop_settings is not None:
+            loop_text = "closed loop not run: no feasible design to simulate"
+            summary["closed_loop"] = {"verdict": loop_text, "ok": False}
         atomic_write_file(tmp / "design.json", lambda t: Path(t).write_text(
             json.dumps(to_jsonable(summary), indent=1), encoding="utf-8"))  # fmt: skip
-        res.samples.to_csv(tmp / "samples.csv", index=False)
-        eos_figure(problem, res).savefig(tmp / "eos.png", dpi=120)
+        simulated = None if loop is None else (loop.mean["x"], loop.mean["P_sim_Pa"])
+        eos_figure(problem, res, simulated=simulated).savefig(tmp / "eos.png", dpi=120)
         if len(problem.free) > 1:
             corner_figure(problem, res).savefig(tmp / "corner.png", dpi=110)
         page = render_design_html(problem, res, title=f"fiberlab design: {target.name}",
-                                  provenance=summary["command"])  # fmt: skip
+                                  provenance=summary["command"], loop=loop_text,
+                                  loop_figure=loop_png)  # fmt: skip
         (tmp / "design.html").write_text(page, encoding="utf-8")
         out.commit()
     finally:
@@ -166,8 +176,56 @@ def _cmd_design(args) -> int:
         _say(f"  not pinned by the target: {d['exponents']} (sensitivity {d['sensitivity']:.2g})")
     for t in res.tradeoffs:
         _say(f"  trade-off along {t['direction']} ({t['extent']:.0%} of the bounds)")
+    if loop_text is not None:
+        _say(f"closed loop: {loop_text.splitlines()[0]}")
     _say(f"design page: {out.target / 'design.html'}")
-    return 0 if res.feasible else 1
+    return 0 if res.feasible and (loop_settings is None or loop.ok) else 1
+
+
+def _loop_settings(args):
+    from .closed_loop import LoopSettings
+
+    if args.loop_seeds < 1:
+        raise UsageError("--loop-seeds must be >= 1")
+    try:
+        return LoopSettings(n_fibers=args.loop_fibers, n_beads=args.loop_beads,
+                            seeds=tuple(range(100, 100 + args.loop_seeds)))  # fmt: skip
+    except ValueError as exc:
+        raise UsageError(f"--loop-beads/--loop-fibers: {exc}") from None
+
+
+def _close_loop(problem, res, settings, tmp, args):
+    """Simulate the best design into ``tmp/closed_loop``; (result, page text, figure PNG)."""
+    from .closed_loop import run_closed_loop
+    from .report.design import closed_loop_figure
+    from .report.model import _png
+
+    folder = tmp / "closed_loop"
+    n = len(settings.seeds)
+    _say(f"closed loop: simulating the best design ({n} stack{'s' if n > 1 else ''} of "
+         f"{settings.n_fibers} × {settings.n_beads} beads"
+         f"{' and their half-size copies' if settings.extrapolate else ''}) …")  # fmt: skip
+    loop = run_closed_loop(problem, res.best, folder, settings=settings, jobs=args.jobs,
+                           progress=sys.stderr.isatty())  # fmt: skip
+    loop.runs.to_csv(folder / "runs.csv", index=False)
+    loop.mean.to_csv(folder / "mean.csv", index=False)
+    fig = closed_loop_figure(problem, loop)
+    fig.savefig(folder / "closed_loop.png", dpi=120)
+    cal = loop.calibration
+    own = [f"±{v:.1%} of the stress in the window from {what}" for v, what in (
+        (cal["phi_stderr"], "its standard error"),
+        (cal["phi_seed_spread"], f"the table's seed spread for the mean of {len(settings.seeds)} "
+                                 "stacks")) if v == v]  # fmt: skip
+    text = (f"{loop.verdict}. The simulated stack: {len(settings.seeds)} seeds "
+            f"({', '.join(map(str, settings.seeds))}) of {settings.n_fibers} fibers × "
+            f"{settings.n_beads} beads, extrapolated to infinite bead resolution with their "
+            f"half-size copies (without it: worst {loop.dev_big:.2f} tolerance units); the "
+            f"design's prediction uses Φ = {loop.phi}"
+            f"{', whose own error is ' + ' and '.join(own) if own else ''}; "
+            f"{loop.seconds:.0f} s.")  # fmt: skip
+    if loop.notes:
+        text += " Notes: " + "; ".join(loop.notes) + "."
+    return loop, text, _png(fig)
 
 
 def _parse_changes(items) -> dict:
@@ -303,6 +361,13 @@ def build_parser():
     des.add_argument("--change", action="append", metavar="KEY=VALUE",
                      help="what-if change: alpha=2.2, zeta_rms='50 um', kappa='2e-9 N*m**2', "
                      "fiber_count=2000, D0='1 cm', phi=1.0 (repeatable)")
+    des.add_argument("--close-loop", action="store_true",
+                     help="simulate the best design's stack and compare it with the target "
+                     "(minutes: 2 stacks of 20 × 1000 beads and their copies by default)")
+    des.add_argument("--loop-seeds", type=int, default=2, help="stacks simulated (seeds 100…)")
+    des.add_argument("--loop-beads", type=int, default=1000, help="beads per simulated fiber")
+    des.add_argument("--loop-fibers", type=int, default=20, help="layers of the simulated stack")
+    des.add_argument("--jobs", type=int, default=None, help="simulation processes")
     des.set_defaults(func=_cmd_design)
 
     demo = sub.add_parser(

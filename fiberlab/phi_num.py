@@ -24,10 +24,36 @@ import pandas as pd
 
 from .results import Estimate
 
-__all__ = ["TABLE", "load_table", "curve", "phi_num", "verdict"]
+__all__ = [
+    "TABLE",
+    "PRODUCTION",
+    "HALF_COPY",
+    "PROTOCOL",
+    "FIRE",
+    "ANALYSIS",
+    "load_table",
+    "curve",
+    "phi_num",
+    "phi_seed_std",
+    "verdict",
+]
 
 #: the shipped table, relative to the package
 TABLE = "data/phi_num.csv"
+
+# The settings the shipped table was measured with (``pipelines/phi_num.py`` runs them;
+# ``fiberlab design --close-loop`` simulates a design with them, so that its stack is the
+# kind of stack Φ_num describes).
+#: Production stacks (reduced LJ units: ζ in σ, κ in ε σ); α, k_max and the seed vary.
+PRODUCTION = dict(n_fibers=20, n_beads=1000, zeta_rms=3.0, kmin=1, kappa=2000.0)
+#: Each production run's half-size copy (every length halved), for the extrapolation.
+HALF_COPY = dict(n_fibers=20, n_beads=500, zeta_rms=1.5, kmin=1, kappa=2000.0)
+#: Compression protocol: 16 geometric steps from first contact to D/D0 = 0.03.
+PROTOCOL = dict(D_end_ratio=0.03, n_steps=16, save_snapshots=False)
+#: Minimiser settings beyond the defaults of :class:`fiberlab.sim.minimize.FireParams`.
+FIRE = dict(max_iter=300000)
+#: The window criterion: the widest range of steps where one Φ holds to rms ln P ≤ 0.1.
+ANALYSIS = dict(max_rms_log=0.1, min_gap=0.0, min_points=4)
 
 
 @functools.lru_cache(maxsize=1)
@@ -107,6 +133,21 @@ def phi_num(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
     value = float(np.interp(alpha, a, c["phi"].to_numpy(float)))
     stderr = float(np.interp(alpha, a, c["phi_stderr"].to_numpy(float)))
     return Estimate(value, stderr)
+
+
+def phi_seed_std(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) -> float:
+    """The spread (standard deviation over seeds) of Φ_num at ``alpha``, linear between the
+    measured α: how far one simulated stack of the table's size scatters around
+    :func:`phi_num`'s mean.  NaN where fewer than two seeds were run.
+
+    Raises
+    ------
+    ValueError
+        As :func:`phi_num`.
+    """
+    phi_num(alpha, kmax=kmax, table=table)  # the same range and withheld-row checks
+    c = curve(kmax, table=_read() if table is None else table)
+    return float(np.interp(alpha, c["alpha"].to_numpy(float), c["phi_std"].to_numpy(float)))
 
 
 def verdict(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) -> str:

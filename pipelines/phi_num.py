@@ -41,16 +41,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from fiberlab.sim.sweep import run_sweep  # noqa: E402
+import fiberlab.phi_num as _settings  # noqa: E402
+from fiberlab.sim.sweep import run_sweep, sweep_toml  # noqa: E402
 
 ALPHAS = [2.0, 2.5, 3.0, 3.5, 4.0, 5.0]
 KMAX = [40, 30, 20]
-PRODUCTION = dict(n_fibers=20, n_beads=1000, zeta_rms=3.0, kmin=1, kappa=2000.0)
-SCALE_SMALL = dict(n_fibers=20, n_beads=500, zeta_rms=1.5, kmin=1, kappa=2000.0)
+# the settings the shipped table is measured with live in the package (fiberlab.phi_num),
+# where `fiberlab design --close-loop` uses them too
+PRODUCTION = _settings.PRODUCTION
+SCALE_SMALL = _settings.HALF_COPY
 SCALE_LARGE = dict(n_fibers=20, n_beads=2000, zeta_rms=6.0, kmin=1, kappa=2000.0)
-PROTOCOL = dict(D_end_ratio=0.03, n_steps=16, save_snapshots=False)
-#: The window criterion: the widest range of steps where one Φ holds to rms ln P ≤ 0.1.
-ANALYSIS = dict(max_rms_log=0.1, min_gap=0.0, min_points=4)
+PROTOCOL = _settings.PROTOCOL
+ANALYSIS = _settings.ANALYSIS
 #: The scale test's tolerance: a stack and its 2× copy agree within it (in local Φ) where the
 #: bead chain does not matter; a fit window reaching below that gap is flagged "bead-limited".
 SCALE_TOLERANCE = 0.05
@@ -59,28 +61,17 @@ SCALE_KMAX = 40  # the scale test's k_max (the highest of KMAX: the steepest sha
 SHIPPED = Path(__file__).resolve().parents[1] / "fiberlab" / "data" / "phi_num.csv"
 
 
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(v)
-
-
-def _sweep(path: Path, name: str, system: dict, seeds, analysis=ANALYSIS) -> Path:
-    lines = ["[sweep]", f'name = "{name}"', f"seeds = {_toml_value(list(seeds))}", "",
-             "[system]", 'kind = "pld"']  # fmt: skip
-    lines += [f"{k} = {_toml_value(v)}" for k, v in system.items()]
-    lines += ["", "[protocol]"] + [f"{k} = {_toml_value(v)}" for k, v in PROTOCOL.items()]
-    lines += ["", "[fire]", "max_iter = 300000", "", "[analysis]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in analysis.items()]
+def _sweep(path: Path, name: str, system: dict, seeds, analysis=ANALYSIS, protocol=None) -> Path:
+    text = sweep_toml(name, dict(kind="pld", **system), seeds,
+                      protocol=PROTOCOL if protocol is None else protocol,
+                      fire=_settings.FIRE, analysis=analysis)  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text(text)
     return path
 
 
-def _run(out: Path, name: str, system: dict, seeds, jobs) -> pd.DataFrame:
-    p = _sweep(out / "sweeps" / f"{name}.toml", name, system, seeds)
+def _run(out: Path, name: str, system: dict, seeds, jobs, protocol=None) -> pd.DataFrame:
+    p = _sweep(out / "sweeps" / f"{name}.toml", name, system, seeds, protocol=protocol)
     s = run_sweep(p, out_dir=out / "runs" / name, jobs=jobs, progress=sys.stderr.isatty())
     bad = s[s["status"] != "converged"]
     for _, r in bad.iterrows():
@@ -440,12 +431,59 @@ def _figures(out, table, profiles):
     plt.close(fig)
 
 
+#: The tolerance check: α = 5 (k_max 40, seed 0), where the 2000-bead copy contradicts the
+#: extrapolation, rerun at 500, 1000 and 2000 beads with a stress-relative force tolerance.
+TOLERANCE_ALPHA = 5.0
+F_TOL_REL = 0.002
+TOLERANCE_SIZES = {500: SCALE_SMALL, 1000: PRODUCTION, 2000: SCALE_LARGE}
+
+
+def tolerance_name(n_beads) -> str:
+    return f"ftol_rel_{n_beads}"
+
+
+def tolerance_check(out: Path, jobs=None, run=True, sizes=(500, 1000, 2000)) -> pd.DataFrame:
+    """α = TOLERANCE_ALPHA at each size with ``f_tol_rel`` = F_TOL_REL against the same runs
+    with the absolute tolerance alone: the local Φ of both per step (``tolerance.csv``).
+    ``run=False`` compares the runs already finished."""
+    protocol = dict(PROTOCOL, f_tol_rel=F_TOL_REL)
+    def old_name(n):  # the absolute-tolerance run of that size
+        if n == PRODUCTION["n_beads"]:
+            return f"kmax{SCALE_KMAX}"
+        return "scale500" if n == SCALE_SMALL["n_beads"] else large_name(TOLERANCE_ALPHA)
+
+    rows = []
+    for n in sizes:
+        name = tolerance_name(n)
+        if run:
+            _run(out, name, dict(TOLERANCE_SIZES[n], alpha=[TOLERANCE_ALPHA], kmax=SCALE_KMAX),
+                 [0], jobs, protocol=protocol)  # fmt: skip
+        new = _tables(out, name, kmax=SCALE_KMAX).get(TOLERANCE_ALPHA)
+        old = _tables(out, old_name(n), kmax=SCALE_KMAX).get(TOLERANCE_ALPHA)
+        if new is None or old is None:
+            continue
+        m = old[["step", "D_over_D0", "phi_local", "f_max", "P2d", "Lx", "iterations"]].merge(
+            new[["step", "phi_local", "f_max", "P2d", "Lx", "iterations"]], on="step",
+            suffixes=("_abs", "_rel"))  # fmt: skip
+        m.insert(0, "n_beads", n)
+        for k in ("abs", "rel"):
+            m[f"f_over_load_{k}"] = m[f"f_max_{k}"] / (m[f"P2d_{k}"] * m[f"Lx_{k}"] / n)
+        m["phi_ratio"] = m["phi_local_rel"] / m["phi_local_abs"]
+        rows.append(m)
+    t = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+    t.to_csv(out / "tolerance.csv", index=False)
+    return t
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-phi-num", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--stage", choices=["scale", "production", "table", "all"], default="all",
-                    help="table: compare and tabulate the finished runs, running none")
+    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance"],
+                    default="all", help="table: compare and tabulate the finished runs, running "
+                    "none; tolerance: the stress-relative f_tol check at α = 5")  # fmt: skip
+    ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000],
+                    help="tolerance stage: which bead counts to run")
     ap.add_argument("--seeds", type=int, default=len(SEEDS), help="first N seeds (default 4)")
     ap.add_argument("--large", action="store_true",
                     help="scale stage: also α = 2 at 2000 beads, ζ = 6 σ (about 20 min)")
@@ -454,6 +492,10 @@ def main(argv=None):
                     "<!-- PHI_TABLE --> etc. blocks (docs/simulations.md)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.stage == "tolerance":
+        t = tolerance_check(args.out, args.jobs, sizes=args.sizes)
+        print(t.to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+        return
     if args.stage in ("scale", "table", "all"):
         t = scale_test(args.out, args.jobs, large=args.large, run=args.stage != "table")
         print(t.to_string(index=False, float_format=lambda x: f"{x:.3g}"))

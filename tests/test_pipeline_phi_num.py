@@ -102,3 +102,20 @@ def test_verdicts(pn):
     assert bad["verdict"].startswith("extrapolated, but the 2000-bead copy differs by 8.0%")
     none = pn.tabulate(runs, None).iloc[0]
     assert "ran at α = no α" in none["verdict"]
+
+
+def test_tolerance_check_compares_the_relative_and_absolute_runs(pn, tmp_path, monkeypatch):
+    """The tolerance stage reruns a stack with f_tol_rel and sets its local Φ and its
+    f_max/(P σ) beside the absolute-tolerance run's, step by step."""
+    monkeypatch.setattr(pn, "TOLERANCE_ALPHA", 3.0)
+    monkeypatch.setattr(pn, "TOLERANCE_SIZES", {128: pn.PRODUCTION})
+    monkeypatch.setattr(pn, "F_TOL_REL", 1e-5)
+    pn._run(tmp_path, "kmax8", dict(pn.PRODUCTION, alpha=[3.0], kmax=8), [0], 1)
+    t = pn.tolerance_check(tmp_path, jobs=1, sizes=(128,))
+    assert len(t) >= 8 and (t["n_beads"] == 128).all()
+    deep = t[t["step"] > 0]
+    assert (deep["f_over_load_rel"] <= 1e-5 * (1 + 1e-9)).all()
+    assert (deep["f_over_load_abs"] > 1e-5).any()  # the absolute tolerance alone is looser
+    assert deep["iterations_rel"].sum() > deep["iterations_abs"].sum()
+    np.testing.assert_allclose(deep["phi_ratio"], 1.0, atol=0.05)
+    assert (tmp_path / "tolerance.csv").is_file()

@@ -191,3 +191,26 @@ def test_the_window_stays_above_the_bead_scale():
     assert fixed.criterion == "fixed window D/D0 0.1–0.4" and fixed.phi < 0.9
     with pytest.raises(ValueError, match="no mean-field window: no widest window"):
         fit_phi_window(_run_with_local_phi(r, 0.1 / r**2), PhiWindow(max_rms_log=0.02))
+
+
+def test_a_stress_relative_tolerance_relaxes_every_step_as_far_relative_to_its_load(tmp_path):
+    """f_tol_rel: each step ends with max |F_i| ≤ f_tol_rel · P σ; the absolute tolerance
+    alone leaves the lightly loaded steps less relaxed (here up to half the load per bead)."""
+    st = pld_stack(4, 128, alpha=5.0, zeta_rms=0.5, kmin=1, kmax=10, seed=1)
+    fire = FireParams(f_tol=1e-3)
+    plain = run_compression(st, Protocol(D_end_ratio=0.1, n_steps=6, fire=fire,
+                                         save_snapshots=False))  # fmt: skip
+    rel = run_compression(st, Protocol(D_end_ratio=0.1, n_steps=6, fire=fire, f_tol_rel=0.01,
+                                       save_snapshots=False), out_dir=tmp_path / "r")  # fmt: skip
+    ratio = lambda r: (r["f_max"] / r["P2d"]).to_numpy()[1:]  # noqa: E731 - σ = 1
+    assert ratio(plain).max() > 0.1
+    assert ratio(rel).max() <= 0.01 and (rel["status"] == "converged").all()
+    assert (rel["iterations"] >= plain["iterations"]).all()
+    # the same stack: the stresses agree to the looser run's relaxation
+    np.testing.assert_allclose(rel["P2d"][1:], plain["P2d"][1:], rtol=0.02)
+    # the option is part of the run's identity: a folder of the other protocol is refused
+    with pytest.raises(ConfigError):
+        run_compression(st, Protocol(D_end_ratio=0.1, n_steps=6, fire=fire,
+                                     save_snapshots=False), out_dir=tmp_path / "r")  # fmt: skip
+    with pytest.raises(ValueError, match="f_tol_rel"):
+        Protocol(f_tol_rel=0.0)

@@ -60,6 +60,7 @@ def test_expands_lists_and_seeds(tmp_path):
         ('kind = "smd"', 'kind = "blob"', "kind must be one of"),
         ("seeds = [0, 1]", 'seeds = ["a"]', "seeds"),
         ("n_steps = 3", "n_steps = 0", "n_steps"),
+        ("n_steps = 3", "n_steps = 3\nf_tol_rel = 0", "f_tol_rel"),
         ("max_iter = 50000", "max_iter = 50000\ncolour = 1", "unknown key 'colour' in \\[fire\\]"),
     ],
 )

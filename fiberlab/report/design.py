@@ -16,7 +16,14 @@ from .figures import _axes, _finish, _log_ticks, _styled
 from .html import _CSS, _data_uri, _table
 from .model import _png
 
-__all__ = ["eos_figure", "corner_figure", "render_design_html", "what_if_figure", "UNITS"]
+__all__ = [
+    "eos_figure",
+    "corner_figure",
+    "closed_loop_figure",
+    "render_design_html",
+    "what_if_figure",
+    "UNITS",
+]
 
 #: How each variable is shown: (label, unit text, factor from SI).
 UNITS = {
@@ -245,6 +252,59 @@ def what_if_figure(result):
     bottom.plot(x, t["ratio"], "-", color="C3")
     bottom.axhline(1.0, color="0.5", lw=0.8)
     bottom.set(xscale="log", xlabel="D0/D", ylabel="P_new / P")
+    _finish(bottom, legend=False)
+    fig.tight_layout()
+    return fig
+
+
+@_styled
+def closed_loop_figure(problem, loop):
+    """The simulated stack of a design (extrapolated, each seed and their mean) beside the
+    target and the design's EOS, the mean-field window shaded; below, P_sim over the target
+    (or over the design's EOS where no target point is near) with the tolerance band."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.2, 5.4))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    m, r = loop.mean, loop.runs
+    t = problem.target
+    for seed, g in r.groupby("seed"):
+        top.plot(g["x"], g["P_sim_Pa"], ".", ms=3, color="C2", alpha=0.5,
+                 label="simulated, each seed" if seed == r["seed"].min() else None)  # fmt: skip
+    if len(m):
+        top.plot(m["x"], m["P_big_Pa"], "x", ms=4, color="0.5",
+                 label=f"{loop.settings.n_beads} beads alone (mean)")  # fmt: skip
+        top.plot(m["x"], m["P_sim_Pa"], "s", ms=4, mfc="white", color="C2",
+                 label="simulated, mean (extrapolated, no fit)")  # fmt: skip
+        xs = np.geomspace(max(1.0 + 1e-6, float(m["x"].min())), float(m["x"].max()), 100)
+        from ..design import design_pressure
+
+        top.plot(xs, design_pressure(xs, loop.params, phi=loop.phi.value, quality=problem.quality),
+                 "-", color="C0", label=f"design's EOS (Φ = {loop.phi.value:.3g})")  # fmt: skip
+    if t.x.size:
+        err = np.vstack([t.P_Pa * (1 - 1 / (1 + t.tolerance)), t.P_Pa * t.tolerance])
+        top.errorbar(t.x, t.P_Pa, yerr=err, fmt="o", ms=3, color="k", capsize=2,
+                     label=f"target (± {t.tolerance:.0%})")  # fmt: skip
+    for ax in (top, bottom):
+        if loop.x_window is not None:
+            ax.axvspan(*loop.x_window, color="C1", alpha=0.12, lw=0)
+    top.set(xscale="log", yscale="log", ylabel="P (Pa)", title="Closed loop")
+    pos = m["P_sim_Pa"] > 0 if len(m) else []
+    if len(m) and pos.any():
+        top.set_ylim(bottom=float(m["P_sim_Pa"][pos].min()) * 0.3)
+    _finish(top)
+    if len(m):
+        ref = "P_target_Pa" if np.isfinite(loop.dev_target) else "P_design_Pa"
+        label = "target" if ref == "P_target_Pa" else "design's EOS"
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = m["P_sim_Pa"] / m[ref]
+            lo, hi = np.exp(-m["spread_log"].fillna(0)), np.exp(m["spread_log"].fillna(0))
+        bottom.fill_between(m["x"], ratio * lo, ratio * hi, color="C2", alpha=0.2, lw=0)
+        bottom.plot(m["x"], ratio, "s-", ms=3, mfc="white", color="C2")
+        bottom.axhspan(1 / (1 + loop.tolerance), 1 + loop.tolerance, color="0.8", alpha=0.5, lw=0)
+        bottom.axhline(1.0, color="0.5", lw=0.8)
+        bottom.set(ylabel=f"P_sim / {label}")
+    bottom.set(xscale="log", xlabel="D0/D (design's D0)")
     _finish(bottom, legend=False)
     fig.tight_layout()
     return fig

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +54,7 @@ __all__ = [
     "RUN_COLUMNS",
     "OVERLAP_DISTANCE",
     "MIN_FIBER_THICKNESS",
+    "MAX_REFINE",
 ]
 
 #: Closer non-bonded beads than this (σ) in a start configuration are an error, not a mild
@@ -88,6 +89,14 @@ class Protocol:
         first contact (no overlaps by construction).
     save_snapshots : bool
         Keep every step's positions in ``final.npz`` (float32).
+    f_tol_rel : float or None
+        A stress-relative force tolerance on top of ``fire.f_tol``: a step is relaxed only
+        when also max_i |F_i| ≤ f_tol_rel · P^(2d) σ, the load one bead carries (the step is
+        minimised again, from where it stopped, with that tolerance; at most
+        :data:`MAX_REFINE` times, and never tighter than 1e-3 ``fire.f_tol``).  An absolute
+        tolerance relaxes a stack that carries less stress less far relative to its load: a
+        2× copy of a stack carries 1/8 of it (docs/simulations.md, "f_tol").  None: the
+        absolute tolerance alone, as every run before this option.
     """
 
     D_end_ratio: float = 0.2
@@ -95,6 +104,7 @@ class Protocol:
     fire: FireParams = field(default_factory=FireParams)
     spacing: float | None = None
     save_snapshots: bool = True
+    f_tol_rel: float | None = None
 
     def __post_init__(self):
         if not (np.isfinite(self.D_end_ratio) and self.D_end_ratio < 1):
@@ -103,6 +113,8 @@ class Protocol:
             raise ValueError(f"n_steps must be >= 1, got {self.n_steps!r}")
         if self.spacing is not None and not self.spacing > 0:
             raise ValueError(f"spacing must be positive, got {self.spacing!r}")
+        if self.f_tol_rel is not None and not (np.isfinite(self.f_tol_rel) and self.f_tol_rel > 0):
+            raise ValueError(f"f_tol_rel must be positive or None, got {self.f_tol_rel!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -257,6 +269,30 @@ class StackModel:
             pos, n_fibers=self.n_fibers, n_beads=self.n_beads, lx=lx, y_lo=0.0,
             y_hi=float(gap), r0=self.r0, phi0=self.phi0, k_theta=self.k_theta, params=params,
         )  # fmt: skip
+
+
+#: Re-minimisations of one step a stress-relative tolerance (Protocol.f_tol_rel) may ask for.
+MAX_REFINE = 4
+
+
+def _relax(model: StackModel, pos, gap, protocol: Protocol, lx):
+    """Minimise one step in place; with ``f_tol_rel``, again with a tighter tolerance until
+    the largest bead force is that fraction of the load per bead.  (result, iterations)."""
+    fire = protocol.fire
+    res = model.minimize(pos, gap, fire, lx=lx)
+    iterations = res.iterations
+    if protocol.f_tol_rel is None:
+        return res, iterations
+    floor = 1e-3 * fire.f_tol
+    for _ in range(MAX_REFINE):
+        load = 0.5 * (res.f_lo + res.f_hi) / res.lx * (res.lx / model.n_beads)  # P σ
+        want = max(protocol.f_tol_rel * load, floor)
+        if not res.converged or res.f_max <= want or fire.f_tol <= floor:
+            break
+        fire = replace(fire, f_tol=want)
+        res = model.minimize(pos, gap, fire, lx=res.lx)
+        iterations += res.iterations
+    return res, iterations
 
 
 def _check_start(model: StackModel, pos, gap, path=None):
@@ -419,7 +455,7 @@ def run_compression(
             else:
                 pos[:, 1] *= gap / float(model.gap_from_D(prev))
         t0 = time.perf_counter()
-        res = model.minimize(pos, gap, protocol.fire, lx=lx)
+        res, iterations = _relax(model, pos, gap, protocol, lx)
         seconds = time.perf_counter() - t0
         lx = res.lx
         P = 0.5 * (res.f_lo + res.f_hi) / lx
@@ -434,7 +470,7 @@ def run_compression(
                  axial_force=res.axial_force, P2d=P,
                  P_energy=P_energy, F_lo=res.f_lo, F_hi=res.f_hi, balance=res.balance,
                  e_bond=res.e_bond, e_bend=res.e_bend, e_wca=res.e_wca, e_wall=res.e_wall,
-                 energy=res.energy, iterations=res.iterations, f_max=res.f_max,
+                 energy=res.energy, iterations=iterations, f_max=res.f_max,
                  status=res.status, n_rebuilds=res.n_rebuilds, seconds=seconds)
         )  # fmt: skip
         if protocol.save_snapshots:

@@ -19,6 +19,7 @@ the allowed range.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import re
@@ -41,7 +42,15 @@ from .protocol import Protocol
 if TYPE_CHECKING:
     from .analysis import PhiWindow
 
-__all__ = ["load_sweep", "run_sweep", "run_task", "task_id_value", "SWEEP_KEYS", "SWEEP_RULES"]
+__all__ = [
+    "load_sweep",
+    "run_sweep",
+    "run_task",
+    "sweep_toml",
+    "task_id_value",
+    "SWEEP_KEYS",
+    "SWEEP_RULES",
+]
 
 _SYSTEM_KEYS = {
     "ref": {"kind", "n_fibers", "n_beads", "n_waves", "d0", "kappa"},
@@ -53,7 +62,7 @@ _REQUIRED = {
     "smd": ("n_fibers", "n_beads", "n_waves", "amplitude"),
     "pld": ("n_fibers", "n_beads", "alpha", "zeta_rms"),
 }
-_PROTOCOL_KEYS = {"D_end_ratio", "n_steps", "spacing", "save_snapshots"}
+_PROTOCOL_KEYS = {"D_end_ratio", "n_steps", "spacing", "save_snapshots", "f_tol_rel"}
 _FIRE_KEYS = {f.name for f in fields(FireParams)}
 _SWEEP_KEYS = {"name", "out_dir", "seeds", "jobs"}
 _ANALYSIS_KEYS = {"phi_range", "max_rms_log", "min_gap", "min_points"}
@@ -137,6 +146,7 @@ SWEEP_RULES: dict[str, dict[str, _Rule]] = {
         "n_steps": _Rule("int", 1, 10_000),
         "spacing": _Rule("float", hi=20.0, unit="σ", **_POS),
         "save_snapshots": _Rule("bool"),
+        "f_tol_rel": _Rule("float", hi=1.0, **_POS),
     },
     "fire": {
         "dt": _Rule("float", hi=1.0, unit="LJ time", **_POS),
@@ -253,6 +263,54 @@ def task_id_value(v) -> str:
         g = f"{v:g}"
         return g if float(g) == v else repr(v)
     return str(v)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return json.dumps(v)  # a TOML basic string is a JSON string
+    return repr(v)
+
+
+def sweep_toml(name: str, system: dict, seeds, *, protocol: dict, fire: dict | None = None,
+               analysis: dict | None = None) -> str:
+    """The text of a SWEEP.toml: the way a program writes a sweep that ``fiberlab simulate``
+    (and :func:`run_sweep`) reads back with every check of :func:`load_sweep`.
+
+    Parameters
+    ----------
+    name : str
+    system : dict
+        ``[system]`` keys (``kind`` included); a list value is swept.
+    seeds : sequence of int
+    protocol, fire, analysis : dict
+        ``[protocol]``, ``[fire]`` and ``[analysis]`` keys.
+
+    Examples
+    --------
+    >>> print(sweep_toml("s", dict(kind="pld", alpha=[2.0, 3.0]), [0],
+    ...                  protocol=dict(n_steps=4)))
+    [sweep]
+    name = "s"
+    seeds = [0]
+    <BLANKLINE>
+    [system]
+    kind = "pld"
+    alpha = [2.0, 3.0]
+    <BLANKLINE>
+    [protocol]
+    n_steps = 4
+    <BLANKLINE>
+    """
+    lines = ["[sweep]", f"name = {_toml_value(name)}", f"seeds = {_toml_value(list(seeds))}"]
+    for title, table in (("system", system), ("protocol", protocol), ("fire", fire),
+                         ("analysis", analysis)):  # fmt: skip
+        if table:
+            lines += ["", f"[{title}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
 
 
 def _as_list(v):

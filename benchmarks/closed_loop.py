@@ -1,0 +1,99 @@
+"""Closed-loop check of ``fiberlab design``: three targets (α = 2, 3, 4) made from known
+designs, designed, and the best design's stack simulated and compared with no fit.
+
+    python benchmarks/closed_loop.py --out closed-loop [--jobs 2] [--seeds 2] [--alphas 2 3 4]
+
+Each target is 20 points P(D0/D), D0/D = 1.2 … 30, tolerance 10 %, from the EOS of a known
+design (L = 5 cm, ⟨ζ0²⟩^½ = 150 µm, k = 1 … 40, κ = 1e-9 N m², N = 10⁴, L_y = 2 cm) with the
+shipped Φ_num(α); D0 is the first-contact gap the design's fibers have (√N d0, d0 from 16
+stacks drawn with seeds 0–15, geometry only), so the compression axis is one such a stack
+has.  α and κ are free.  ``fiberlab design TARGET --close-loop`` then simulates the best design
+(seeds 100…, not the table's) and the table of verdicts goes to ``OUT/closed_loop.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fiberlab.closed_loop import contact_gap_m
+from fiberlab.design import design_pressure
+from fiberlab.phi_num import phi_num
+
+TRUE = dict(zeta_rms_m=1.5e-4, length_m=0.05, kmin=1, kmax=40, kappa_J_m=1e-9, fiber_count=1e4,
+            Ly_m=0.02)  # fmt: skip
+X = np.geomspace(1.2, 30.0, 20)
+TOLERANCE = 0.1
+
+
+def target_file(path: Path, alpha: float) -> dict:
+    """Write the target of the known design at ``alpha``; return that design."""
+    p = dict(TRUE, alpha=alpha, D0_m=1.0)
+    d0 = contact_gap_m(p, seeds=range(16)).value
+    p["D0_m"] = float(np.sqrt(p["fiber_count"]) * d0)
+    P = design_pressure(X, p, phi=phi_num(alpha).value)
+    lo, hi = max(2.0, alpha - 0.5), min(5.0, alpha + 0.5)
+    path.write_text(
+        f"# made by benchmarks/closed_loop.py: the design alpha = {alpha:g}, kappa = 1e-9\n"
+        f"[target]\ntolerance = {TOLERANCE}\n"
+        f"D0_over_D = [{', '.join(f'{v:.6g}' for v in X)}]\n"
+        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n\n"
+        f"[fibers]\nalpha = [{lo:g}, {hi:g}]\nzeta_rms = \"150 um\"\nlength = \"5 cm\"\n"
+        f"kmin = 1\nkmax = 40\nkappa = [\"1e-10 N*m**2\", \"1e-8 N*m**2\"]\n\n"
+        f"[stack]\nfiber_count = 10000\nD0 = \"{p['D0_m'] * 1e3:.6g} mm\"\nLy = \"2 cm\"\n"
+    )  # fmt: skip
+    return p
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="closed-loop")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--alphas", type=float, nargs="+", default=[2.0, 3.0, 4.0])
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for a in args.alphas:
+        tgt = out / f"target_alpha{a:g}.toml"
+        true = target_file(tgt, a)
+        t0 = time.perf_counter()
+        cmd = [sys.executable, "-m", "fiberlab.cli", "design", str(tgt), "--out",
+               str(out / f"alpha{a:g}"), "--close-loop", "--loop-seeds", str(args.seeds),
+               "--jobs", str(args.jobs)]  # fmt: skip
+        rc = subprocess.run(cmd).returncode
+        wall = time.perf_counter() - t0
+        doc = json.loads((out / f"alpha{a:g}" / "design.json").read_text())
+        cl = doc["closed_loop"]
+        rows.append((a, true, doc, cl, wall, rc))
+    head = ["α (true)", "best α", "best κ (N m²)", "Φ used", "window D0/D",
+            "worst |ln P_sim/P_target| (tol. units)", "without extrapolation",
+            "calibration error (s.e. / seed spread)", "verdict", "wall (s)"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    nan = float("nan")
+    for a, _true, doc, cl, wall, _rc in rows:
+        w = cl.get("window_D0_over_D")
+        cal = cl.get("calibration", {})
+        cells = [
+            f"{a:g}", f"{doc['best']['alpha']:.3f}", f"{doc['best']['kappa_J_m']:.3g}",
+            f"{cl.get('phi', nan):.3f} ± {cl.get('phi_stderr', nan):.3f}",
+            "—" if not w else f"{w[0]:.3g}–{w[1]:.3g}", f"{cl.get('dev_target', nan):.2f}",
+            f"{cl.get('dev_without_extrapolation', nan):.2f}",
+            f"±{cal.get('phi_stderr', nan):.1%} / ±{cal.get('phi_seed_spread', nan):.1%}",
+            "meets" if cl.get("ok") else "misses", f"{wall:.0f}",
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    (out / "closed_loop.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0 if all(r[3].get("ok") for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,514 @@
+"""Close the loop of a design: simulate the stack it describes and compare it with the target,
+with no fit.
+
+A design (:mod:`fiberlab.design`) predicts its stress from the mean-field EOS and a Φ taken
+from fiberlab's own simulations (:mod:`fiberlab.phi_num`).  The closed loop checks that
+prediction where no experiment is needed: it draws the design's fibers with the generator the
+simulations use (:func:`fiberlab.sim.systems.pld_stack`: Gaussian clamped-mode amplitudes of
+the design's spectrum), compresses a stack of them with :mod:`fiberlab.sim`, and sets the
+simulated stress beside the target in the mean-field window.  Nothing is fitted: the window
+is chosen by the Φ_num criterion on the simulation alone, and the stresses are compared as
+they are.
+
+Units.  A fiber of length L is ``n_beads`` beads, so σ = L/N_b and ⟨ζ0²⟩^½ = N_b ζ_rms/L
+beads; the simulation's κ (2000 ε σ, the table's) fixes ε = κ/(2000 σ); a 2D stress P^(2d)
+(ε/σ²) is ρ ε/σ² in Pa (ρ = √N/L_y stress planes per metre, as in the design's EOS) and a
+gap per layer d (σ) is σ d in metres.  The simulated stack has the table's 20 layers, the
+design √N: the mean-field stress per layer is a function of d alone (the assumption Φ_num
+itself rests on), and at a fixed d it hardly depends on the first-contact gap d0 (P_self at
+d ≤ 1.6 ζ changes by ≤ 1.3 % for d0 from 5 to 15 ζ at α = 2–4), so the two are compared at
+the same d, i.e. at D0/D = d0_design/d.  Where the design's d0 differs from the one its own
+fibers touch at, the page says so: the compression axis of the target then assumes a first
+contact the fibers do not have.
+
+Each stack is run with its half-size copy (half the beads, every length halved, same seed)
+and extrapolated to infinite bead resolution as the table is
+(:func:`fiberlab.sim.analysis.extrapolate_resolution`); the seeds are not the table's
+(default 100, 101), so the loop tests the table on stacks it has not seen.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import phi_num as _table
+from .errors import ConfigError
+from .results import Estimate
+
+__all__ = [
+    "LoopSettings",
+    "ClosedLoopResult",
+    "loop_systems",
+    "loop_scales",
+    "crimp_profiles",
+    "contact_gap_m",
+    "write_profiles",
+    "compare_loop",
+    "run_closed_loop",
+]
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How the design's stack is simulated.  The defaults are the Φ_num table's settings
+    (:data:`fiberlab.phi_num.PRODUCTION`, :data:`~fiberlab.phi_num.PROTOCOL`,
+    :data:`~fiberlab.phi_num.ANALYSIS`) with seeds the table did not use.
+
+    Attributes
+    ----------
+    n_fibers : int
+        Layers of the simulated stack.
+    n_beads : int
+        Beads per fiber (even: the half-size copy has ``n_beads // 2``).
+    seeds : tuple of int
+    kappa : float
+        κ of the simulation (ε σ); a unit choice (it fixes ε), kept at the table's.
+    protocol, fire, analysis : dict
+        Sweep tables ``[protocol]``, ``[fire]``, ``[analysis]`` (the window criterion).
+    extrapolate : bool
+        Run the half-size copies and extrapolate (False: the ``n_beads`` runs alone, faster
+        and bead-limited).
+    """
+
+    n_fibers: int = _table.PRODUCTION["n_fibers"]
+    n_beads: int = _table.PRODUCTION["n_beads"]
+    seeds: tuple = (100, 101)
+    kappa: float = _table.PRODUCTION["kappa"]
+    protocol: dict = field(default_factory=lambda: dict(_table.PROTOCOL))
+    fire: dict = field(default_factory=lambda: dict(_table.FIRE))
+    analysis: dict = field(default_factory=lambda: dict(_table.ANALYSIS))
+    extrapolate: bool = True
+
+    def __post_init__(self):
+        if self.n_fibers < 2:
+            raise ValueError(f"n_fibers must be >= 2, got {self.n_fibers}")
+        if self.n_beads < 32 or self.n_beads % 2:
+            raise ValueError(f"n_beads must be even and >= 32, got {self.n_beads}")
+        if not self.seeds:
+            raise ValueError("at least one seed")
+
+    def window(self):
+        from .sim.analysis import PhiWindow
+
+        return PhiWindow(**self.analysis)
+
+    def to_dict(self) -> dict:
+        return dict(n_fibers=self.n_fibers, n_beads=self.n_beads, seeds=list(self.seeds),
+                    kappa=self.kappa, protocol=self.protocol, fire=self.fire,
+                    analysis=self.analysis, extrapolate=self.extrapolate)  # fmt: skip
+
+
+def loop_systems(params: dict, settings: LoopSettings | None = None) -> tuple:
+    """The ``[system]`` tables (reduced units) of the design's stack and of its half-size copy.
+
+    Parameters
+    ----------
+    params : dict
+        A design (:meth:`fiberlab.design.DesignProblem.params`, SI).
+    settings : LoopSettings, optional
+
+    Examples
+    --------
+    >>> p = dict(alpha=3.0, zeta_rms_m=1.5e-4, length_m=0.05, kmin=1, kmax=40,
+    ...          kappa_J_m=1e-9, fiber_count=1e4, D0_m=5e-3, Ly_m=0.02)
+    >>> big, half = loop_systems(p)
+    >>> big["n_beads"], round(big["zeta_rms"], 6), half["n_beads"], round(half["zeta_rms"], 6)
+    (1000, 3.0, 500, 1.5)
+    """
+    s = LoopSettings() if settings is None else settings
+    zeta = float(params["zeta_rms_m"]) / float(params["length_m"]) * s.n_beads
+    big = dict(kind="pld", n_fibers=s.n_fibers, n_beads=s.n_beads, alpha=float(params["alpha"]),
+               zeta_rms=zeta, kmin=int(params["kmin"]), kmax=int(params["kmax"]),
+               kappa=float(s.kappa))  # fmt: skip
+    half = dict(big, n_beads=s.n_beads // 2, zeta_rms=zeta / 2)
+    return big, half
+
+
+def loop_scales(params: dict, settings: LoopSettings | None = None) -> dict:
+    """SI values of the simulation's units for a design: ``sigma_m`` (the bead size, m) and
+    ``pressure_Pa`` (one ε/σ² of 2D stress, in Pa of the design's stack)."""
+    s = LoopSettings() if settings is None else settings
+    sigma = float(params["length_m"]) / s.n_beads
+    rho = math.sqrt(float(params["fiber_count"])) / float(params["Ly_m"])
+    eps = float(params["kappa_J_m"]) / (s.kappa * sigma)
+    return dict(sigma_m=sigma, epsilon_J=eps, pressure_Pa=rho * eps / sigma**2)
+
+
+def crimp_profiles(params: dict, settings: LoopSettings | None = None) -> pd.DataFrame:
+    """The intrinsic shapes of the simulated fibers, in metres: a crimp profile per fiber.
+
+    The same generator as the simulation (:func:`fiberlab.sim.systems.pld_stack`, one stack
+    per seed), so these are the fibers whose stack the closed loop compresses.  Each profile
+    is a sum of clamped-beam modes k_min…k_max: ζ and its slope vanish at both ends.
+
+    Returns
+    -------
+    DataFrame
+        ``seed``, ``fiber``, ``x_m``, ``zeta_m``.
+    """
+    from .sim.systems import make_stack
+
+    s = LoopSettings() if settings is None else settings
+    big, _ = loop_systems(params, s)
+    sigma = loop_scales(params, s)["sigma_m"]
+    parts = []
+    for seed in s.seeds:
+        st = make_stack("pld", **{k: v for k, v in big.items() if k != "kind"}, seed=seed)
+        for n in range(st.n_fibers):
+            parts.append(pd.DataFrame({"seed": seed, "fiber": n, "x_m": st.x * sigma,
+                                       "zeta_m": st.zeta0[n] * sigma}))  # fmt: skip
+    return pd.concat(parts, ignore_index=True)
+
+
+def contact_gap_m(params: dict, settings: LoopSettings | None = None, *, seeds=None) -> Estimate:
+    """The first-contact gap per layer d0 (m) of stacks of the design's fibers: where the
+    simulation's stacks first touch (geometry only, nothing is simulated), mean ± standard
+    error over ``seeds`` (default the settings' seeds).
+
+    d0 is set by the fibers (about 2.5 ⟨ζ0²⟩^½ for 20-layer stacks), so a design whose D0 is
+    free or given can be checked against it: √N · d0 is the D0 a stack of those fibers has.
+    """
+    from .sim.forces import CONTACT_DIAMETER
+    from .sim.protocol import contact_positions
+    from .sim.systems import make_stack
+
+    s = LoopSettings() if settings is None else settings
+    big, _ = loop_systems(params, s)
+    sigma = loop_scales(params, s)["sigma_m"]
+    d0 = []
+    for seed in (s.seeds if seeds is None else seeds):
+        st = make_stack("pld", **{k: v for k, v in big.items() if k != "kind"}, seed=seed)
+        _, gap = contact_positions(st)
+        d0.append((gap - st.n_fibers * CONTACT_DIAMETER) / st.n_fibers * sigma)
+    d0 = np.asarray(d0)
+    err = float(d0.std(ddof=1) / math.sqrt(d0.size)) if d0.size > 1 else math.nan
+    return Estimate(float(d0.mean()), err)
+
+
+def write_profiles(profiles: pd.DataFrame, folder) -> list:
+    """One CSV per fiber (``seed<s>_fiber<nn>.csv``: ``x_m``, ``zeta_m``) in ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for (seed, n), g in profiles.groupby(["seed", "fiber"], sort=True):
+        p = folder / f"seed{seed}_fiber{n:02d}.csv"
+        g[["x_m", "zeta_m"]].to_csv(p, index=False, float_format="%.9g")
+        paths.append(p)
+    return paths
+
+
+@dataclass(frozen=True, repr=False)
+class ClosedLoopResult:
+    """The simulated stack of a design beside its target.
+
+    Attributes
+    ----------
+    runs : DataFrame
+        One row per seed and converged step: ``seed``, ``step``, ``D_over_D0``, ``d_m``,
+        ``x`` (= d0_design/d, the target's D0/D at that gap), ``P_sim_Pa`` (extrapolated),
+        ``P_big_Pa`` (the ``n_beads`` run alone), ``P_design_Pa`` (the design's EOS),
+        ``P_target_Pa`` (the target's points interpolated in ln–ln, NaN outside them).
+    mean : DataFrame
+        One row per step converged in every seed: the same columns averaged in ln P over
+        the seeds, ``spread_log`` (their standard deviation in ln P), ``in_window``.
+    window : tuple or None
+        (lowest, highest) D/D0 of the mean-field window of the seed-averaged stack.
+    x_window : tuple or None
+        The same window in the target's D0/D.
+    dev_target, dev_design : float
+        Largest |ln(P_sim/P)| in the window, in units of ln(1 + tolerance), against the
+        target's points (NaN where none falls in the window) and against the design's EOS.
+    dev_big : float
+        ``dev_target`` (or ``dev_design``) of the ``n_beads`` runs alone, without the
+        extrapolation.
+    tolerance : float
+    phi : Estimate
+        The Φ of the design's prediction.
+    phi_seed_std : float
+        Φ_num's spread over the table's seeds at the design's α (how far one stack scatters).
+    calibration : dict
+        The prediction's own error in the window, as relative stress errors (max over the
+        window): ``phi_stderr`` (from Φ's standard error) and ``phi_seed_spread`` (the spread
+        expected of the mean of this many seeds).
+    d0_design_m, d0_sim_m : float
+        First-contact gap per layer the design assumes, and the one its simulated fibers
+        touch at (mean over seeds).
+    verdict : str
+    notes : tuple of str
+    settings : LoopSettings
+    params : dict
+        The design simulated (SI).
+    seconds : float
+    """
+
+    runs: pd.DataFrame
+    mean: pd.DataFrame
+    window: tuple | None
+    x_window: tuple | None
+    dev_target: float
+    dev_design: float
+    dev_big: float
+    tolerance: float
+    phi: Estimate
+    phi_seed_std: float
+    calibration: dict
+    d0_design_m: float
+    d0_sim_m: float
+    verdict: str
+    notes: tuple
+    settings: LoopSettings
+    params: dict = field(default_factory=dict)
+    seconds: float = math.nan
+
+    @property
+    def ok(self) -> bool:
+        """The simulated stack meets the target within its tolerance in the window."""
+        return self.verdict.startswith("meets")
+
+    def __repr__(self):
+        return f"ClosedLoopResult({self.verdict})"
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (``design.json``'s ``closed_loop``)."""
+        return {
+            "verdict": self.verdict,
+            "ok": self.ok,
+            "window_D_over_D0": list(self.window) if self.window else None,
+            "window_D0_over_D": list(self.x_window) if self.x_window else None,
+            "dev_target": self.dev_target,
+            "dev_design": self.dev_design,
+            "dev_without_extrapolation": self.dev_big,
+            "tolerance": self.tolerance,
+            "phi": self.phi.value,
+            "phi_stderr": self.phi.stderr,
+            "phi_seed_std": self.phi_seed_std,
+            "calibration": self.calibration,
+            "d0_design_m": self.d0_design_m,
+            "d0_sim_m": self.d0_sim_m,
+            "notes": list(self.notes),
+            "settings": self.settings.to_dict(),
+            "design": self.params,
+            "seconds": self.seconds,
+        }
+
+
+def _target_curve(target):
+    """ln P_target(ln x) from the target's points (NaN outside them), or None."""
+    if target.x.size < 2:
+        return None
+    o = np.argsort(target.x)
+    lx, lp = np.log(target.x[o]), np.log(target.P_Pa[o])
+
+    def f(x):
+        v = np.interp(np.log(x), lx, lp, left=np.nan, right=np.nan)
+        return np.exp(v)
+
+    return f
+
+
+def _per_seed(seed, big, small, params, phi, problem, settings, scales):
+    from .design import design_pressure
+    from .sim.analysis import extrapolate_resolution
+
+    def usable(t):  # a stress to compare in ln P: compressed, in the thin-fiber range
+        return t[np.isfinite(t["P_self"]) & (t["d"] > 0) & (t["P2d"] > 0) & (t["P_self"] > 0)]
+
+    conv = usable(big[big["status"] == "converged"])
+    if small is not None:
+        t = usable(extrapolate_resolution(big, small))
+        t = t[t["step"].isin(conv["step"])]
+        P_big = conv.set_index("step").loc[t["step"], "P2d"].to_numpy(float)
+    else:
+        t, P_big = conv, conv["P2d"].to_numpy(float)
+    d_m = t["d"].to_numpy(float) * scales["sigma_m"]
+    d0_design = params["D0_m"] / math.sqrt(params["fiber_count"])
+    x = d0_design / d_m
+    out = pd.DataFrame({
+        "seed": seed, "step": t["step"].to_numpy(int), "D_over_D0": t["D_over_D0"].to_numpy(float),
+        "d_sigma": t["d"].to_numpy(float), "d_m": d_m, "x": x,
+        "P_sim_Pa": t["P2d"].to_numpy(float) * scales["pressure_Pa"],
+        "P_big_Pa": P_big * scales["pressure_Pa"],
+        "P_ref_Pa": t["P_ref"].to_numpy(float) * scales["pressure_Pa"],
+        "P_self_Pa": t["P_self"].to_numpy(float) * scales["pressure_Pa"],
+    })  # fmt: skip
+    # x ≤ 1 (a gap wider than the design's first contact): the design predicts no stress
+    with np.errstate(invalid="ignore"):
+        out["P_design_Pa"] = np.where(
+            x > 1, design_pressure(np.maximum(x, 1.0), params, phi=phi.value,
+                                   quality=problem.quality), 0.0)  # fmt: skip
+    f = _target_curve(problem.target)
+    out["P_target_Pa"] = f(x) if f is not None else np.nan
+    return out
+
+
+def _geo(g, col):
+    v = g[col].to_numpy(float)
+    return float(np.exp(np.mean(np.log(v)))) if np.all(v > 0) else float(np.mean(v))
+
+
+def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
+                 settings: LoopSettings | None = None, seconds=math.nan) -> ClosedLoopResult:
+    """Compare the simulated stacks of a design with its target and its own prediction.
+
+    Parameters
+    ----------
+    problem : fiberlab.design.DesignProblem
+    params : dict
+        The design simulated (SI).
+    big, small : dict
+        Seed → :func:`fiberlab.sim.analysis.compare_pld` table of the ``n_beads`` run and of
+        its half-size copy (``small`` None: no extrapolation).
+    settings : LoopSettings, optional
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    from .sim.analysis import mean_field_window
+
+    s = LoopSettings() if settings is None else settings
+    phi = problem.phi(params["alpha"])
+    try:
+        spread = _table.phi_seed_std(params["alpha"], kmax=problem.phi.kmax_table) \
+            if problem.phi.source == "simulation" else math.nan
+    except ValueError:
+        spread = math.nan
+    scales = loop_scales(params, s)
+    parts = [_per_seed(seed, big[seed], None if small is None else small.get(seed), params, phi,
+                       problem, s, scales) for seed in sorted(big)]  # fmt: skip
+    runs = pd.concat(parts, ignore_index=True)
+    # step 0 is first contact: its d is the gap per layer the fibers touch at
+    d0_sim = float(np.mean([b["d"].iloc[0] for b in big.values()])) * scales["sigma_m"]
+    d0_design = params["D0_m"] / math.sqrt(params["fiber_count"])
+    tol = float(problem.target.tolerance) if problem.target.x.size else min(
+        [f.tolerance for f in problem.target.features] or [0.1])  # fmt: skip
+    notes = []
+
+    # the steps every seed converged at, averaged over seeds in ln P
+    n_seeds = runs["seed"].nunique()
+    common = runs.groupby("step").filter(lambda g: g["seed"].nunique() == n_seeds)
+    rows = []
+    for step, g in common.groupby("step", sort=True):
+        lr = np.log(g["P_sim_Pa"].to_numpy(float))
+        rows.append(dict(step=step, D_over_D0=float(g["D_over_D0"].mean()),
+                         d_m=_geo(g, "d_m"), d_sigma=_geo(g, "d_sigma"), x=_geo(g, "x"),
+                         P_sim_Pa=float(np.exp(lr.mean())), P_big_Pa=_geo(g, "P_big_Pa"),
+                         P_ref_Pa=_geo(g, "P_ref_Pa"), P_self_Pa=_geo(g, "P_self_Pa"),
+                         P_design_Pa=_geo(g, "P_design_Pa"), P_target_Pa=_geo(g, "P_target_Pa"),
+                         spread_log=float(lr.std(ddof=1)) if lr.size > 1 else np.nan))  # fmt: skip
+    mean = pd.DataFrame(rows)
+    window = None
+    if len(mean):
+        # the Φ_num criterion on the seed-averaged stack, in the simulation's own terms
+        sim_units = pd.DataFrame({"D_over_D0": mean["D_over_D0"], "d": mean["d_sigma"],
+                                  "P2d": mean["P_sim_Pa"], "P_ref": mean["P_ref_Pa"],
+                                  "P_self": mean["P_self_Pa"], "status": "converged"})  # fmt: skip
+        w = s.window()
+        window = w.fixed if w.fixed is not None else mean_field_window(
+            sim_units, max_rms_log=w.max_rms_log, min_points=w.min_points, min_gap=w.min_gap)
+    if window is None:
+        mean["in_window"] = False
+    else:
+        r = mean["D_over_D0"].to_numpy(float)
+        mean["in_window"] = (r >= window[0] * (1 - 1e-9)) & (r <= window[1] * (1 + 1e-9))
+    inw = mean[mean["in_window"]] if len(mean) else mean
+    lt = math.log1p(tol)
+
+    def dev(sim, ref):
+        v = np.log(inw[sim].to_numpy(float) / inw[ref].to_numpy(float))
+        v = v[np.isfinite(v)]
+        return float(np.max(np.abs(v)) / lt) if v.size else math.nan
+
+    dev_t, dev_d = (dev("P_sim_Pa", "P_target_Pa"), dev("P_sim_Pa", "P_design_Pa")) \
+        if len(inw) else (math.nan, math.nan)
+    dev_b = (dev("P_big_Pa", "P_target_Pa") if np.isfinite(dev_t) else
+             dev("P_big_Pa", "P_design_Pa")) if len(inw) else math.nan
+    cal = {"phi_stderr": math.nan, "phi_seed_spread": math.nan}
+    if len(inw):
+        share = (phi.value * inw["P_self_Pa"] / (inw["P_ref_Pa"] + phi.value * inw["P_self_Pa"]))
+        share = float(share.max())
+        cal["phi_stderr"] = share * phi.stderr / phi.value
+        cal["phi_seed_spread"] = share * spread / phi.value / math.sqrt(n_seeds)
+    x_window = None
+    if window is not None and len(inw):
+        x_window = (float(inw["x"].min()), float(inw["x"].max()))
+
+    if window is None:
+        verdict = ("not compared: the simulated stack has no mean-field window "
+                   f"({s.window().describe()})")
+    else:
+        which = "target" if np.isfinite(dev_t) else "design's prediction"
+        d = dev_t if np.isfinite(dev_t) else dev_d
+        if not np.isfinite(dev_t):
+            notes.append("no target point lies in the mean-field window: compared with the "
+                         "design's own EOS (the features are met by it, not checked here)")
+        where = f"D0/D {x_window[0]:.3g}–{x_window[1]:.3g}"
+        band = math.hypot(*(v for v in cal.values() if np.isfinite(v))) if any(
+            np.isfinite(v) for v in cal.values()) else 0.0
+        if d <= 1:
+            verdict = (f"meets the {which} within ±{tol:.0%} in the mean-field window "
+                       f"({where}; worst {d:.2f} tolerance units)")
+        elif d * lt <= lt + band:
+            verdict = (f"misses the {which}'s ±{tol:.0%} in the window ({where}; worst "
+                       f"{d:.2f} tolerance units) but lies within it widened by the Φ_num "
+                       f"calibration's own error (±{band:.0%})")
+        else:
+            verdict = (f"misses the {which} in the mean-field window ({where}; worst "
+                       f"{d:.2f} tolerance units, calibration error ±{band:.0%})")
+    if abs(d0_sim / d0_design - 1) > 0.1:
+        notes.append(
+            f"the design assumes first contact at d0 = {d0_design:.3g} m per layer; its "
+            f"simulated fibers touch at {d0_sim:.3g} m ({d0_sim / d0_design:.2f}×): compared at "
+            "equal gap, so the target's D0/D axis assumes a first contact these fibers do not "
+            "have")
+    return ClosedLoopResult(
+        runs=runs, mean=mean, window=window, x_window=x_window, dev_target=dev_t,
+        dev_design=dev_d, dev_big=dev_b, tolerance=tol, phi=phi, phi_seed_std=spread,
+        calibration=cal, d0_design_m=d0_design, d0_sim_m=d0_sim, verdict=verdict,
+        notes=tuple(notes), settings=s, params=dict(params), seconds=seconds,
+    )  # fmt: skip
+
+
+def run_closed_loop(problem, params: dict, out_dir, *, settings: LoopSettings | None = None,
+                    jobs=None, progress=False) -> ClosedLoopResult:
+    """Simulate the design ``params`` and compare it (:func:`compare_loop`).
+
+    Writes into ``out_dir`` (which the caller owns): ``sweeps/`` (the SWEEP.toml files, to
+    rerun with ``fiberlab simulate``), ``runs/`` (the sweeps' folders) and ``profiles/``
+    (:func:`write_profiles` of :func:`crimp_profiles`).
+
+    Raises
+    ------
+    ConfigError
+        When the design cannot be simulated (fibers too steep for the bead chain, too few
+        beads per shortest wavelength): the message says which.
+    """
+    from .sim.sweep import run_sweep, sweep_toml
+
+    s = LoopSettings() if settings is None else settings
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    big_sys, half_sys = loop_systems(params, s)
+    write_profiles(crimp_profiles(params, s), out / "profiles")
+    names = [("stack", big_sys)] + ([("half_copy", half_sys)] if s.extrapolate else [])
+    tables = {}
+    for name, system in names:
+        path = out / "sweeps" / f"{name}.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(sweep_toml(name, system, s.seeds, protocol=s.protocol, fire=s.fire,
+                                   analysis=s.analysis))  # fmt: skip
+        summary = run_sweep(path, out_dir=out / "runs" / name, jobs=jobs, progress=progress)
+        tables[name] = {}
+        for _, row in summary.iterrows():
+            if row["status"] != "converged" and row["status"] != "partial":
+                raise ConfigError(f"closed-loop simulation {row['task']} failed: "
+                                  f"{row.get('error', row['status'])}", path)  # fmt: skip
+            tables[name][int(row["seed"])] = pd.read_csv(Path(row["folder"]) / "compare.csv")
+    return compare_loop(problem, params, tables["stack"], tables.get("half_copy"), settings=s,
+                        seconds=time.perf_counter() - t0)

@@ -1,0 +1,148 @@
+"""fiberlab.closed_loop: the design's stack simulated and compared with its target, no fit."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fiberlab.closed_loop import (
+    LoopSettings,
+    compare_loop,
+    contact_gap_m,
+    crimp_profiles,
+    loop_scales,
+    loop_systems,
+    run_closed_loop,
+)
+from fiberlab.design import DesignProblem, PhiModel, Target, Variable, design_pressure
+from fiberlab.spectra import pld_spectrum
+from fiberlab.theory import p_ref_2d, p_self_2d
+
+DESIGN = dict(alpha=3.0, zeta_rms_m=2e-4, length_m=0.05, kmin=1, kmax=10, kappa_J_m=1e-9,
+              fiber_count=1e4, D0_m=0.04, Ly_m=0.02)  # fmt: skip
+SMALL = LoopSettings(n_fibers=4, n_beads=128, seeds=(100,),
+                     protocol=dict(D_end_ratio=0.05, n_steps=8, save_snapshots=False),
+                     analysis=dict(max_rms_log=0.3, min_gap=0.0, min_points=3))  # fmt: skip
+
+
+def _problem(params=DESIGN, phi=1.0, tol=0.1):
+    x = np.geomspace(1.1, 25.0, 25)
+    target = Target(x=x, P_Pa=design_pressure(x, params, phi=phi), tolerance=tol)
+    return DesignProblem(target, {k: Variable(k, value=float(v)) for k, v in params.items()},
+                         PhiModel("given", phi, 0.05))  # fmt: skip
+
+
+def _theory_table(params, settings, phi_sim):
+    """A compare_pld-like table of a stack that is exactly mean field with Φ = phi_sim, in
+    the simulation's units, first contact at the design's d0."""
+    big, _ = loop_systems(params, settings)
+    sigma = loop_scales(params, settings)["sigma_m"]
+    q, z = pld_spectrum(big["n_beads"], big["zeta_rms"], big["alpha"], big["kmin"], big["kmax"])
+    d0 = params["D0_m"] / math.sqrt(params["fiber_count"]) / sigma
+    r = 0.04 ** (np.arange(13) / 12)
+    d = d0 * r
+    n = settings.n_fibers
+    pr = p_ref_2d(n * d, kappa=big["kappa"], d0=d0, wavelength=2 * np.pi / q[0], D0=n * d0)
+    ps = p_self_2d(np.minimum(d, d0), q=q, z=z, kappa=big["kappa"], d0=d0)
+    return pd.DataFrame({"step": np.arange(r.size), "D": n * d, "d": d, "D_over_D0": r,
+                         "P2d": pr + phi_sim * ps, "P_ref": pr, "P_self": ps,
+                         "status": "converged"})  # fmt: skip
+
+
+def test_units_map_the_simulation_onto_the_design_exactly():
+    """A simulated stack that is exactly the design's mean field (same Φ, same d0) gives the
+    design's stress in Pa at every gap: σ = L/N_b, ε = κ/(κ_sim σ), P = ρ ε/σ² P^(2d)."""
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(DESIGN, s, 1.0)
+    res = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s)
+    r = res.runs[res.runs["x"] > 1.0 + 1e-9]
+    np.testing.assert_allclose(r["P_sim_Pa"], r["P_design_Pa"], rtol=2e-3)
+    assert res.dev_design < 1e-6
+    # against the target only the ln–ln interpolation between its 25 points is left (2 % near
+    # contact, where P climbs from zero)
+    assert res.dev_target < 0.3
+    assert res.ok and res.verdict.startswith("meets the target")
+    assert res.d0_sim_m == pytest.approx(res.d0_design_m, rel=1e-12)
+    assert not res.notes  # d0 consistent: no note
+    assert res.window is not None and res.x_window[1] > res.x_window[0]
+
+
+def test_a_stack_stiffer_than_its_phi_misses_and_the_extrapolation_is_used():
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    # big at Φ 1.25, half copy at Φ 1.0: extrapolated 2·1.25 − 1.0 = 1.5, i.e. 50 % above
+    big, small = _theory_table(DESIGN, s, 1.25), _theory_table(DESIGN, s, 1.0)
+    res = compare_loop(_problem(), DESIGN, {0: big}, {0: small}, settings=s)
+    deep = res.runs[res.runs["D_over_D0"] < 0.1]
+    ratio = deep["P_sim_Pa"] / deep["P_design_Pa"]
+    assert np.all((ratio > 1.3) & (ratio < 1.5))
+    assert not res.ok and res.verdict.startswith("misses the target")
+    assert res.dev_target > 2 and res.dev_big < res.dev_target
+    np.testing.assert_allclose(res.runs["P_big_Pa"] / res.runs["P_sim_Pa"],
+                               (big["P2d"] / (big["P_ref"] + 1.5 * big["P_self"])).to_numpy()[
+                                   res.runs["step"]], rtol=1e-9)  # fmt: skip
+
+
+def test_a_design_whose_d0_its_fibers_do_not_have_is_noted():
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(dict(DESIGN, D0_m=0.02), s, 1.0)  # the fibers touch at half the gap
+    res = compare_loop(_problem(), DESIGN, {0: t}, None, settings=s)
+    assert res.d0_sim_m == pytest.approx(0.5 * res.d0_design_m)
+    assert any("first contact" in n for n in res.notes)
+
+
+def test_loop_systems_keep_the_table_settings_and_halve_the_copy():
+    big, half = loop_systems(DESIGN)
+    assert (big["n_fibers"], big["n_beads"], big["kappa"]) == (20, 1000, 2000.0)
+    assert big["zeta_rms"] == pytest.approx(2e-4 / 0.05 * 1000)
+    assert half["n_beads"] == 500 and half["zeta_rms"] == pytest.approx(big["zeta_rms"] / 2)
+    with pytest.raises(ValueError, match="even"):
+        LoopSettings(n_beads=999)
+
+
+def test_closed_loop_end_to_end_on_a_tiny_stack(tmp_path):
+    """Simulate (4 × 128 beads and the 64-bead copy), write the crimp profiles: they are the
+    simulated fibers' intrinsic shapes in metres, and the stack touches where contact_gap_m
+    says."""
+    res = run_closed_loop(_problem(), DESIGN, tmp_path / "loop", settings=SMALL, jobs=1)
+    assert len(res.mean) >= 5 and np.all(res.mean["P_sim_Pa"] > 0)
+    assert res.window is not None
+    fin = np.load(tmp_path / "loop" / "runs" / "stack" / "tasks" / "pld_s100" / "final.npz")
+    sigma = loop_scales(DESIGN, SMALL)["sigma_m"]
+    prof = pd.read_csv(tmp_path / "loop" / "profiles" / "seed100_fiber02.csv")
+    np.testing.assert_allclose(prof["zeta_m"], fin["zeta0"][2] * sigma, rtol=1e-8, atol=1e-15)
+    np.testing.assert_allclose(prof["x_m"], fin["x"] * sigma)
+    assert abs(prof["zeta_m"].iloc[0]) < 1e-12  # clamped at the end
+    assert res.d0_sim_m == pytest.approx(contact_gap_m(DESIGN, SMALL).value, rel=1e-9)
+    whole = crimp_profiles(DESIGN, SMALL)
+    assert set(whole.columns) == {"seed", "fiber", "x_m", "zeta_m"}
+    assert whole["fiber"].nunique() == 4
+    assert json.dumps(res.to_dict(), allow_nan=True)
+
+
+def test_cli_design_close_loop_writes_the_loop_and_says_its_verdict(tmp_path, capsys):
+    from fiberlab.cli import main
+
+    P = design_pressure([1.5, 2, 3, 5, 10, 20], DESIGN, phi=1.0)
+    (tmp_path / "t.toml").write_text(
+        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5, 10, 20]\n"
+        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
+        '[fibers]\nalpha = 3.0\nzeta_rms = "200 um"\nlength = "5 cm"\nkmax = 10\n'
+        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
+        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
+        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
+    )  # fmt: skip
+    out = tmp_path / "o"
+    rc = main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
+               "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1", "--jobs", "1"])
+    doc = json.loads((out / "design.json").read_text())
+    cl = doc["closed_loop"]
+    assert rc == (0 if cl["ok"] else 1)
+    assert "closed loop: " in capsys.readouterr().out
+    for f in ("closed_loop/closed_loop.png", "closed_loop/runs.csv", "closed_loop/mean.csv",
+              "closed_loop/sweeps/stack.toml", "closed_loop/profiles/seed100_fiber00.csv"):
+        assert (out / f).is_file(), f
+    assert "Closed loop" in (out / "design.html").read_text()
+    assert main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
+                 "--loop-seeds", "0"]) == 2
