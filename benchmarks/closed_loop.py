@@ -2,6 +2,7 @@
 designs, designed, and the best design's stack simulated and compared with no fit.
 
     python benchmarks/closed_loop.py --out closed-loop [--jobs 2] [--seeds 2] [--alphas 2 3 4]
+                                     [--runs DIR]
 
 Each target is 20 points P(D0/D), D0/D = 1.2 … 30, tolerance 10 %, from the EOS of a known
 design (L = 5 cm, ⟨ζ0²⟩^½ = 150 µm, k = 1 … 40, κ = 1e-9 N m², N = 10⁴, L_y = 2 cm) with the
@@ -57,6 +58,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--alphas", type=float, nargs="+", default=[2.0, 3.0, 4.0])
+    ap.add_argument("--runs", help="keep the simulations in RUNS/alpha<α> (a rerun reads them "
+                    "back: --loop-runs)")  # fmt: skip
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -68,6 +71,8 @@ def main(argv=None) -> int:
         cmd = [sys.executable, "-m", "fiberlab.cli", "design", str(tgt), "--out",
                str(out / f"alpha{a:g}"), "--close-loop", "--loop-seeds", str(args.seeds),
                "--jobs", str(args.jobs)]  # fmt: skip
+        if args.runs:
+            cmd += ["--loop-runs", str(Path(args.runs) / f"alpha{a:g}")]
         rc = subprocess.run(cmd).returncode
         wall = time.perf_counter() - t0
         doc = json.loads((out / f"alpha{a:g}" / "design.json").read_text())

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import FiberlabError, UsageError
-from .text import printable
+from .text import one_line, printable
 
 __all__ = ["main"]
 
@@ -139,6 +139,11 @@ def _cmd_design(args) -> int:
     loop_settings = _loop_settings(args) if args.close_loop else None
     problem = load_design(target, calibration=args.calibration, sample=args.sample)
     out_path = args.out if args.out is not None else target.with_name(target.stem + "-design")
+    if args.loop_runs is not None:
+        a, b = Path(args.loop_runs).resolve(), Path(out_path).resolve()
+        if a == b or b in a.parents or a in b.parents:
+            raise UsageError("--loop-runs must lie outside the output folder (the output "
+                             "folder is replaced as a whole)")  # fmt: skip
     out = OutputFolder(out_path, protect=[target], version=__version__)
     out.reserve()
     try:
@@ -149,14 +154,19 @@ def _cmd_design(args) -> int:
         res.samples.to_csv(tmp / "samples.csv", index=False)
         loop = loop_text = loop_png = None
         if loop_settings is not None and res.feasible:
-            loop, loop_text, loop_png = _close_loop(problem, res, loop_settings, tmp, args)
-            summary["closed_loop"] = loop.to_dict()
+            try:
+                loop, loop_text, loop_png = _close_loop(problem, res, loop_settings, tmp, args)
+                summary["closed_loop"] = loop.to_dict()
+            except FiberlabError as exc:  # the design is kept; only its check failed
+                loop_text = f"closed loop failed: {one_line(str(exc))}"
+                summary["closed_loop"] = {"verdict": loop_text, "ok": False}
         elif loop_settings is not None:
             loop_text = "closed loop not run: no feasible design to simulate"
             summary["closed_loop"] = {"verdict": loop_text, "ok": False}
         atomic_write_file(tmp / "design.json", lambda t: Path(t).write_text(
             json.dumps(to_jsonable(summary), indent=1), encoding="utf-8"))  # fmt: skip
-        simulated = None if loop is None else (loop.mean["x"], loop.mean["P_sim_Pa"])
+        simulated = None if loop is None or not len(loop.mean) else (
+            loop.mean["x"], loop.mean["P_sim_Pa"])  # fmt: skip
         eos_figure(problem, res, simulated=simulated).savefig(tmp / "eos.png", dpi=120)
         if len(problem.free) > 1:
             corner_figure(problem, res).savefig(tmp / "corner.png", dpi=110)
@@ -179,7 +189,7 @@ def _cmd_design(args) -> int:
     if loop_text is not None:
         _say(f"closed loop: {loop_text.splitlines()[0]}")
     _say(f"design page: {out.target / 'design.html'}")
-    return 0 if res.feasible and (loop_settings is None or loop.ok) else 1
+    return 0 if res.feasible and (loop_settings is None or (loop is not None and loop.ok)) else 1
 
 
 def _loop_settings(args):
@@ -206,22 +216,27 @@ def _close_loop(problem, res, settings, tmp, args):
          f"{settings.n_fibers} × {settings.n_beads} beads"
          f"{' and their half-size copies' if settings.extrapolate else ''}) …")  # fmt: skip
     loop = run_closed_loop(problem, res.best, folder, settings=settings, jobs=args.jobs,
-                           progress=sys.stderr.isatty())  # fmt: skip
+                           progress=sys.stderr.isatty(), runs_dir=args.loop_runs)  # fmt: skip
     loop.runs.to_csv(folder / "runs.csv", index=False)
     loop.mean.to_csv(folder / "mean.csv", index=False)
     fig = closed_loop_figure(problem, loop)
     fig.savefig(folder / "closed_loop.png", dpi=120)
     cal = loop.calibration
-    own = [f"±{v:.1%} of the stress in the window from {what}" for v, what in (
+    own = [f"±{v:.1%} of the stress from {what}" for v, what in (
         (cal["phi_stderr"], "its standard error"),
-        (cal["phi_seed_spread"], f"the table's seed spread for the mean of {len(settings.seeds)} "
-                                 "stacks")) if v == v]  # fmt: skip
-    text = (f"{loop.verdict}. The simulated stack: {len(settings.seeds)} seeds "
+        (cal["phi_seed_spread"], f"the table's seed spread (mean of {n} stacks)"),
+        (cal["window_residual"], "the residual of one Φ over a window (the table's rms ln P)"),
+        (cal["sampling"], f"the spectrum of the {n * settings.n_fibers} simulated fibers"),
+    ) if v == v]  # fmt: skip
+    how = (f"extrapolated to infinite bead resolution with their half-size copies (without "
+           f"it: worst {loop.dev_big:.2f} tolerance units)") if settings.extrapolate else (
+           "not extrapolated (bead-limited)")  # fmt: skip
+    text = (f"{loop.verdict}. The simulated stack: {n} seed{'s' if n > 1 else ''} "
             f"({', '.join(map(str, settings.seeds))}) of {settings.n_fibers} fibers × "
-            f"{settings.n_beads} beads, extrapolated to infinite bead resolution with their "
-            f"half-size copies (without it: worst {loop.dev_big:.2f} tolerance units); the "
-            f"design's prediction uses Φ = {loop.phi}"
-            f"{', whose own error is ' + ' and '.join(own) if own else ''}; "
+            f"{settings.n_beads} beads, {how}; against the design's model applied to the "
+            f"simulated fibers' own spectrum, worst {loop.dev_realised:.2f} tolerance units. "
+            f"The prediction uses Φ = {loop.phi}"
+            f"{', whose own errors are ' + '; '.join(own) if own else ''}; "
             f"{loop.seconds:.0f} s.")  # fmt: skip
     if loop.notes:
         text += " Notes: " + "; ".join(loop.notes) + "."
@@ -367,6 +382,9 @@ def build_parser():
     des.add_argument("--loop-seeds", type=int, default=2, help="stacks simulated (seeds 100…)")
     des.add_argument("--loop-beads", type=int, default=1000, help="beads per simulated fiber")
     des.add_argument("--loop-fibers", type=int, default=20, help="layers of the simulated stack")
+    des.add_argument("--loop-runs", metavar="DIR",
+                     help="keep the closed-loop simulations in DIR, not in the output folder: "
+                     "a rerun of the same design reads them back")  # fmt: skip
     des.add_argument("--jobs", type=int, default=None, help="simulation processes")
     des.set_defaults(func=_cmd_design)
 

@@ -122,7 +122,8 @@ def loop_systems(params: dict, settings: LoopSettings | None = None) -> tuple:
     (1000, 3.0, 500, 1.5)
     """
     s = LoopSettings() if settings is None else settings
-    zeta = float(params["zeta_rms_m"]) / float(params["length_m"]) * s.n_beads
+    # rounded to 12 digits, so that 150 µm on 5 cm is 3 σ in the task and its sweep file
+    zeta = float(f"{float(params['zeta_rms_m']) * s.n_beads / float(params['length_m']):.12g}")
     big = dict(kind="pld", n_fibers=s.n_fibers, n_beads=s.n_beads, alpha=float(params["alpha"]),
                zeta_rms=zeta, kmin=int(params["kmin"]), kmax=int(params["kmax"]),
                kappa=float(s.kappa))  # fmt: skip
@@ -227,15 +228,25 @@ class ClosedLoopResult:
     dev_big : float
         ``dev_target`` (or ``dev_design``) of the ``n_beads`` runs alone, without the
         extrapolation.
+    dev_realised : float
+        The same against the design's model applied to the simulated fibers themselves
+        (their own spectrum and first contact, ``P_real_Pa``): Φ_num's error alone, without
+        the sampling of a few simulated fibers.
     tolerance : float
     phi : Estimate
         The Φ of the design's prediction.
     phi_seed_std : float
         Φ_num's spread over the table's seeds at the design's α (how far one stack scatters).
+    phi_sim : float
+        The Φ the seed-averaged simulated stack has in its window (fitted as the table's
+        are; for information: the comparison uses the design's Φ, never this).
     calibration : dict
-        The prediction's own error in the window, as relative stress errors (max over the
-        window): ``phi_stderr`` (from Φ's standard error) and ``phi_seed_spread`` (the spread
-        expected of the mean of this many seeds).
+        The prediction's own errors in the window, as relative stress errors (max over the
+        window): ``phi_stderr`` (from Φ's standard error), ``phi_seed_spread`` (the table's
+        seed spread, for the mean of this many seeds), ``window_residual`` (the rms ln P of
+        the table's fits near this α: one Φ describes a stack only to that), ``sampling``
+        (how far the simulated fibers' own spectrum puts P_self from the design's).  The
+        verdict's widened tolerance is ln(1 + tolerance) plus their sum in quadrature.
     d0_design_m, d0_sim_m : float
         First-contact gap per layer the design assumes, and the one its simulated fibers
         touch at (mean over seeds).
@@ -254,9 +265,11 @@ class ClosedLoopResult:
     dev_target: float
     dev_design: float
     dev_big: float
+    dev_realised: float
     tolerance: float
     phi: Estimate
     phi_seed_std: float
+    phi_sim: float
     calibration: dict
     d0_design_m: float
     d0_sim_m: float
@@ -268,7 +281,8 @@ class ClosedLoopResult:
 
     @property
     def ok(self) -> bool:
-        """The simulated stack meets the target within its tolerance in the window."""
+        """The simulated stack meets the target (not only the design's own EOS) within its
+        tolerance in the mean-field window."""
         return self.verdict.startswith("meets")
 
     def __repr__(self):
@@ -284,10 +298,12 @@ class ClosedLoopResult:
             "dev_target": self.dev_target,
             "dev_design": self.dev_design,
             "dev_without_extrapolation": self.dev_big,
+            "dev_realised": self.dev_realised,
             "tolerance": self.tolerance,
             "phi": self.phi.value,
             "phi_stderr": self.phi.stderr,
             "phi_seed_std": self.phi_seed_std,
+            "phi_sim": self.phi_sim,
             "calibration": self.calibration,
             "d0_design_m": self.d0_design_m,
             "d0_sim_m": self.d0_sim_m,
@@ -338,13 +354,32 @@ def _per_seed(seed, big, small, params, phi, problem, settings, scales):
         "P_self_Pa": t["P_self"].to_numpy(float) * scales["pressure_Pa"],
     })  # fmt: skip
     # x ≤ 1 (a gap wider than the design's first contact): the design predicts no stress
-    with np.errstate(invalid="ignore"):
-        out["P_design_Pa"] = np.where(
-            x > 1, design_pressure(np.maximum(x, 1.0), params, phi=phi.value,
-                                   quality=problem.quality), 0.0)  # fmt: skip
+    xc = np.maximum(x, 1.0)
+    P_d = design_pressure(xc, params, phi=phi.value, quality=problem.quality)
+    P_d0 = design_pressure(xc, params, phi=0.0, quality=problem.quality)
+    out["P_design_Pa"] = np.where(x > 1, P_d, 0.0)
+    out["P_self_design_Pa"] = np.where(x > 1, (P_d - P_d0) / phi.value, 0.0)
+    # the design's model applied to the simulated fibers themselves (their own spectrum
+    # and first contact): what is left between it and P_sim is Φ_num's own error
+    out["P_real_Pa"] = out["P_ref_Pa"] + phi.value * out["P_self_Pa"]
     f = _target_curve(problem.target)
     out["P_target_Pa"] = f(x) if f is not None else np.nan
     return out
+
+
+def _table_residual(alpha, phi_model) -> float:
+    """The largest rms ln P residual of the table's Φ_num fits next to ``alpha``: how far one
+    Φ describes a stack inside its window."""
+    try:
+        c = _table.curve(phi_model.kmax_table)
+    except ValueError:
+        return math.nan
+    if "rms_log_max" not in c or c.empty:
+        return math.nan
+    a = c["alpha"].to_numpy(float)
+    i = int(np.searchsorted(a, alpha))
+    near = c.iloc[sorted({max(i - 1, 0), min(i, a.size - 1)})]
+    return float(near["rms_log_max"].max())
 
 
 def _geo(g, col):
@@ -370,7 +405,7 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     -------
     ClosedLoopResult
     """
-    from .sim.analysis import mean_field_window
+    from .sim.analysis import fit_phi, mean_field_window
 
     s = LoopSettings() if settings is None else settings
     phi = problem.phi(params["alpha"])
@@ -379,6 +414,10 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
             if problem.phi.source == "simulation" else math.nan
     except ValueError:
         spread = math.nan
+    residual = _table_residual(params["alpha"], problem.phi) if problem.phi.source == \
+        "simulation" else math.nan
+    if small is not None and set(small) != set(big):
+        raise ValueError(f"half-size copies for seeds {sorted(small)}, runs for {sorted(big)}")
     scales = loop_scales(params, s)
     parts = [_per_seed(seed, big[seed], None if small is None else small.get(seed), params, phi,
                        problem, s, scales) for seed in sorted(big)]  # fmt: skip
@@ -396,14 +435,15 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     rows = []
     for step, g in common.groupby("step", sort=True):
         lr = np.log(g["P_sim_Pa"].to_numpy(float))
-        rows.append(dict(step=step, D_over_D0=float(g["D_over_D0"].mean()),
-                         d_m=_geo(g, "d_m"), d_sigma=_geo(g, "d_sigma"), x=_geo(g, "x"),
-                         P_sim_Pa=float(np.exp(lr.mean())), P_big_Pa=_geo(g, "P_big_Pa"),
-                         P_ref_Pa=_geo(g, "P_ref_Pa"), P_self_Pa=_geo(g, "P_self_Pa"),
-                         P_design_Pa=_geo(g, "P_design_Pa"), P_target_Pa=_geo(g, "P_target_Pa"),
-                         spread_log=float(lr.std(ddof=1)) if lr.size > 1 else np.nan))  # fmt: skip
+        row = dict(step=step, D_over_D0=float(g["D_over_D0"].mean()),
+                   P_sim_Pa=float(np.exp(lr.mean())),
+                   spread_log=float(lr.std(ddof=1)) if lr.size > 1 else np.nan)  # fmt: skip
+        for col in ("d_m", "d_sigma", "x", "P_big_Pa", "P_ref_Pa", "P_self_Pa", "P_design_Pa",
+                    "P_target_Pa", "P_self_design_Pa", "P_real_Pa"):  # fmt: skip
+            row[col] = _geo(g, col)
+        rows.append(row)
     mean = pd.DataFrame(rows)
-    window = None
+    window, phi_sim = None, math.nan
     if len(mean):
         # the Φ_num criterion on the seed-averaged stack, in the simulation's own terms
         sim_units = pd.DataFrame({"D_over_D0": mean["D_over_D0"], "d": mean["d_sigma"],
@@ -412,6 +452,11 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         w = s.window()
         window = w.fixed if w.fixed is not None else mean_field_window(
             sim_units, max_rms_log=w.max_rms_log, min_points=w.min_points, min_gap=w.min_gap)
+        if window is not None:
+            try:  # for information only: the comparison uses the design's Φ, not this
+                phi_sim = fit_phi(sim_units, d_over_d0=window).phi
+            except ValueError:
+                pass
     if window is None:
         mean["in_window"] = False
     else:
@@ -421,46 +466,54 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     lt = math.log1p(tol)
 
     def dev(sim, ref):
-        v = np.log(inw[sim].to_numpy(float) / inw[ref].to_numpy(float))
-        v = v[np.isfinite(v)]
-        return float(np.max(np.abs(v)) / lt) if v.size else math.nan
+        with np.errstate(divide="ignore"):
+            v = np.log(inw[sim].to_numpy(float) / inw[ref].to_numpy(float))
+        # NaN: no target there; ±inf (a stress the design says is zero) counts as a miss
+        v = v[~np.isnan(v)]
+        return (float(np.max(np.abs(v)) / lt), int(v.size)) if v.size else (math.nan, 0)
 
-    dev_t, dev_d = (dev("P_sim_Pa", "P_target_Pa"), dev("P_sim_Pa", "P_design_Pa")) \
-        if len(inw) else (math.nan, math.nan)
-    dev_b = (dev("P_big_Pa", "P_target_Pa") if np.isfinite(dev_t) else
-             dev("P_big_Pa", "P_design_Pa")) if len(inw) else math.nan
-    cal = {"phi_stderr": math.nan, "phi_seed_spread": math.nan}
+    (dev_t, n_t), (dev_d, _), (dev_r, _) = (
+        dev("P_sim_Pa", "P_target_Pa"), dev("P_sim_Pa", "P_design_Pa"),
+        dev("P_sim_Pa", "P_real_Pa"))  # fmt: skip
+    dev_b = dev("P_big_Pa", "P_target_Pa" if n_t else "P_design_Pa")[0]
+    cal = {"phi_stderr": math.nan, "phi_seed_spread": math.nan, "window_residual": math.nan,
+           "sampling": math.nan}  # fmt: skip
     if len(inw):
         share = (phi.value * inw["P_self_Pa"] / (inw["P_ref_Pa"] + phi.value * inw["P_self_Pa"]))
         share = float(share.max())
         cal["phi_stderr"] = share * phi.stderr / phi.value
         cal["phi_seed_spread"] = share * spread / phi.value / math.sqrt(n_seeds)
-    x_window = None
-    if window is not None and len(inw):
-        x_window = (float(inw["x"].min()), float(inw["x"].max()))
+        cal["window_residual"] = residual
+        # the simulated fibers are a sample of the spectrum: their own P_self differs from
+        # the design's by this much (it shrinks as 1/√(fibers simulated))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            samp = np.abs(np.log(inw["P_self_Pa"] / inw["P_self_design_Pa"]).to_numpy(float))
+        samp = samp[np.isfinite(samp)]
+        cal["sampling"] = float(samp.max()) * share if samp.size else math.nan
+    x_window = (float(inw["x"].min()), float(inw["x"].max())) if len(inw) else None
+    band = math.hypot(*[v for v in cal.values() if np.isfinite(v)])
 
-    if window is None:
+    if window is None or not len(inw):
         verdict = ("not compared: the simulated stack has no mean-field window "
                    f"({s.window().describe()})")
+    elif n_t < min(s.window().min_points, len(inw)):
+        verdict = (f"not compared with the target: {n_t} of the {len(inw)} steps of the "
+                   f"mean-field window (D0/D {x_window[0]:.3g}–{x_window[1]:.3g}) lie within "
+                   f"the target's points; against the design's own EOS: worst {dev_d:.2f} "
+                   f"tolerance units")
     else:
-        which = "target" if np.isfinite(dev_t) else "design's prediction"
-        d = dev_t if np.isfinite(dev_t) else dev_d
-        if not np.isfinite(dev_t):
-            notes.append("no target point lies in the mean-field window: compared with the "
-                         "design's own EOS (the features are met by it, not checked here)")
-        where = f"D0/D {x_window[0]:.3g}–{x_window[1]:.3g}"
-        band = math.hypot(*(v for v in cal.values() if np.isfinite(v))) if any(
-            np.isfinite(v) for v in cal.values()) else 0.0
-        if d <= 1:
-            verdict = (f"meets the {which} within ±{tol:.0%} in the mean-field window "
-                       f"({where}; worst {d:.2f} tolerance units)")
-        elif d * lt <= lt + band:
-            verdict = (f"misses the {which}'s ±{tol:.0%} in the window ({where}; worst "
-                       f"{d:.2f} tolerance units) but lies within it widened by the Φ_num "
-                       f"calibration's own error (±{band:.0%})")
+        where = f"D0/D {x_window[0]:.3g}–{x_window[1]:.3g}, {n_t} steps"
+        if dev_t <= 1:
+            verdict = (f"meets the target within ±{tol:.0%} in the mean-field window ({where}; "
+                       f"worst {dev_t:.2f} tolerance units)")
+        elif dev_t * lt <= lt + band:
+            verdict = (f"misses the target's ±{tol:.0%} in the mean-field window ({where}; "
+                       f"worst {dev_t:.2f} tolerance units) but lies within it widened by the "
+                       f"stated errors of the prediction (±{band:.0%})")
         else:
-            verdict = (f"misses the {which} in the mean-field window ({where}; worst "
-                       f"{d:.2f} tolerance units, calibration error ±{band:.0%})")
+            verdict = (f"misses the target in the mean-field window ({where}; worst "
+                       f"{dev_t:.2f} tolerance units, beyond the prediction's stated errors "
+                       f"±{band:.0%})")
     if abs(d0_sim / d0_design - 1) > 0.1:
         notes.append(
             f"the design assumes first contact at d0 = {d0_design:.3g} m per layer; its "
@@ -469,19 +522,22 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
             "have")
     return ClosedLoopResult(
         runs=runs, mean=mean, window=window, x_window=x_window, dev_target=dev_t,
-        dev_design=dev_d, dev_big=dev_b, tolerance=tol, phi=phi, phi_seed_std=spread,
+        dev_design=dev_d, dev_big=dev_b, dev_realised=dev_r, tolerance=tol, phi=phi,
+        phi_seed_std=spread, phi_sim=phi_sim,
         calibration=cal, d0_design_m=d0_design, d0_sim_m=d0_sim, verdict=verdict,
         notes=tuple(notes), settings=s, params=dict(params), seconds=seconds,
     )  # fmt: skip
 
 
 def run_closed_loop(problem, params: dict, out_dir, *, settings: LoopSettings | None = None,
-                    jobs=None, progress=False) -> ClosedLoopResult:
+                    jobs=None, progress=False, runs_dir=None) -> ClosedLoopResult:
     """Simulate the design ``params`` and compare it (:func:`compare_loop`).
 
     Writes into ``out_dir`` (which the caller owns): ``sweeps/`` (the SWEEP.toml files, to
     rerun with ``fiberlab simulate``), ``runs/`` (the sweeps' folders) and ``profiles/``
-    (:func:`write_profiles` of :func:`crimp_profiles`).
+    (:func:`write_profiles` of :func:`crimp_profiles`).  ``runs_dir`` keeps the sweeps'
+    folders there instead (guarded sweep folders: a rerun of the same design reads its
+    finished runs back and resumes the others).
 
     Raises
     ------
@@ -503,7 +559,8 @@ def run_closed_loop(problem, params: dict, out_dir, *, settings: LoopSettings | 
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(sweep_toml(name, system, s.seeds, protocol=s.protocol, fire=s.fire,
                                    analysis=s.analysis))  # fmt: skip
-        summary = run_sweep(path, out_dir=out / "runs" / name, jobs=jobs, progress=progress)
+        runs = (out / "runs" if runs_dir is None else Path(runs_dir)) / name
+        summary = run_sweep(path, out_dir=runs, jobs=jobs, progress=progress)
         tables[name] = {}
         for _, row in summary.iterrows():
             if row["status"] != "converged" and row["status"] != "partial":

@@ -146,3 +146,78 @@ def test_cli_design_close_loop_writes_the_loop_and_says_its_verdict(tmp_path, ca
     assert "Closed loop" in (out / "design.html").read_text()
     assert main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
                  "--loop-seeds", "0"]) == 2
+
+
+def test_window_steps_where_the_design_predicts_no_stress_count_as_misses():
+    """The simulated fibers touch at 3× the design's gap: where the design says P = 0 the
+    stack carries load, and that is a miss (+inf), never dropped."""
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(dict(DESIGN, D0_m=3 * DESIGN["D0_m"]), s, 1.0)
+    res = compare_loop(_problem(), DESIGN, {0: t}, None, settings=s)
+    assert (res.mean["in_window"] & (res.mean["P_design_Pa"] == 0)).any()
+    assert res.dev_design == math.inf and not res.ok
+
+
+def test_a_window_without_target_points_is_not_a_pass():
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(DESIGN, s, 1.0)
+    x = np.array([1.05, 1.1, 1.15])  # the target stops before the window's compressions
+    prob = _problem()
+    prob = DesignProblem(Target(x=x, P_Pa=design_pressure(x, DESIGN, phi=1.0), tolerance=0.1),
+                         prob.variables, prob.phi)  # fmt: skip
+    res = compare_loop(prob, DESIGN, {0: t}, None, settings=s)
+    assert not res.ok and res.verdict.startswith("not compared with the target")
+    assert res.dev_design < 1e-6  # it does agree with the design's own EOS
+    empty = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,),
+                         analysis=dict(fixed=(0.62, 0.7)))  # no step there  # fmt: skip
+    res = compare_loop(_problem(), DESIGN, {0: t}, None, settings=empty)
+    assert res.verdict.startswith("not compared") and res.x_window is None
+
+
+def test_a_design_the_simulation_refuses_keeps_the_design(tmp_path):
+    """Fibers too steep for the bead chain: the closed loop fails in one line, the solved
+    design and its page are still written, and the exit status says the loop did not pass."""
+    from fiberlab.cli import main
+
+    P = design_pressure([1.5, 2, 3, 5], dict(DESIGN, zeta_rms_m=5e-3), phi=1.0)
+    (tmp_path / "t.toml").write_text(
+        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5]\n"
+        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
+        '[fibers]\nalpha = 3.0\nzeta_rms = "5 mm"\nlength = "5 cm"\nkmax = 10\n'
+        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
+        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
+        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
+    )  # fmt: skip
+    out = tmp_path / "o"
+    rc = main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
+               "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1"])
+    assert rc == 1
+    cl = json.loads((out / "design.json").read_text())["closed_loop"]
+    assert cl["ok"] is False and cl["verdict"].startswith("closed loop failed")
+    assert "slope" in cl["verdict"] and "\n" not in cl["verdict"]
+    assert (out / "design.html").is_file() and (out / "samples.csv").is_file()
+
+
+def test_loop_runs_are_kept_outside_and_read_back(tmp_path):
+    from fiberlab.cli import main
+
+    P = design_pressure([1.5, 2, 3, 5, 10, 20], DESIGN, phi=1.0)
+    (tmp_path / "t.toml").write_text(
+        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5, 10, 20]\n"
+        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
+        '[fibers]\nalpha = 3.0\nzeta_rms = "200 um"\nlength = "5 cm"\nkmax = 10\n'
+        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
+        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
+        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
+    )  # fmt: skip
+    args = ["design", str(tmp_path / "t.toml"), "--out", str(tmp_path / "o"), "--close-loop",
+            "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1"]
+    assert main(args + ["--loop-runs", str(tmp_path / "o" / "runs")]) == 2  # inside: refused
+    main(args + ["--loop-runs", str(tmp_path / "runs")])
+    first = json.loads((tmp_path / "o" / "design.json").read_text())["closed_loop"]
+    task = tmp_path / "runs" / "stack" / "tasks" / "pld_s100" / "final.npz"
+    stamp = task.stat().st_mtime_ns
+    main(args + ["--loop-runs", str(tmp_path / "runs")])
+    again = json.loads((tmp_path / "o" / "design.json").read_text())["closed_loop"]
+    assert task.stat().st_mtime_ns == stamp  # read back, not rerun
+    assert again["dev_target"] == first["dev_target"] and again["verdict"] == first["verdict"]

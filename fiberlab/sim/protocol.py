@@ -285,13 +285,19 @@ def _relax(model: StackModel, pos, gap, protocol: Protocol, lx):
         return res, iterations
     floor = 1e-3 * fire.f_tol
     for _ in range(MAX_REFINE):
-        load = 0.5 * (res.f_lo + res.f_hi) / res.lx * (res.lx / model.n_beads)  # P σ
+        load = 0.5 * (res.f_lo + res.f_hi) / model.n_beads  # P σ = (F/L_x)(L_x/N_b)
         want = max(protocol.f_tol_rel * load, floor)
-        if not res.converged or res.f_max <= want or fire.f_tol <= floor:
+        # an unloaded step (first contact) has nothing to be relative to
+        if load <= 0 or not res.converged or res.f_max <= want or fire.f_tol <= floor:
             break
         fire = replace(fire, f_tol=want)
-        res = model.minimize(pos, gap, fire, lx=res.lx)
-        iterations += res.iterations
+        kept = pos.copy()
+        again = model.minimize(pos, gap, fire, lx=res.lx)
+        iterations += again.iterations
+        if not again.converged:  # keep the state that met the absolute criterion
+            pos[...] = kept
+            break
+        res = again
     return res, iterations
 
 

@@ -266,12 +266,15 @@ def task_id_value(v) -> str:
 
 
 def _toml_value(v) -> str:
+    if isinstance(v, np.generic):  # numpy scalars: their Python value, not their repr
+        v = v.item()
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, str):
-        return json.dumps(v)  # a TOML basic string is a JSON string
+        # a TOML basic string, control characters escaped (JSON's \uXXXX is TOML's too)
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     return repr(v)
 
 
@@ -287,7 +290,8 @@ def sweep_toml(name: str, system: dict, seeds, *, protocol: dict, fire: dict | N
         ``[system]`` keys (``kind`` included); a list value is swept.
     seeds : sequence of int
     protocol, fire, analysis : dict
-        ``[protocol]``, ``[fire]`` and ``[analysis]`` keys.
+        ``[protocol]``, ``[fire]`` and ``[analysis]`` keys; a None value is left out (the
+        key's default).
 
     Examples
     --------
@@ -309,7 +313,8 @@ def sweep_toml(name: str, system: dict, seeds, *, protocol: dict, fire: dict | N
     for title, table in (("system", system), ("protocol", protocol), ("fire", fire),
                          ("analysis", analysis)):  # fmt: skip
         if table:
-            lines += ["", f"[{title}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+            lines += ["", f"[{title}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()
+                                           if v is not None]  # TOML has no null: the default
     return "\n".join(lines) + "\n"
 
 
