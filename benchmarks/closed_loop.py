@@ -78,21 +78,32 @@ def main(argv=None) -> int:
         doc = json.loads((out / f"alpha{a:g}" / "design.json").read_text())
         cl = doc["closed_loop"]
         rows.append((a, true, doc, cl, wall, rc))
-    head = ["α (true)", "best α", "best κ (N m²)", "Φ used", "window D0/D",
-            "worst |ln P_sim/P_target| (tol. units)", "without extrapolation",
-            "calibration error (s.e. / seed spread)", "verdict", "wall (s)"]  # fmt: skip
+    head = ["α (true)", "best α", "best κ (N m²)", "Φ used (table)", "Φ of the simulated stack",
+            "window D0/D", "worst vs target", "without extrapolation",
+            "vs the model on the simulated fibers", "stated errors: s.e. / seeds / residual / "
+            "sampling", "verdict", "wall (s)"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     nan = float("nan")
+    lt = np.log1p(TOLERANCE)
+
+    def worst(v):  # tolerance units → "1.53 (15.7 %)"
+        return f"{v:.2f} ({np.expm1(v * lt):.1%})" if np.isfinite(v) else "—"
+
     for a, _true, doc, cl, wall, _rc in rows:
         w = cl.get("window_D0_over_D")
         cal = cl.get("calibration", {})
+        verdict = cl.get("verdict", "")
+        short = ("meets" if cl.get("ok") else "within the stated errors"
+                 if "widened" in verdict else verdict.split(" (")[0])  # fmt: skip
         cells = [
             f"{a:g}", f"{doc['best']['alpha']:.3f}", f"{doc['best']['kappa_J_m']:.3g}",
             f"{cl.get('phi', nan):.3f} ± {cl.get('phi_stderr', nan):.3f}",
-            "—" if not w else f"{w[0]:.3g}–{w[1]:.3g}", f"{cl.get('dev_target', nan):.2f}",
-            f"{cl.get('dev_without_extrapolation', nan):.2f}",
-            f"±{cal.get('phi_stderr', nan):.1%} / ±{cal.get('phi_seed_spread', nan):.1%}",
-            "meets" if cl.get("ok") else "misses", f"{wall:.0f}",
+            f"{cl.get('phi_sim', nan):.3f}",
+            "—" if not w else f"{w[0]:.3g}–{w[1]:.3g}", worst(cl.get("dev_target", nan)),
+            worst(cl.get("dev_without_extrapolation", nan)), worst(cl.get("dev_realised", nan)),
+            " / ".join(f"{cal.get(k, nan):.1%}" for k in ("phi_stderr", "phi_seed_spread",
+                                                          "window_residual", "sampling")),
+            short, f"{wall:.0f}",
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     (out / "closed_loop.md").write_text("\n".join(lines) + "\n")

@@ -475,6 +475,24 @@ def tolerance_check(out: Path, jobs=None, run=True, sizes=(500, 1000, 2000)) -> 
     return t
 
 
+def tolerance_markdown(t: pd.DataFrame) -> str:
+    """The tolerance check as a markdown table: per step and size, the largest bead force
+    over the load per bead with the absolute tolerance alone and with f_tol_rel, and the
+    local Φ of the relative run over the absolute one."""
+    t = t[t["step"] > 0]
+    sizes = sorted(t["n_beads"].unique())
+    head = ["D/D0"] + [f"{n} beads: f_max/(Pσ) abs → rel, Φ_rel/Φ_abs" for n in sizes]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, g in t.groupby("step"):
+        cells = [f"{g['D_over_D0'].iloc[0]:.3g}"]
+        for n in sizes:
+            r = g[g["n_beads"] == n]
+            cells.append("" if r.empty else f"{r['f_over_load_abs'].iloc[0]:.2g} → "
+                         f"{r['f_over_load_rel'].iloc[0]:.2g}, {r['phi_ratio'].iloc[0]:.4f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-phi-num", type=Path)
@@ -484,6 +502,8 @@ def main(argv=None):
                     "none; tolerance: the stress-relative f_tol check at α = 5")  # fmt: skip
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000],
                     help="tolerance stage: which bead counts to run")
+    ap.add_argument("--no-run", action="store_true",
+                    help="tolerance stage: compare the runs already finished, running none")
     ap.add_argument("--seeds", type=int, default=len(SEEDS), help="first N seeds (default 4)")
     ap.add_argument("--large", action="store_true",
                     help="scale stage: also α = 2 at 2000 beads, ζ = 6 σ (about 20 min)")
@@ -493,8 +513,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.stage == "tolerance":
-        t = tolerance_check(args.out, args.jobs, sizes=args.sizes)
+        t = tolerance_check(args.out, args.jobs, sizes=args.sizes, run=not args.no_run)
         print(t.to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+        if args.docs and not t.empty:
+            write_docs(args.docs, {"TOLERANCE_TABLE": tolerance_markdown(t)})
+            print(f"tolerance table written into {args.docs}")
         return
     if args.stage in ("scale", "table", "all"):
         t = scale_test(args.out, args.jobs, large=args.large, run=args.stage != "table")
