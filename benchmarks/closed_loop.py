@@ -52,6 +52,25 @@ def target_file(path: Path, alpha: float) -> dict:
     return p
 
 
+def rejudge(target: Path, design: dict, runs: Path, tolerance: float):
+    """The same simulated stacks judged against the same target at another tolerance (the
+    design and its runs are unchanged: no fit, no rerun)."""
+    from dataclasses import replace
+
+    import pandas as pd
+
+    from fiberlab.closed_loop import compare_loop
+    from fiberlab.design import load_design
+
+    problem = load_design(target)
+    problem = replace(problem, target=replace(problem.target, tolerance=tolerance))
+    tables = {}
+    for name in ("stack", "half_copy"):
+        tables[name] = {int(t.name.rsplit("_s", 1)[1]): pd.read_csv(t / "compare.csv")
+                        for t in sorted((runs / name / "tasks").glob("pld_s*"))}  # fmt: skip
+    return compare_loop(problem, design["best"], tables["stack"], tables["half_copy"])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="closed-loop")
@@ -60,6 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument("--alphas", type=float, nargs="+", default=[2.0, 3.0, 4.0])
     ap.add_argument("--runs", help="keep the simulations in RUNS/alpha<α> (a rerun reads them "
                     "back: --loop-runs)")  # fmt: skip
+    ap.add_argument("--also", type=float, default=0.2,
+                    help="also judge the same stacks at this tolerance (default 0.2)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,15 +94,18 @@ def main(argv=None) -> int:
                "--jobs", str(args.jobs)]  # fmt: skip
         if args.runs:
             cmd += ["--loop-runs", str(Path(args.runs) / f"alpha{a:g}")]
-        rc = subprocess.run(cmd).returncode
+        subprocess.run(cmd, check=False)  # exit 1 = the loop missed: read its verdict
         wall = time.perf_counter() - t0
         doc = json.loads((out / f"alpha{a:g}" / "design.json").read_text())
         cl = doc["closed_loop"]
-        rows.append((a, true, doc, cl, wall, rc))
+        runs = Path(args.runs) / f"alpha{a:g}" if args.runs else out / f"alpha{a:g}" / \
+            "closed_loop" / "runs"
+        also = rejudge(tgt, doc, runs, args.also) if "window_D0_over_D" in cl else None
+        rows.append((a, true, doc, cl, wall, also))
     head = ["α (true)", "best α", "best κ (N m²)", "Φ used (table)", "Φ of the simulated stack",
             "window D0/D", "worst vs target", "without extrapolation",
             "vs the model on the simulated fibers", "stated errors: s.e. / seeds / residual / "
-            "sampling", "verdict", "wall (s)"]  # fmt: skip
+            "sampling", "verdict", f"at ±{args.also:.0%}", "wall (s)"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     nan = float("nan")
     lt = np.log1p(TOLERANCE)
@@ -89,12 +113,13 @@ def main(argv=None) -> int:
     def worst(v):  # tolerance units → "1.53 (15.7 %)"
         return f"{v:.2f} ({np.expm1(v * lt):.1%})" if np.isfinite(v) else "—"
 
-    for a, _true, doc, cl, wall, _rc in rows:
+    def short(ok, verdict):
+        return ("meets" if ok else "within the stated errors" if "widened" in verdict
+                else verdict.split(" (")[0])  # fmt: skip
+
+    for a, _true, doc, cl, wall, also in rows:
         w = cl.get("window_D0_over_D")
         cal = cl.get("calibration", {})
-        verdict = cl.get("verdict", "")
-        short = ("meets" if cl.get("ok") else "within the stated errors"
-                 if "widened" in verdict else verdict.split(" (")[0])  # fmt: skip
         cells = [
             f"{a:g}", f"{doc['best']['alpha']:.3f}", f"{doc['best']['kappa_J_m']:.3g}",
             f"{cl.get('phi', nan):.3f} ± {cl.get('phi_stderr', nan):.3f}",
@@ -103,7 +128,8 @@ def main(argv=None) -> int:
             worst(cl.get("dev_without_extrapolation", nan)), worst(cl.get("dev_realised", nan)),
             " / ".join(f"{cal.get(k, nan):.1%}" for k in ("phi_stderr", "phi_seed_spread",
                                                           "window_residual", "sampling")),
-            short, f"{wall:.0f}",
+            short(cl.get("ok"), cl.get("verdict", "")),
+            "—" if also is None else short(also.ok, also.verdict), f"{wall:.0f}",
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     (out / "closed_loop.md").write_text("\n".join(lines) + "\n")

@@ -16,10 +16,10 @@ beads; the simulation's κ (2000 ε σ, the table's) fixes ε = κ/(2000 σ); a 
 gap per layer d (σ) is σ d in metres.  The simulated stack has the table's 20 layers, the
 design √N: the mean-field stress per layer is a function of d alone (the assumption Φ_num
 itself rests on), and at a fixed d it hardly depends on the first-contact gap d0 (P_self at
-d ≤ 1.6 ζ changes by ≤ 1.3 % for d0 from 5 to 15 ζ at α = 2–4), so the two are compared at
-the same d, i.e. at D0/D = d0_design/d.  Where the design's d0 differs from the one its own
-fibers touch at, the page says so: the compression axis of the target then assumes a first
-contact the fibers do not have.
+d ≤ 0.53 ⟨ζ0²⟩^½ changes by ≤ 1.3 % for d0 from 1.7 to 5 ⟨ζ0²⟩^½ at α = 2–4; tested), so
+the two are compared at the same d, i.e. at D0/D = d0_design/d.  Where the design's d0
+differs from the one its own fibers touch at, the page says so: the compression axis of the
+target then assumes a first contact the fibers do not have.
 
 Each stack is run with its half-size copy (half the beads, every length halved, same seed)
 and extrapolated to infinite bead resolution as the table is
@@ -122,8 +122,7 @@ def loop_systems(params: dict, settings: LoopSettings | None = None) -> tuple:
     (1000, 3.0, 500, 1.5)
     """
     s = LoopSettings() if settings is None else settings
-    # rounded to 12 digits, so that 150 µm on 5 cm is 3 σ in the task and its sweep file
-    zeta = float(f"{float(params['zeta_rms_m']) * s.n_beads / float(params['length_m']):.12g}")
+    zeta = float(params["zeta_rms_m"]) / float(params["length_m"]) * s.n_beads
     big = dict(kind="pld", n_fibers=s.n_fibers, n_beads=s.n_beads, alpha=float(params["alpha"]),
                zeta_rms=zeta, kmin=int(params["kmin"]), kmax=int(params["kmax"]),
                kappa=float(s.kappa))  # fmt: skip

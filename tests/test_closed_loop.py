@@ -221,3 +221,15 @@ def test_loop_runs_are_kept_outside_and_read_back(tmp_path):
     again = json.loads((tmp_path / "o" / "design.json").read_text())["closed_loop"]
     assert task.stat().st_mtime_ns == stamp  # read back, not rerun
     assert again["dev_target"] == first["dev_target"] and again["verdict"] == first["verdict"]
+
+
+@pytest.mark.parametrize("alpha", [2.0, 3.0, 4.0])
+def test_p_self_at_a_fixed_gap_hardly_depends_on_d0(alpha):
+    """Why the loop compares at equal gap per layer: P_self(d) at d ≤ 0.53 ⟨ζ0²⟩^½ moves by
+    ≤ 1.3 % when d0 goes from 1.7 to 5 ⟨ζ0²⟩^½."""
+    q, z = pld_spectrum(1000.0, 3.0, alpha, kmax=40)
+    d = np.array([0.2, 0.4, 0.8, 1.6])
+    base = p_self_2d(d, q=q, z=z, kappa=2000.0, d0=7.5)
+    for d0 in (5.0, 6.0, 9.0, 15.0):
+        ratio = p_self_2d(d, q=q, z=z, kappa=2000.0, d0=d0) / base
+        assert np.all(np.abs(ratio - 1) <= 0.0135), (d0, ratio)
