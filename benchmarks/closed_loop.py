@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fiberlab.closed_loop import contact_gap_m
+from fiberlab.closed_loop import LoopSettings, contact_gap_m
 from fiberlab.design import design_pressure
 from fiberlab.phi_num import phi_num
 
@@ -36,7 +36,8 @@ TOLERANCE = 0.1
 def target_file(path: Path, alpha: float) -> dict:
     """Write the target of the known design at ``alpha``; return that design."""
     p = dict(TRUE, alpha=alpha, D0_m=1.0)
-    d0 = contact_gap_m(p, seeds=range(16)).value
+    # plain draws: the gap a stack of such fibers touches at, whatever the loop then builds
+    d0 = contact_gap_m(p, LoopSettings(exact_spectrum=False), seeds=range(16)).value
     p["D0_m"] = float(np.sqrt(p["fiber_count"]) * d0)
     P = design_pressure(X, p, phi=phi_num(alpha).value)
     lo, hi = max(2.0, alpha - 0.5), min(5.0, alpha + 0.5)

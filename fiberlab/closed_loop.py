@@ -74,6 +74,11 @@ class LoopSettings:
     extrapolate : bool
         Run the half-size copies and extrapolate (False: the ``n_beads`` runs alone, faster
         and bead-limited).
+    exact_spectrum : bool
+        Draw the stacks so that their fibers realise the design's spectrum exactly
+        (:func:`fiberlab.sim.systems.pld_stack`'s ``exact_spectrum``: each mode's amplitudes
+        rescaled to mean square z_k over the stack), as a manufactured population of many
+        fibers would; False draws plain samples of it, whose low modes scatter.
     """
 
     n_fibers: int = _table.PRODUCTION["n_fibers"]
@@ -84,6 +89,7 @@ class LoopSettings:
     fire: dict = field(default_factory=lambda: dict(_table.FIRE))
     analysis: dict = field(default_factory=lambda: dict(_table.ANALYSIS))
     extrapolate: bool = True
+    exact_spectrum: bool = True
 
     def __post_init__(self):
         if self.n_fibers < 2:
@@ -101,7 +107,8 @@ class LoopSettings:
     def to_dict(self) -> dict:
         return dict(n_fibers=self.n_fibers, n_beads=self.n_beads, seeds=list(self.seeds),
                     kappa=self.kappa, protocol=self.protocol, fire=self.fire,
-                    analysis=self.analysis, extrapolate=self.extrapolate)  # fmt: skip
+                    analysis=self.analysis, extrapolate=self.extrapolate,
+                    exact_spectrum=self.exact_spectrum)  # fmt: skip
 
 
 def loop_systems(params: dict, settings: LoopSettings | None = None) -> tuple:
@@ -126,6 +133,8 @@ def loop_systems(params: dict, settings: LoopSettings | None = None) -> tuple:
     big = dict(kind="pld", n_fibers=s.n_fibers, n_beads=s.n_beads, alpha=float(params["alpha"]),
                zeta_rms=zeta, kmin=int(params["kmin"]), kmax=int(params["kmax"]),
                kappa=float(s.kappa))  # fmt: skip
+    if s.exact_spectrum:
+        big["exact_spectrum"] = True
     half = dict(big, n_beads=s.n_beads // 2, zeta_rms=zeta / 2)
     return big, half
 

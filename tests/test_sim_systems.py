@@ -102,3 +102,21 @@ def test_smd_with_a_spread_too_narrow_to_differ_still_steps_off():
     st = smd_stack(4, 400, n_waves=10, amplitude=1.0, seed=0, wavelength_spread=1e-4)
     waves = np.abs(np.fft.rfft(st.zeta0, axis=1)).argmax(axis=1)
     assert np.all(np.diff(waves) != 0)
+
+
+def test_pld_exact_spectrum_realises_the_design_spectrum_on_few_fibers():
+    """exact_spectrum rescales each mode over the stack: the realised spectrum equals the
+    design's to rounding, the draw's signs are kept, and plain runs keep their identity."""
+    from fiberlab.sim.systems import realised_spectrum
+
+    plain = pld_stack(6, 256, alpha=3.0, zeta_rms=1.0, kmax=12, seed=4)
+    exact = pld_stack(6, 256, alpha=3.0, zeta_rms=1.0, kmax=12, seed=4, exact_spectrum=True)
+    _, z_plain, a_plain = realised_spectrum(plain)
+    _, z_exact, a_exact = realised_spectrum(exact)
+    np.testing.assert_allclose(z_exact[1:], exact.design_z, rtol=1e-6)
+    assert np.max(np.abs(z_plain[1:] / plain.design_z - 1)) > 0.2  # 6 fibers scatter
+    # each mode is the same draw times one positive factor
+    factor = a_exact[:, 1:] / a_plain[:, 1:]
+    np.testing.assert_allclose(factor, np.broadcast_to(factor[0], factor.shape), rtol=1e-6)
+    assert np.all(factor > 0)
+    assert "exact_spectrum" not in plain.params and exact.params["exact_spectrum"] is True

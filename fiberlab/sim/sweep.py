@@ -55,7 +55,8 @@ __all__ = [
 _SYSTEM_KEYS = {
     "ref": {"kind", "n_fibers", "n_beads", "n_waves", "d0", "kappa"},
     "smd": {"kind", "n_fibers", "n_beads", "n_waves", "amplitude", "kappa", "wavelength_spread"},
-    "pld": {"kind", "n_fibers", "n_beads", "alpha", "zeta_rms", "kmin", "kmax", "kappa"},
+    "pld": {"kind", "n_fibers", "n_beads", "alpha", "zeta_rms", "kmin", "kmax", "kappa",
+            "exact_spectrum"},
 }
 _REQUIRED = {
     "ref": ("n_fibers", "n_beads", "n_waves", "d0"),
@@ -140,6 +141,7 @@ SWEEP_RULES: dict[str, dict[str, _Rule]] = {
         "zeta_rms": _Rule("float", hi=1e3, unit="σ", **_POS),
         "kmin": _Rule("int", 0, 250_000),
         "kmax": _Rule("int", 1, 250_000),
+        "exact_spectrum": _Rule("bool"),
     },
     "protocol": {
         "D_end_ratio": _Rule("float", -1.0, 1.0, lo_open=True, hi_open=True),

@@ -221,7 +221,8 @@ def _distinct_neighbours(m, n_waves, spread, rng, max_draws=1000):
 
 
 def pld_stack(
-    n_fibers, n_beads, *, alpha, zeta_rms, kmin=1, kmax=40, kappa=2000.0, seed=0
+    n_fibers, n_beads, *, alpha, zeta_rms, kmin=1, kmax=40, kappa=2000.0, seed=0,
+    exact_spectrum=False,
 ) -> Stack:
     """Power-law-disorder stack: ζ0 = Σ_k a_k Φ_k(x/L_x), a_k ~ N(0, z_k), PLD spectrum z_k.
 
@@ -238,6 +239,12 @@ def pld_stack(
         fibers cannot stack perfectly).
     seed : int
         Seed of the Gaussian amplitudes.
+    exact_spectrum : bool
+        Rescale each mode's amplitudes so that their mean square over the stack's fibers is
+        exactly z_k (the shapes stay random: signs and the mix of modes per fiber are the
+        draw's).  A stack of a few fibers then realises the spectrum it was drawn from,
+        instead of a sample of it (with 20 fibers the low modes, which set the stress near
+        contact, scatter by ~30 %).  Default off: the Φ_num table's stacks are plain draws.
     """
     n_fibers = validate.integer("n_fibers", n_fibers, 1)
     n_beads = validate.integer("n_beads", n_beads, 16)
@@ -252,6 +259,9 @@ def pld_stack(
     q, z = pld_spectrum(Lx, zeta_rms, alpha, kmin, kmax, exact_q=True)
     rng = np.random.default_rng(seed)
     a = random_pld_amplitudes(z, n_fibers, rng)
+    if exact_spectrum:
+        ms = np.mean(a**2, axis=0)
+        a = a * np.sqrt(np.divide(z, ms, out=np.ones_like(z), where=ms > 0))
     u = np.arange(n_beads) / n_beads
     phi = clamped_modes(u, kmax + 1)[kmin:]
     zeta0 = a @ phi
@@ -266,6 +276,8 @@ def pld_stack(
         kappa=kappa,
         seed=int(seed),
     )
+    if exact_spectrum:  # only when set, so that every run made before keeps its identity
+        params["exact_spectrum"] = True
     return _finish("pld", zeta0, kappa, params, 2 * np.pi / q[0], q, z)
 
 
