@@ -69,7 +69,9 @@ def rejudge(target: Path, design: dict, runs: Path, tolerance: float):
     for name in ("stack", "half_copy"):
         tables[name] = {int(t.name.rsplit("_s", 1)[1]): pd.read_csv(t / "compare.csv")
                         for t in sorted((runs / name / "tasks").glob("pld_s*"))}  # fmt: skip
-    return compare_loop(problem, design["best"], tables["stack"], tables["half_copy"])
+    settings = LoopSettings(exact_spectrum=design["closed_loop"]["settings"]["exact_spectrum"])
+    return compare_loop(problem, design["best"], tables["stack"], tables["half_copy"],
+                        settings=settings)
 
 
 def main(argv=None) -> int:
@@ -80,6 +82,8 @@ def main(argv=None) -> int:
     ap.add_argument("--alphas", type=float, nargs="+", default=[2.0, 3.0, 4.0])
     ap.add_argument("--runs", help="keep the simulations in RUNS/alpha<α> (a rerun reads them "
                     "back: --loop-runs)")  # fmt: skip
+    ap.add_argument("--draws", choices=["exact", "plain"], default="exact",
+                    help="fibers of the simulated stacks (--loop-draws)")
     ap.add_argument("--also", type=float, default=0.2,
                     help="also judge the same stacks at this tolerance (default 0.2)")
     args = ap.parse_args(argv)
@@ -92,7 +96,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         cmd = [sys.executable, "-m", "fiberlab.cli", "design", str(tgt), "--out",
                str(out / f"alpha{a:g}"), "--close-loop", "--loop-seeds", str(args.seeds),
-               "--jobs", str(args.jobs)]  # fmt: skip
+               "--jobs", str(args.jobs), "--loop-draws", args.draws]  # fmt: skip
         if args.runs:
             cmd += ["--loop-runs", str(Path(args.runs) / f"alpha{a:g}")]
         subprocess.run(cmd, check=False)  # exit 1 = the loop missed: read its verdict

@@ -199,7 +199,8 @@ def _loop_settings(args):
         raise UsageError("--loop-seeds must be >= 1")
     try:
         return LoopSettings(n_fibers=args.loop_fibers, n_beads=args.loop_beads,
-                            seeds=tuple(range(100, 100 + args.loop_seeds)))  # fmt: skip
+                            seeds=tuple(range(100, 100 + args.loop_seeds)),
+                            exact_spectrum=args.loop_draws == "exact")  # fmt: skip
     except ValueError as exc:
         raise UsageError(f"--loop-beads/--loop-fibers: {exc}") from None
 
@@ -382,6 +383,9 @@ def build_parser():
     des.add_argument("--loop-seeds", type=int, default=2, help="stacks simulated (seeds 100…)")
     des.add_argument("--loop-beads", type=int, default=1000, help="beads per simulated fiber")
     des.add_argument("--loop-fibers", type=int, default=20, help="layers of the simulated stack")
+    des.add_argument("--loop-draws", choices=["exact", "plain"], default="exact",
+                     help="closed-loop fibers: realising the design spectrum exactly (default) "
+                     "or plain random draws of it")  # fmt: skip
     des.add_argument("--loop-runs", metavar="DIR",
                      help="keep the closed-loop simulations in DIR, not in the output folder: "
                      "a rerun of the same design reads them back")  # fmt: skip
