@@ -336,7 +336,7 @@ def _target_curve(target):
     return f
 
 
-def _per_seed(seed, big, small, params, phi, problem, settings, scales):
+def _per_seed(seed, big, small, params, phi, problem, scales):
     from .design import design_pressure
     from .sim.analysis import extrapolate_resolution
 
@@ -427,8 +427,8 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     if small is not None and set(small) != set(big):
         raise ValueError(f"half-size copies for seeds {sorted(small)}, runs for {sorted(big)}")
     scales = loop_scales(params, s)
-    parts = [_per_seed(seed, big[seed], None if small is None else small.get(seed), params, phi,
-                       problem, s, scales) for seed in sorted(big)]  # fmt: skip
+    parts = [_per_seed(seed, big[seed], None if small is None else small[seed], params, phi,
+                       problem, scales) for seed in sorted(big)]  # fmt: skip
     runs = pd.concat(parts, ignore_index=True)
     # step 0 is first contact: its d is the gap per layer the fibers touch at
     d0_sim = float(np.mean([b["d"].iloc[0] for b in big.values()])) * scales["sigma_m"]

@@ -51,6 +51,19 @@ def _theory_table(params, settings, phi_sim):
                          "status": "converged"})  # fmt: skip
 
 
+def _target_file(path, *, zeta_rms_m=DESIGN["zeta_rms_m"], x=(1.5, 2, 3, 5, 10, 20)):
+    """A target file of DESIGN's EOS (Φ given = 1) with κ free, ±20 %."""
+    P = design_pressure(list(x), dict(DESIGN, zeta_rms_m=zeta_rms_m), phi=1.0)
+    path.write_text(
+        f"[target]\ntolerance = 0.2\nD0_over_D = [{', '.join(f'{v:g}' for v in x)}]\n"
+        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
+        f'[fibers]\nalpha = 3.0\nzeta_rms = "{zeta_rms_m * 1e6:g} um"\nlength = "5 cm"\n'
+        'kmax = 10\nkappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
+        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
+        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
+    )  # fmt: skip
+
+
 def test_units_map_the_simulation_onto_the_design_exactly():
     """A simulated stack that is exactly the design's mean field (same Φ, same d0) gives the
     design's stress in Pa at every gap: σ = L/N_b, ε = κ/(κ_sim σ), P = ρ ε/σ² P^(2d)."""
@@ -124,15 +137,7 @@ def test_closed_loop_end_to_end_on_a_tiny_stack(tmp_path):
 def test_cli_design_close_loop_writes_the_loop_and_says_its_verdict(tmp_path, capsys):
     from fiberlab.cli import main
 
-    P = design_pressure([1.5, 2, 3, 5, 10, 20], DESIGN, phi=1.0)
-    (tmp_path / "t.toml").write_text(
-        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5, 10, 20]\n"
-        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
-        '[fibers]\nalpha = 3.0\nzeta_rms = "200 um"\nlength = "5 cm"\nkmax = 10\n'
-        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
-        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
-        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
-    )  # fmt: skip
+    _target_file(tmp_path / "t.toml")
     out = tmp_path / "o"
     rc = main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
                "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1", "--jobs", "1"])
@@ -179,15 +184,7 @@ def test_a_design_the_simulation_refuses_keeps_the_design(tmp_path):
     design and its page are still written, and the exit status says the loop did not pass."""
     from fiberlab.cli import main
 
-    P = design_pressure([1.5, 2, 3, 5], dict(DESIGN, zeta_rms_m=5e-3), phi=1.0)
-    (tmp_path / "t.toml").write_text(
-        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5]\n"
-        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
-        '[fibers]\nalpha = 3.0\nzeta_rms = "5 mm"\nlength = "5 cm"\nkmax = 10\n'
-        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
-        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
-        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
-    )  # fmt: skip
+    _target_file(tmp_path / "t.toml", zeta_rms_m=5e-3, x=(1.5, 2, 3, 5))
     out = tmp_path / "o"
     rc = main(["design", str(tmp_path / "t.toml"), "--out", str(out), "--close-loop",
                "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1"])
@@ -201,15 +198,7 @@ def test_a_design_the_simulation_refuses_keeps_the_design(tmp_path):
 def test_loop_runs_are_kept_outside_and_read_back(tmp_path):
     from fiberlab.cli import main
 
-    P = design_pressure([1.5, 2, 3, 5, 10, 20], DESIGN, phi=1.0)
-    (tmp_path / "t.toml").write_text(
-        "[target]\ntolerance = 0.2\nD0_over_D = [1.5, 2, 3, 5, 10, 20]\n"
-        f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
-        '[fibers]\nalpha = 3.0\nzeta_rms = "200 um"\nlength = "5 cm"\nkmax = 10\n'
-        'kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]\n'
-        '[stack]\nfiber_count = 10000\nD0 = "4 cm"\nLy = "2 cm"\n'
-        "[phi]\nvalue = 1.0\nstderr = 0.05\n"
-    )  # fmt: skip
+    _target_file(tmp_path / "t.toml")
     args = ["design", str(tmp_path / "t.toml"), "--out", str(tmp_path / "o"), "--close-loop",
             "--loop-beads", "128", "--loop-fibers", "4", "--loop-seeds", "1"]
     assert main(args + ["--loop-runs", str(tmp_path / "o" / "runs")]) == 2  # inside: refused
