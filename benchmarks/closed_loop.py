@@ -58,20 +58,14 @@ def rejudge(target: Path, design: dict, runs: Path, tolerance: float):
     design and its runs are unchanged: no fit, no rerun)."""
     from dataclasses import replace
 
-    import pandas as pd
-
-    from fiberlab.closed_loop import compare_loop
+    from fiberlab.closed_loop import compare_loop, load_loop_runs
     from fiberlab.design import load_design
 
     problem = load_design(target)
     problem = replace(problem, target=replace(problem.target, tolerance=tolerance))
-    tables = {}
-    for name in ("stack", "half_copy"):
-        tables[name] = {int(t.name.rsplit("_s", 1)[1]): pd.read_csv(t / "compare.csv")
-                        for t in sorted((runs / name / "tasks").glob("pld_s*"))}  # fmt: skip
+    big, small = load_loop_runs(runs)
     settings = LoopSettings(exact_spectrum=design["closed_loop"]["settings"]["exact_spectrum"])
-    return compare_loop(problem, design["best"], tables["stack"], tables["half_copy"],
-                        settings=settings)
+    return compare_loop(problem, design["best"], big, small, settings=settings)
 
 
 def main(argv=None) -> int:

@@ -51,6 +51,7 @@ __all__ = [
     "write_profiles",
     "compare_loop",
     "run_closed_loop",
+    "load_loop_runs",
 ]
 
 
@@ -149,6 +150,16 @@ def loop_scales(params: dict, settings: LoopSettings | None = None) -> dict:
     return dict(sigma_m=sigma, epsilon_J=eps, pressure_Pa=rho * eps / sigma**2)
 
 
+def _stacks(params: dict, s: LoopSettings, seeds):
+    """(seed, Stack) of the design's simulated stacks: the generator the sweep runs."""
+    from .sim.systems import make_stack
+
+    big, _ = loop_systems(params, s)
+    system = {k: v for k, v in big.items() if k != "kind"}
+    for seed in seeds:
+        yield seed, make_stack("pld", **system, seed=seed)
+
+
 def crimp_profiles(params: dict, settings: LoopSettings | None = None) -> pd.DataFrame:
     """The intrinsic shapes of the simulated fibers, in metres: a crimp profile per fiber.
 
@@ -161,14 +172,10 @@ def crimp_profiles(params: dict, settings: LoopSettings | None = None) -> pd.Dat
     DataFrame
         ``seed``, ``fiber``, ``x_m``, ``zeta_m``.
     """
-    from .sim.systems import make_stack
-
     s = LoopSettings() if settings is None else settings
-    big, _ = loop_systems(params, s)
     sigma = loop_scales(params, s)["sigma_m"]
     parts = []
-    for seed in s.seeds:
-        st = make_stack("pld", **{k: v for k, v in big.items() if k != "kind"}, seed=seed)
+    for seed, st in _stacks(params, s, s.seeds):
         for n in range(st.n_fibers):
             parts.append(pd.DataFrame({"seed": seed, "fiber": n, "x_m": st.x * sigma,
                                        "zeta_m": st.zeta0[n] * sigma}))  # fmt: skip
@@ -185,14 +192,11 @@ def contact_gap_m(params: dict, settings: LoopSettings | None = None, *, seeds=N
     """
     from .sim.forces import CONTACT_DIAMETER
     from .sim.protocol import contact_positions
-    from .sim.systems import make_stack
 
     s = LoopSettings() if settings is None else settings
-    big, _ = loop_systems(params, s)
     sigma = loop_scales(params, s)["sigma_m"]
     d0 = []
-    for seed in (s.seeds if seeds is None else seeds):
-        st = make_stack("pld", **{k: v for k, v in big.items() if k != "kind"}, seed=seed)
+    for _, st in _stacks(params, s, s.seeds if seeds is None else seeds):
         _, gap = contact_positions(st)
         d0.append((gap - st.n_fibers * CONTACT_DIAMETER) / st.n_fibers * sigma)
     d0 = np.asarray(d0)
@@ -337,7 +341,7 @@ def _target_curve(target):
 
 
 def _per_seed(seed, big, small, params, phi, problem, scales):
-    from .design import design_pressure
+    from .design import design_stress_parts
     from .sim.analysis import extrapolate_resolution
 
     def usable(t):  # a stress to compare in ln P: compressed, in the thin-fiber range
@@ -351,8 +355,7 @@ def _per_seed(seed, big, small, params, phi, problem, scales):
     else:
         t, P_big = conv, conv["P2d"].to_numpy(float)
     d_m = t["d"].to_numpy(float) * scales["sigma_m"]
-    d0_design = params["D0_m"] / math.sqrt(params["fiber_count"])
-    x = d0_design / d_m
+    x = _d0_design_m(params) / d_m
     out = pd.DataFrame({
         "seed": seed, "step": t["step"].to_numpy(int), "D_over_D0": t["D_over_D0"].to_numpy(float),
         "d_sigma": t["d"].to_numpy(float), "d_m": d_m, "x": x,
@@ -362,11 +365,9 @@ def _per_seed(seed, big, small, params, phi, problem, scales):
         "P_self_Pa": t["P_self"].to_numpy(float) * scales["pressure_Pa"],
     })  # fmt: skip
     # x ≤ 1 (a gap wider than the design's first contact): the design predicts no stress
-    xc = np.maximum(x, 1.0)
-    P_d = design_pressure(xc, params, phi=phi.value, quality=problem.quality)
-    P_d0 = design_pressure(xc, params, phi=0.0, quality=problem.quality)
-    out["P_design_Pa"] = np.where(x > 1, P_d, 0.0)
-    out["P_self_design_Pa"] = np.where(x > 1, (P_d - P_d0) / phi.value, 0.0)
+    pr, ps = design_stress_parts(np.maximum(x, 1.0), params, quality=problem.quality)
+    out["P_design_Pa"] = np.where(x > 1, pr + phi.value * ps, 0.0)
+    out["P_self_design_Pa"] = np.where(x > 1, ps, 0.0)
     # the design's model applied to the simulated fibers themselves (their own spectrum
     # and first contact): what is left between it and P_sim is Φ_num's own error
     out["P_real_Pa"] = out["P_ref_Pa"] + phi.value * out["P_self_Pa"]
@@ -388,6 +389,11 @@ def _table_residual(alpha, phi_model) -> float:
     i = int(np.searchsorted(a, alpha))
     near = c.iloc[sorted({max(i - 1, 0), min(i, a.size - 1)})]
     return float(near["rms_log_max"].max())
+
+
+def _d0_design_m(params) -> float:
+    """The first-contact gap per layer the design assumes: D0/𝒩, 𝒩 = √N."""
+    return params["D0_m"] / math.sqrt(params["fiber_count"])
 
 
 def _geo(g, col):
@@ -432,7 +438,7 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     runs = pd.concat(parts, ignore_index=True)
     # step 0 is first contact: its d is the gap per layer the fibers touch at
     d0_sim = float(np.mean([b["d"].iloc[0] for b in big.values()])) * scales["sigma_m"]
-    d0_design = params["D0_m"] / math.sqrt(params["fiber_count"])
+    d0_design = _d0_design_m(params)
     tol = float(problem.target.tolerance) if problem.target.x.size else min(
         [f.tolerance for f in problem.target.features] or [0.1])  # fmt: skip
     notes = []
@@ -568,12 +574,32 @@ def run_closed_loop(problem, params: dict, out_dir, *, settings: LoopSettings | 
         path.write_text(sweep_toml(name, system, s.seeds, protocol=s.protocol, fire=s.fire,
                                    analysis=s.analysis))  # fmt: skip
         runs = (out / "runs" if runs_dir is None else Path(runs_dir)) / name
-        summary = run_sweep(path, out_dir=runs, jobs=jobs, progress=progress)
-        tables[name] = {}
-        for _, row in summary.iterrows():
-            if row["status"] != "converged" and row["status"] != "partial":
-                raise ConfigError(f"closed-loop simulation {row['task']} failed: "
-                                  f"{row.get('error', row['status'])}", path)  # fmt: skip
-            tables[name][int(row["seed"])] = pd.read_csv(Path(row["folder"]) / "compare.csv")
+        tables[name] = _tables(run_sweep(path, out_dir=runs, jobs=jobs, progress=progress), path)
     return compare_loop(problem, params, tables["stack"], tables.get("half_copy"), settings=s,
                         seconds=time.perf_counter() - t0)
+
+
+def _tables(summary: pd.DataFrame, where) -> dict:
+    """Seed → compare table of a sweep's summary; a task that failed is a ConfigError."""
+    tables = {}
+    for _, row in summary.iterrows():
+        if row["status"] not in ("converged", "partial"):
+            raise ConfigError(f"closed-loop simulation {row['task']} failed: "
+                              f"{row.get('error', row['status'])}", where)  # fmt: skip
+        tables[int(row["seed"])] = pd.read_csv(Path(row["folder"]) / "compare.csv")
+    return tables
+
+
+def load_loop_runs(runs_dir) -> tuple:
+    """(stack, half_copy) seed → compare table of a closed loop's finished runs in
+    ``runs_dir`` (``--loop-runs``, or ``closed_loop/runs`` of a design folder), read from the
+    sweeps' summaries; half_copy is None when the loop ran without copies."""
+    runs_dir = Path(runs_dir)
+    found = {}
+    for name in ("stack", "half_copy"):
+        summary = runs_dir / name / "summary.csv"
+        if summary.exists():
+            found[name] = _tables(pd.read_csv(summary), summary)
+    if "stack" not in found:
+        raise ConfigError("no closed-loop runs here (no stack/summary.csv)", runs_dir)
+    return found["stack"], found.get("half_copy")

@@ -46,6 +46,7 @@ __all__ = [
     "DesignProblem",
     "DesignResult",
     "design_pressure",
+    "design_stress_parts",
     "tangent_stiffness",
     "misfit",
     "solve_design",
@@ -224,12 +225,19 @@ def design_pressure(x, params: dict, *, phi: float, quality="standard") -> np.nd
     >>> [f"{v:.3g}" for v in design_pressure([1.0, 1.25, 2.5], p, phi=1.0)]
     ['0', '4.25', '23']
     """
+    pr, ps = design_stress_parts(x, params, quality=quality)
+    return pr + phi * ps
+
+
+def design_stress_parts(x, params: dict, *, quality="standard") -> tuple:
+    """(ρ P_ref, ρ P_self) in Pa at compressions x = D0/D of the stack ``params`` describes:
+    the two parts :func:`design_pressure` adds as P_ref + Φ P_self (one EOS build)."""
     from .compression import stack_stress
     from .spectra import pld_spectrum
 
     x = np.atleast_1d(np.asarray(x, float))
     if x.size == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     q, z = pld_spectrum(params["length_m"], params["zeta_rms_m"], params["alpha"],
                         kmin=int(params["kmin"]), kmax=int(params["kmax"]))  # fmt: skip
     n = float(params["fiber_count"])
@@ -238,7 +246,7 @@ def design_pressure(x, params: dict, *, phi: float, quality="standard") -> np.nd
         D0_m=params["D0_m"], planes=math.sqrt(n), rho_per_m=math.sqrt(n) / params["Ly_m"],
         quality=quality,
     )  # fmt: skip
-    return pr + phi * ps
+    return pr, ps
 
 
 def tangent_stiffness(x, params, *, phi, quality="standard", h=1e-4) -> np.ndarray:

@@ -12,6 +12,7 @@ from fiberlab.closed_loop import (
     compare_loop,
     contact_gap_m,
     crimp_profiles,
+    load_loop_runs,
     loop_scales,
     loop_systems,
     run_closed_loop,
@@ -210,6 +211,15 @@ def test_loop_runs_are_kept_outside_and_read_back(tmp_path):
     again = json.loads((tmp_path / "o" / "design.json").read_text())["closed_loop"]
     assert task.stat().st_mtime_ns == stamp  # read back, not rerun
     assert again["dev_target"] == first["dev_target"] and again["verdict"] == first["verdict"]
+    # the same runs, read back without the CLI, give the same comparison
+    from fiberlab.design import load_design
+
+    big, small = load_loop_runs(tmp_path / "runs")
+    assert set(big) == set(small) == {100}
+    best = json.loads((tmp_path / "o" / "design.json").read_text())["best"]
+    settings = LoopSettings(n_fibers=4, n_beads=128, seeds=(100,))
+    res = compare_loop(load_design(tmp_path / "t.toml"), best, big, small, settings=settings)
+    assert res.dev_target == pytest.approx(first["dev_target"], rel=1e-12)
 
 
 @pytest.mark.parametrize("alpha", [2.0, 3.0, 4.0])
