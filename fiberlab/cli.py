@@ -236,12 +236,26 @@ def _close_loop(problem, res, settings, tmp, args):
             f"({', '.join(map(str, settings.seeds))}) of {settings.n_fibers} fibers × "
             f"{settings.n_beads} beads, {how}; against the design's model applied to the "
             f"simulated fibers' own spectrum, worst {loop.dev_realised:.2f} tolerance units. "
-            f"The prediction uses Φ = {loop.phi}"
+            f"The prediction uses {_loop_phi_text(problem, loop)}"
             f"{', whose own errors are ' + '; '.join(own) if own else ''}; "
             f"{loop.seconds:.0f} s.")  # fmt: skip
+    for f in loop.features.itertuples():
+        text += (f" Feature {f.kind} at {f.at:.4g}: simulated {f.simulated:.4g} against "
+                 f"{f.target:.4g} ({f.dev:.2f} tolerance units)." if f.dev == f.dev else
+                 f" Feature {f.kind} at {f.at:.4g}: not measured ({f.note}).")  # fmt: skip
     if loop.notes:
         text += " Notes: " + "; ".join(loop.notes) + "."
     return loop, text, _png(fig)
+
+
+def _loop_phi_text(problem, loop) -> str:
+    if not problem.phi.local:
+        return f"Φ = {loop.phi}"
+    m = loop.mean[loop.mean["in_window"]] if len(loop.mean) else loop.mean
+    if not len(m):
+        return "the local Φ of the table's runs"
+    return (f"the local Φ of the table's runs, {m['phi_design'].min():.3g}–"
+            f"{m['phi_design'].max():.3g} over the window")  # fmt: skip
 
 
 def _parse_changes(items) -> dict:

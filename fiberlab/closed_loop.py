@@ -50,6 +50,7 @@ __all__ = [
     "contact_gap_m",
     "write_profiles",
     "compare_loop",
+    "sim_features",
     "run_closed_loop",
     "load_loop_runs",
 ]
@@ -236,7 +237,8 @@ class ClosedLoopResult:
         The same window in the target's D0/D.
     dev_target, dev_design : float
         Largest |ln(P_sim/P)| in the window, in units of ln(1 + tolerance), against the
-        target's points (NaN where none falls in the window) and against the design's EOS.
+        target's points (NaN where none falls in the window) and features (the largest over
+        both) and against the design's EOS.
     dev_big : float
         ``dev_target`` (or ``dev_design``) of the ``n_beads`` runs alone, without the
         extrapolation.
@@ -246,7 +248,9 @@ class ClosedLoopResult:
         the sampling of a few simulated fibers.
     tolerance : float
     phi : Estimate
-        The Φ of the design's prediction.
+        The Φ of the design's prediction; with a local Φ (``[phi] local``), the table's
+        window Φ_num at the design's α, for reference (the prediction's Φ per step is the
+        ``phi_design`` column of ``runs`` and ``mean``); NaN where the table has none.
     phi_seed_std : float
         Φ_num's spread over the table's seeds at the design's α (how far one stack scatters).
     phi_sim : float
@@ -268,6 +272,12 @@ class ClosedLoopResult:
     params : dict
         The design simulated (SI).
     seconds : float
+    features : DataFrame
+        The target's features measured on the simulated seed mean inside the window
+        (:func:`sim_features`); they count in ``dev_target`` and the verdict like points.
+    dev_all_steps : float
+        ``dev_target`` over every compressed step with a target point, inside the window or
+        not (for information; the verdict is the window's).
     """
 
     runs: pd.DataFrame
@@ -290,6 +300,8 @@ class ClosedLoopResult:
     settings: LoopSettings
     params: dict = field(default_factory=dict)
     seconds: float = math.nan
+    features: pd.DataFrame = field(default_factory=lambda: sim_features((), None))
+    dev_all_steps: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -308,6 +320,7 @@ class ClosedLoopResult:
             "window_D_over_D0": list(self.window) if self.window else None,
             "window_D0_over_D": list(self.x_window) if self.x_window else None,
             "dev_target": self.dev_target,
+            "dev_all_steps": self.dev_all_steps,
             "dev_design": self.dev_design,
             "dev_without_extrapolation": self.dev_big,
             "dev_realised": self.dev_realised,
@@ -320,10 +333,72 @@ class ClosedLoopResult:
             "d0_design_m": self.d0_design_m,
             "d0_sim_m": self.d0_sim_m,
             "notes": list(self.notes),
+            "features": self.features.to_dict(orient="records"),
             "settings": self.settings.to_dict(),
             "design": self.params,
             "seconds": self.seconds,
         }
+
+
+def sim_features(features, window_mean) -> pd.DataFrame:
+    """The target's features measured on the simulated stack, inside its mean-field window.
+
+    Parameters
+    ----------
+    features : sequence of fiberlab.design.Feature
+    window_mean : DataFrame or None
+        The seed-mean steps in the window (``x`` = D0/D on the design's axis, ``P_sim_Pa``).
+
+    Returns
+    -------
+    DataFrame
+        One row per feature: ``kind``, ``at``, ``target``, ``tolerance``, ``simulated``,
+        ``dev`` (|ln simulated/target| in units of ln(1 + tolerance); NaN when not measured,
+        +inf when the simulated value is not positive), ``slope`` (d ln P/d ln x at a
+        compression feature's crossing) and ``note`` (why not, or why infinite).
+        Pressure: ln P interpolated linearly in ln x between the
+        steps; stiffness: K = P d ln P/d ln x, the slope by second-order differences
+        (``numpy.gradient``) interpolated the same way; compression: the first x where P
+        reaches the value.  Nothing is taken from outside the window.
+    """
+    cols = ["kind", "at", "target", "tolerance", "simulated", "dev", "slope", "note"]
+    rows = []
+    m = None
+    if window_mean is not None and len(window_mean) >= 2:
+        m = window_mean.sort_values("x")
+        lx = np.log(m["x"].to_numpy(float))
+        lp = np.log(m["P_sim_Pa"].to_numpy(float))
+    for f in features:
+        sim, note, slope = math.nan, "", math.nan
+        if m is None:
+            note = "fewer than 2 window steps"
+        elif f.kind in ("pressure", "stiffness"):
+            la = math.log(f.at)
+            if not lx[0] <= la <= lx[-1]:
+                note = (f"D0/D = {f.at:g} lies outside the window "
+                        f"({math.exp(lx[0]):.3g}–{math.exp(lx[-1]):.3g})")  # fmt: skip
+            else:
+                sim = math.exp(np.interp(la, lx, lp))
+                if f.kind == "stiffness":
+                    sim *= float(np.interp(la, lx, np.gradient(lp, lx)))
+        else:
+            above = np.flatnonzero(lp >= math.log(f.at))
+            if above.size == 0 or above[0] == 0:
+                note = (f"P = {f.at:.3g} Pa is not crossed inside the window "
+                        f"({math.exp(lp.min()):.3g}–{math.exp(lp.max()):.3g} Pa)")  # fmt: skip
+            else:
+                j = above[0]
+                slope = (lp[j] - lp[j - 1]) / (lx[j] - lx[j - 1])
+                sim = math.exp(lx[j - 1] + (math.log(f.at) - lp[j - 1]) / slope)
+        if sim > 0:
+            dev = abs(math.log(sim / f.value)) / math.log1p(f.tolerance)
+        elif sim == sim:  # measured, but not positive (a stiffness where the mean falls)
+            dev, note = math.inf, f"the simulated {f.kind} is {sim:.3g}, not positive"
+        else:
+            dev = math.nan
+        rows.append(dict(kind=f.kind, at=f.at, target=f.value, tolerance=f.tolerance,
+                         simulated=sim, dev=dev, slope=slope, note=note))  # fmt: skip
+    return pd.DataFrame(rows, columns=cols)
 
 
 def _target_curve(target):
@@ -340,7 +415,7 @@ def _target_curve(target):
     return f
 
 
-def _per_seed(seed, big, small, params, phi, problem, scales):
+def _per_seed(seed, big, small, params, phi, spread, problem, scales):
     from .design import design_stress_parts
     from .sim.analysis import extrapolate_resolution
 
@@ -365,12 +440,27 @@ def _per_seed(seed, big, small, params, phi, problem, scales):
         "P_self_Pa": t["P_self"].to_numpy(float) * scales["pressure_Pa"],
     })  # fmt: skip
     # x ≤ 1 (a gap wider than the design's first contact): the design predicts no stress
-    pr, ps = design_stress_parts(np.maximum(x, 1.0), params, quality=problem.quality)
-    out["P_design_Pa"] = np.where(x > 1, pr + phi.value * ps, 0.0)
+    xc = np.maximum(x, 1.0)
+    pr, ps = design_stress_parts(xc, params, quality=problem.quality)
+    lp = problem.phi.profile(params, xc)
+    if lp is None:
+        f_d = np.full(x.shape, phi.value)
+        f_err, f_std = np.full(x.shape, phi.stderr), np.full(x.shape, spread)
+        # the design's model applied to the simulated fibers themselves (their own spectrum
+        # and first contact): what is left between it and P_sim is Φ_num's own error
+        f_real = f_d
+        out_phi = np.zeros(x.shape, bool)
+    else:
+        f_d, f_err, f_std = lp.phi, lp.stderr, lp.std
+        out_phi = ~lp.inside
+        d_over_zeta = t["d"].to_numpy(float) / t["zeta_rms"].to_numpy(float)
+        f_real = _table.local_phi(params["alpha"], d_over_zeta,
+                                  kmax=problem.phi.kmax_table).phi  # fmt: skip
+    out["phi_design"], out["phi_design_stderr"], out["phi_design_std"] = f_d, f_err, f_std
+    out["phi_outside"] = out_phi
+    out["P_design_Pa"] = np.where(x > 1, pr + f_d * ps, 0.0)
     out["P_self_design_Pa"] = np.where(x > 1, ps, 0.0)
-    # the design's model applied to the simulated fibers themselves (their own spectrum
-    # and first contact): what is left between it and P_sim is Φ_num's own error
-    out["P_real_Pa"] = out["P_ref_Pa"] + phi.value * out["P_self_Pa"]
+    out["P_real_Pa"] = out["P_ref_Pa"] + f_real * out["P_self_Pa"]
     f = _target_curve(problem.target)
     out["P_target_Pa"] = f(x) if f is not None else np.nan
     return out
@@ -394,6 +484,12 @@ def _table_residual(alpha, phi_model) -> float:
 def _d0_design_m(params) -> float:
     """The first-contact gap per layer the design assumes: D0/𝒩, 𝒩 = √N."""
     return params["D0_m"] / math.sqrt(params["fiber_count"])
+
+
+def _nanmax(v) -> float:
+    v = np.asarray(v, float)
+    v = v[~np.isnan(v)]
+    return float(v.max()) if v.size else math.nan
 
 
 def _geo(g, col):
@@ -422,7 +518,12 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     from .sim.analysis import fit_phi, mean_field_window
 
     s = LoopSettings() if settings is None else settings
-    phi = problem.phi(params["alpha"])
+    try:
+        phi = problem.phi(params["alpha"])
+    except ValueError:  # a local Φ needs no window Φ_num: the table may have none here
+        if not problem.phi.local:
+            raise
+        phi = Estimate(math.nan, math.nan)
     try:
         spread = _table.phi_seed_std(params["alpha"], kmax=problem.phi.kmax_table) \
             if problem.phi.source == "simulation" else math.nan
@@ -434,7 +535,7 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         raise ValueError(f"half-size copies for seeds {sorted(small)}, runs for {sorted(big)}")
     scales = loop_scales(params, s)
     parts = [_per_seed(seed, big[seed], None if small is None else small[seed], params, phi,
-                       problem, scales) for seed in sorted(big)]  # fmt: skip
+                       spread, problem, scales) for seed in sorted(big)]  # fmt: skip
     runs = pd.concat(parts, ignore_index=True)
     # step 0 is first contact: its d is the gap per layer the fibers touch at
     d0_sim = float(np.mean([b["d"].iloc[0] for b in big.values()])) * scales["sigma_m"]
@@ -455,6 +556,9 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         for col in ("d_m", "d_sigma", "x", "P_big_Pa", "P_ref_Pa", "P_self_Pa", "P_design_Pa",
                     "P_target_Pa", "P_self_design_Pa", "P_real_Pa"):  # fmt: skip
             row[col] = _geo(g, col)
+        for col in ("phi_design", "phi_design_stderr", "phi_design_std"):
+            row[col] = float(g[col].mean())
+        row["phi_outside"] = bool(g["phi_outside"].any())
         rows.append(row)
     mean = pd.DataFrame(rows)
     window, phi_sim = None, math.nan
@@ -479,9 +583,9 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     inw = mean[mean["in_window"]] if len(mean) else mean
     lt = math.log1p(tol)
 
-    def dev(sim, ref):
+    def dev(sim, ref, rows=inw):
         with np.errstate(divide="ignore"):
-            v = np.log(inw[sim].to_numpy(float) / inw[ref].to_numpy(float))
+            v = np.log(rows[sim].to_numpy(float) / rows[ref].to_numpy(float))
         # NaN: no target there; ±inf (a stress the design says is zero) counts as a miss
         v = v[~np.isnan(v)]
         return (float(np.max(np.abs(v)) / lt), int(v.size)) if v.size else (math.nan, 0)
@@ -490,14 +594,23 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         dev("P_sim_Pa", "P_target_Pa"), dev("P_sim_Pa", "P_design_Pa"),
         dev("P_sim_Pa", "P_real_Pa"))  # fmt: skip
     dev_b = dev("P_big_Pa", "P_target_Pa" if n_t else "P_design_Pa")[0]
+    # for information: every compressed step, inside the window or not (a local Φ claims the
+    # whole compression; the verdict stays with the window)
+    dev_all = dev("P_sim_Pa", "P_target_Pa", mean[mean["P_sim_Pa"] > 0])[0] if len(mean) \
+        else math.nan
     cal = {"phi_stderr": math.nan, "phi_seed_spread": math.nan, "window_residual": math.nan,
            "sampling": math.nan}  # fmt: skip
     if len(inw):
-        share = (phi.value * inw["P_self_Pa"] / (inw["P_ref_Pa"] + phi.value * inw["P_self_Pa"]))
-        share = float(share.max())
-        cal["phi_stderr"] = share * phi.stderr / phi.value
-        cal["phi_seed_spread"] = share * spread / phi.value / math.sqrt(n_seeds)
-        cal["window_residual"] = residual
+        f = inw["phi_design"].to_numpy(float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share_i = f * inw["P_self_Pa"] / (inw["P_ref_Pa"] + f * inw["P_self_Pa"])
+            share_i = share_i.to_numpy(float)
+            cal["phi_stderr"] = _nanmax(share_i * inw["phi_design_stderr"] / f)
+            cal["phi_seed_spread"] = _nanmax(share_i * inw["phi_design_std"] / f) \
+                / math.sqrt(n_seeds)
+        share = _nanmax(share_i)
+        # a local Φ follows the drift inside the window that one Φ per α leaves as residual
+        cal["window_residual"] = math.nan if problem.phi.local else residual
         # the simulated fibers are a sample of the spectrum: their own P_self differs from
         # the design's by this much (it shrinks as 1/√(fibers simulated))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -506,21 +619,41 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         cal["sampling"] = float(samp.max()) * share if samp.size else math.nan
     x_window = (float(inw["x"].min()), float(inw["x"].max())) if len(inw) else None
     band = math.hypot(*[v for v in cal.values() if np.isfinite(v)])
+    feats = sim_features(problem.target.features, inw)
+    judged = feats[feats["dev"].notna()] if len(feats) else feats
+    points = bool(window is not None and len(inw)
+                  and n_t >= min(s.window().min_points, len(inw)))  # fmt: skip
+    # every item compared: the window's points (one tolerance; fewer than the criterion's
+    # steps alone never make a comparison, but they count once a feature does) and the
+    # features (each its own tolerance; a compression feature's error is in ln x, so the
+    # prediction's stress errors enter it divided by the local d ln P/d ln x)
+    use_points = n_t > 0 and (points or len(judged) > 0)
+    worst = ([dev_t] if use_points else []) + [float(v) for v in judged["dev"]]
+    in_band = ([dev_t * lt <= lt + band] if use_points else []) + [
+        bool(d * math.log1p(t) <= math.log1p(t) + band / (sl if k == "compression" else 1.0))
+        for d, t, k, sl in zip(judged["dev"], judged["tolerance"], judged["kind"],
+                               judged["slope"], strict=True)]  # fmt: skip
+    if worst:
+        dev_t = max(worst)
+    what = ", ".join(([f"{n_t} step{'s' if n_t != 1 else ''}"] if use_points else []) + (
+        [f"{len(judged)} of {len(feats)} features"] if len(feats) else []))  # fmt: skip
 
     if window is None or not len(inw):
         verdict = ("not compared: the simulated stack has no mean-field window "
                    f"({s.window().describe()})")
-    elif n_t < min(s.window().min_points, len(inw)):
+    elif not worst:
+        why = "; ".join(feats["note"]) if len(feats) else ""
         verdict = (f"not compared with the target: {n_t} of the {len(inw)} steps of the "
                    f"mean-field window (D0/D {x_window[0]:.3g}–{x_window[1]:.3g}) lie within "
-                   f"the target's points; against the design's own EOS: worst {dev_d:.2f} "
-                   f"tolerance units")
+                   f"the target's points" + (f", and no feature lies in it ({why})" if why
+                                             else "")
+                   + f"; against the design's own EOS: worst {dev_d:.2f} tolerance units")
     else:
-        where = f"D0/D {x_window[0]:.3g}–{x_window[1]:.3g}, {n_t} steps"
+        where = f"D0/D {x_window[0]:.3g}–{x_window[1]:.3g}, {what}"
         if dev_t <= 1:
             verdict = (f"meets the target within ±{tol:.0%} in the mean-field window ({where}; "
                        f"worst {dev_t:.2f} tolerance units)")
-        elif dev_t * lt <= lt + band:
+        elif all(in_band):
             verdict = (f"misses the target's ±{tol:.0%} in the mean-field window ({where}; "
                        f"worst {dev_t:.2f} tolerance units) but lies within it widened by the "
                        f"stated errors of the prediction (±{band:.0%})")
@@ -528,6 +661,11 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
             verdict = (f"misses the target in the mean-field window ({where}; worst "
                        f"{dev_t:.2f} tolerance units, beyond the prediction's stated errors "
                        f"±{band:.0%})")
+    if problem.phi.local and len(inw) and "phi_outside" in inw:
+        k = int(inw["phi_outside"].sum())
+        if k:
+            notes.append(f"{k} of the {len(inw)} window steps lie at gaps the local-Φ record "
+                         "does not reach (Φ held at its nearest measured value there)")
     if abs(d0_sim / d0_design - 1) > 0.1:
         notes.append(
             f"the design assumes first contact at d0 = {d0_design:.3g} m per layer; its "
@@ -539,7 +677,8 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
         dev_design=dev_d, dev_big=dev_b, dev_realised=dev_r, tolerance=tol, phi=phi,
         phi_seed_std=spread, phi_sim=phi_sim,
         calibration=cal, d0_design_m=d0_design, d0_sim_m=d0_sim, verdict=verdict,
-        notes=tuple(notes), settings=s, params=dict(params), seconds=seconds,
+        notes=tuple(notes), settings=s, params=dict(params), seconds=seconds, features=feats,
+        dev_all_steps=dev_all,
     )  # fmt: skip
 
 

@@ -7,8 +7,10 @@ D0, between plates of width L_y (𝒩 = √N stress planes, ρ = √N/L_y), give
 
     P(D0/D) = ρ [P_ref^(2d)(D) + Φ(α) P_self^(2d)(D/𝒩)].
 
-Φ comes from fiberlab's own simulations (:mod:`fiberlab.phi_num`, the shipped Φ_num(α)), or
-from a measured sample's Φ_exp, or is given.
+Φ comes from fiberlab's own simulations (:mod:`fiberlab.phi_num`), or from a measured
+sample's Φ_exp, or is given.  From the simulations it is, by default, the local Φ(α,
+d/⟨ζ0²⟩^½) of the table's runs along the compression, wherever they were recorded
+(:class:`PhiModel`), else the one Φ_num(α) per α of the shipped table.
 
 The target is a set of points P(D0/D) and/or features (the pressure or the tangent stiffness
 K = (D0/D) dP/d(D0/D) at a compression, or the compression at which P reaches a value), each
@@ -140,22 +142,67 @@ class Target:
         return int(self.x.size) + len(self.features)
 
 
+def _recorded(kmax: int) -> bool:
+    """Whether the shipped local-Φ record holds runs at ``kmax``."""
+    from .phi_num import profile_alphas
+
+    try:
+        return bool(profile_alphas(int(kmax)))
+    except OSError:  # an installation without the record: one Φ per α
+        return False
+
+
 @dataclass(frozen=True)
 class PhiModel:
     """Where Φ comes from: ``source`` is "simulation" (Φ_num(α) at ``kmax_table``), or a
-    fixed ``value`` ± ``stderr`` (given, or a measured sample's Φ_exp)."""
+    fixed ``value`` ± ``stderr`` (given, or a measured sample's Φ_exp).
+
+    With ``local`` (simulation only) Φ depends on the compression: the local Φ of the
+    table's runs at the design's gap per layer over its ⟨ζ0²⟩^½
+    (:func:`fiberlab.phi_num.local_phi`), instead of one Φ per α fitted in each run's
+    mean-field window.  ``local=None`` (the default) takes the local Φ wherever the shipped
+    record holds runs at ``kmax_table`` (the closed loop meets ±10 % targets with it, and
+    misses them by 19–66 % with one Φ per α: docs/design.md), else one Φ per α."""
 
     source: str = "simulation"
     value: float = math.nan
     stderr: float = math.nan
     kmax_table: int = 40
+    local: bool | None = None
+
+    def __post_init__(self):
+        if self.local is None:
+            object.__setattr__(self, "local", self.source == "simulation"
+                               and _recorded(self.kmax_table))  # fmt: skip
+        if self.local and self.source != "simulation":
+            raise ValueError("a local (compression-dependent) Φ comes from the simulations only")
 
     def __call__(self, alpha: float) -> Estimate:
+        """The one Φ at ``alpha`` (for a local model: the table's window Φ, for reference)."""
         if self.source == "simulation":
             from .phi_num import phi_num
 
             return phi_num(float(alpha), kmax=self.kmax_table)
         return Estimate(self.value, self.stderr)
+
+    def profile(self, params: dict, x):
+        """:class:`fiberlab.phi_num.LocalPhi` at compressions x = D0/D of the design
+        ``params`` (d/⟨ζ0²⟩^½ = D0/(x √N ⟨ζ0²⟩^½)); None unless ``local``."""
+        if not self.local:
+            return None
+        from .phi_num import local_phi
+
+        x = np.asarray(x, float)
+        d_over_zeta = params["D0_m"] / (x * math.sqrt(params["fiber_count"])
+                                        * params["zeta_rms_m"])  # fmt: skip
+        return local_phi(float(params["alpha"]), d_over_zeta, kmax=self.kmax_table)
+
+    def at(self, params: dict, x) -> np.ndarray:
+        """Φ at each compression x = D0/D of the design ``params`` (one value unless local)."""
+        x = np.asarray(x, float)
+        if self.local:
+            return self.profile(params, x).phi
+        return np.full(x.shape, self(params["alpha"]).value)
 
     def alpha_range(self) -> tuple:
         """The α where Φ is known: the measured range of the shipped table, else anything."""
@@ -163,12 +210,20 @@ class PhiModel:
             return (-math.inf, math.inf)
         from .phi_num import curve
 
+        if self.local:
+            from .phi_num import profile_alphas
+
+            a = profile_alphas(self.kmax_table)
+            return (a[0], a[-1]) if a else (math.nan, math.nan)
         c = curve(self.kmax_table)
         return (float(c["alpha"].min()), float(c["alpha"].max()))
 
     def describe(self, alpha=None) -> str:
         """Where Φ comes from; at ``alpha``, with the shipped table's flag when not "ok"."""
         if self.source == "simulation":
+            if self.local:
+                return (f"local Φ(d/⟨ζ0²⟩^½) of fiberlab's simulations (the k_max "
+                        f"{self.kmax_table} runs' profiles, seed mean)")
             text = f"Φ_num(α) of fiberlab's simulations (k_max {self.kmax_table} table)"
             if alpha is not None:
                 from .phi_num import verdict
@@ -203,7 +258,7 @@ class DesignProblem:
 # ----------------------------------------------------------------------------- forward model
 
 
-def design_pressure(x, params: dict, *, phi: float, quality="standard") -> np.ndarray:
+def design_pressure(x, params: dict, *, phi, quality="standard") -> np.ndarray:
     """P (Pa) at compressions x = D0/D ≥ 1 of the stack ``params`` describes.
 
     Parameters
@@ -213,8 +268,9 @@ def design_pressure(x, params: dict, *, phi: float, quality="standard") -> np.nd
     params : dict
         ``alpha``, ``zeta_rms_m``, ``length_m``, ``kmin``, ``kmax``, ``kappa_J_m``,
         ``fiber_count``, ``D0_m``, ``Ly_m`` (SI).
-    phi : float
-        The mean-field factor Φ.
+    phi : float, array_like or PhiModel
+        The mean-field factor Φ: one value, one per ``x``, or a :class:`PhiModel` (which
+        gives Φ at each ``x`` of this design).
     quality : {"fast", "standard", "precise"}
         Quadrature preset of P_self.
 
@@ -226,6 +282,8 @@ def design_pressure(x, params: dict, *, phi: float, quality="standard") -> np.nd
     ['0', '4.25', '23']
     """
     pr, ps = design_stress_parts(x, params, quality=quality)
+    if isinstance(phi, PhiModel):
+        phi = phi.at(params, np.atleast_1d(np.asarray(x, float)))
     return pr + phi * ps
 
 
@@ -282,8 +340,8 @@ def misfit(problem: DesignProblem, params: dict) -> np.ndarray:
             xs.append(_X_GRID)
     sizes = [x.size for x in xs]
     try:
-        phi = problem.phi(params["alpha"]).value
-        P = design_pressure(np.concatenate(xs), params, phi=phi, quality=problem.quality)
+        P = design_pressure(np.concatenate(xs), params, phi=problem.phi,
+                            quality=problem.quality)  # fmt: skip
     except (ValueError, ZeroDivisionError, FloatingPointError, OverflowError):
         return out
     parts = np.split(P, np.cumsum(sizes)[:-1])
@@ -525,10 +583,41 @@ def solve_design(
     tradeoffs = _tradeoffs(problem, U[ok], lo, hi)
     return DesignResult(
         best=best, best_misfit=float(worst[ib]), samples=samples, ranges=ranges,
-        degenerate=degenerate, tradeoffs=tradeoffs, phi=problem.phi(best["alpha"]),
-        phi_source=problem.phi.describe(best["alpha"]), evaluations=f.n,
+        degenerate=degenerate, tradeoffs=tradeoffs, phi=_window_phi(problem, best["alpha"]),
+        phi_source=_phi_source(problem, best), evaluations=f.n,
         seconds=time.perf_counter() - t0,
     )  # fmt: skip
+
+
+def _window_phi(problem, alpha) -> Estimate:
+    """Φ at ``alpha``; for a local Φ the table's window value, for reference (NaN where the
+    table has none: a local design does not need it)."""
+    try:
+        return problem.phi(alpha)
+    except ValueError:
+        if not problem.phi.local:
+            raise
+        return Estimate(math.nan, math.nan)
+
+
+def _phi_source(problem, best) -> str:
+    """Where Φ comes from; for a local Φ also its range over the target at the best design."""
+    text = problem.phi.describe(best["alpha"])
+    x = problem.target.x
+    if not problem.phi.local or not x.size:
+        return text
+    try:
+        lp = problem.phi.profile(best, x)
+    except ValueError as exc:
+        return f"{text} ({exc})"
+    text += (f"; at the best design Φ runs from {lp.phi.min():.3g} to {lp.phi.max():.3g} over "
+             f"the target's D0/D (seed spread up to ±{np.nanmax(lp.std):.2g}, "
+             f"{lp.n_seeds} seeds)")  # fmt: skip
+    if not lp.inside.all():
+        text += (f"; {int((~lp.inside).sum())} of the target's points lie outside the simulated "
+                 f"gaps d/⟨ζ0²⟩^½ {lp.d_over_zeta_range[0]:.3g}–{lp.d_over_zeta_range[1]:.3g} "
+                 "(Φ held at the nearest end there)")  # fmt: skip
+    return text
 
 
 def _extremes(f, problem, u_best, cont, lo, hi):
@@ -834,6 +923,16 @@ def _results_sample(path, sample, what):
 
 
 def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
+    extra = set(p) - {"kmax_table", "value", "stderr", "local"}
+    if extra:
+        raise ConfigError(f"unknown key(s) {sorted(extra)} in [phi] (allowed: kmax_table, "
+                          "value, stderr, local)", path)  # fmt: skip
+    local = p.get("local")
+    if local is not None and not isinstance(local, bool):
+        raise ConfigError(f"[phi] local = {show_value(local)}: give true or false", path)
+    if local and ("value" in p or calibration is not None):
+        raise ConfigError("[phi] local = true takes Φ from the simulations: it cannot go with "
+                          "a given value or --calibration", path)  # fmt: skip
     if calibration is not None:
         _, v = _results_sample(calibration, sample, "calibration")
         phi, err = v.get("phi_exp"), v.get("phi_exp_stderr")
@@ -842,6 +941,9 @@ def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
                               calibration)  # fmt: skip
         err = float(err) if isinstance(err, int | float) else math.nan
         return PhiModel(source=f"Φ_exp of sample {sample}", value=float(phi), stderr=err)
+    if "stderr" in p and "value" not in p:
+        raise ConfigError("[phi] stderr needs a value (the simulations' Φ carries its own)",
+                          path)  # fmt: skip
     if "value" in p:
         value = _quantity(p["value"], "", "[phi] value", path)
         err = _quantity(p.get("stderr", math.nan), "", "[phi] stderr", path)
@@ -853,7 +955,20 @@ def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
     if want not in have:
         raise ConfigError(f"[phi] kmax_table = {want}: the Φ_num table has k_max {have}; "
                           "give kmax_table", path)  # fmt: skip
-    return PhiModel(source="simulation", kmax_table=want)
+    if local is None:
+        return PhiModel(source="simulation", kmax_table=want)  # local where recorded
+    if local:
+        from .phi_num import load_profiles
+
+        try:
+            have_p = sorted(int(k) for k in load_profiles()["kmax"].unique())
+        except OSError as exc:
+            raise ConfigError(f"[phi] local = true: the local-Φ record is missing from this "
+                              f"installation ({exc.__class__.__name__})", path) from None
+        if want not in have_p:
+            raise ConfigError(f"[phi] local = true at kmax_table = {want}: local-Φ profiles "
+                              f"were recorded at k_max {have_p} only", path)  # fmt: skip
+    return PhiModel(source="simulation", kmax_table=want, local=local)
 
 
 # ----------------------------------------------------------------------------- what-if

@@ -12,11 +12,18 @@ withheld, and :func:`phi_num` says so.
 
 Φ_num depends on the highest mode kept (for α ≤ 3 P_self is set by the short modes), so every
 value is quoted with its k_max.
+
+The record ``fiberlab/data/phi_num_profiles.csv`` keeps every step of the table's runs (their
+local Φ along the compression, extrapolated as the table is), written by
+``python pipelines/phi_num.py --stage profiles --ship``: :func:`local_phi` averages it into a
+Φ that depends on the gap per layer over ⟨ζ0²⟩^½, which ``fiberlab design`` uses with
+``[phi] local = true``.
 """
 
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
@@ -36,10 +43,17 @@ __all__ = [
     "phi_num",
     "phi_seed_std",
     "verdict",
+    "PROFILES",
+    "load_profiles",
+    "LocalPhi",
+    "local_phi",
+    "profile_alphas",
 ]
 
 #: the shipped table, relative to the package
 TABLE = "data/phi_num.csv"
+#: the shipped per-step record of the table's runs (local Φ along each compression)
+PROFILES = "data/phi_num_profiles.csv"
 
 # The settings the shipped table was measured with (``pipelines/phi_num.py`` runs them;
 # ``fiberlab design --close-loop`` simulates a design with them, so that its stack is the
@@ -164,3 +178,178 @@ def verdict(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
     flags = [f"α = {r.alpha:g}: {r.verdict}" for r in near.itertuples()
              if not str(r.verdict).startswith("ok")]  # fmt: skip
     return "ok" if not flags else "; ".join(dict.fromkeys(flags))
+
+
+# ---------------------------------------------------------------------------- local Φ profiles
+
+
+@functools.lru_cache(maxsize=1)
+def _read_profiles() -> pd.DataFrame:
+    with resources.files("fiberlab").joinpath(PROFILES).open("rb") as f:
+        return pd.read_csv(f)
+
+
+def load_profiles() -> pd.DataFrame:
+    """The shipped per-step record of the Φ_num runs, as a new DataFrame.
+
+    One row per (α, k_max, seed, step) of a production run: ``D_over_D0``, the gap per
+    layer ``d`` and the stack's realised ⟨ζ0²⟩^½ ``zeta_rms`` (both in σ), ``P2d``, ``P_ref``
+    and ``P_self`` (ε/σ²) of the 1000-bead run, its local Φ ``phi_local`` and
+    ``phi_local_inf``, the local Φ extrapolated to infinite bead resolution with the run's
+    half-size copy (NaN where the copy did not converge).  Written by
+    ``python pipelines/phi_num.py --stage profiles --ship``; the runs themselves are not kept.
+
+    Examples
+    --------
+    >>> p = load_profiles()
+    >>> {"alpha", "kmax", "seed", "d", "zeta_rms", "phi_local_inf"} <= set(p.columns)
+    True
+    """
+    return _read_profiles().copy()
+
+
+@dataclass(frozen=True)
+class LocalPhi:
+    """Φ along the compression, at gaps per layer d/⟨ζ0²⟩^½ (arrays of one shape).
+
+    Attributes
+    ----------
+    phi : ndarray
+        Seed mean of the local Φ (extrapolated to infinite bead resolution), linear in α
+        between the measured α and in ln(d/⟨ζ0²⟩^½) between the steps.
+    stderr : ndarray
+        Its standard error over the seeds (between two measured α, the two means' errors
+        weighted and added in quadrature); NaN where an α has a single seed.
+    std : ndarray
+        The seeds' spread (standard deviation): how far one stack of the table's size
+        scatters around ``phi``.
+    inside : ndarray of bool
+        Where every seed at the neighbouring α was simulated; outside, each seed's profile is
+        held at its own nearest measured value before the mean: not a measurement.
+    n_seeds : int
+        Seeds averaged (the fewest of the neighbouring α).
+    d_over_zeta_range : tuple
+        The range where ``inside`` holds.
+    """
+
+    phi: np.ndarray
+    stderr: np.ndarray
+    std: np.ndarray
+    inside: np.ndarray
+    n_seeds: int
+    d_over_zeta_range: tuple
+
+
+def _seed_curves(p: pd.DataFrame, alpha: float, kmax: int) -> list:
+    """[(ln d/ζ ascending, local Φ_∞)] per seed at one measured α."""
+    g = p[(p["alpha"] == alpha) & (p["kmax"] == kmax)]
+    out = []
+    for _, s in g.groupby("seed"):
+        s = s[np.isfinite(s["phi_local_inf"]) & (s["d"] > 0)]
+        if len(s) < 2:
+            continue
+        y = np.log(s["d"].to_numpy(float) / s["zeta_rms"].to_numpy(float))
+        o = np.argsort(y)
+        out.append((y[o], s["phi_local_inf"].to_numpy(float)[o]))
+    return out
+
+
+_SPLIT: dict = {}
+
+
+def _split(p: pd.DataFrame) -> dict:
+    """The seed curves of one record, computed once per record object (a design calls
+    :func:`local_phi` thousands of times)."""
+    hit = _SPLIT.get(id(p))
+    if hit is None or hit[0] is not p:
+        _SPLIT.clear()
+        hit = _SPLIT[id(p)] = (p, {})
+    return hit[1]
+
+
+def profile_alphas(kmax: int = 40, *, profiles: pd.DataFrame | None = None) -> list:
+    """The α at which the record has usable local-Φ profiles at ``kmax`` (ascending)."""
+    p = _read_profiles() if profiles is None else profiles
+    cache = _split(p)
+    key = ("alphas", int(kmax))
+    if key not in cache:
+        cache[key] = sorted(float(a) for a in p.loc[p["kmax"] == int(kmax), "alpha"].unique()
+                            if _cached_curves(p, float(a), int(kmax)))  # fmt: skip
+    return cache[key]
+
+
+def _cached_curves(p: pd.DataFrame, alpha: float, kmax: int) -> list:
+    cache = _split(p)
+    if (alpha, kmax) not in cache:
+        cache[(alpha, kmax)] = _seed_curves(p, alpha, kmax)
+    return cache[(alpha, kmax)]
+
+
+def _at_alpha(curves: list, y: np.ndarray):
+    vals = np.array([np.interp(y, cy, cv) for cy, cv in curves])
+    lo = max(cy[0] for cy, _ in curves)
+    hi = min(cy[-1] for cy, _ in curves)
+    n = len(curves)
+    std = vals.std(axis=0, ddof=1) if n > 1 else np.full(y.shape, np.nan)
+    return vals.mean(axis=0), std, (lo, hi), n
+
+
+def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
+              profiles: pd.DataFrame | None = None) -> LocalPhi:
+    """The local Φ of the Φ_num runs at ``alpha`` and gaps per layer ``d_over_zeta``
+    (= d/⟨ζ0²⟩^½): the compression-dependent alternative to :func:`phi_num`'s one Φ per α.
+
+    Mean field fails where the gap is of the order of ⟨ζ0²⟩^½ and the local Φ drifts
+    inside each run's window (docs/simulations.md, "Local Φ"); this carries the drift
+    instead of averaging it away.
+
+    Parameters
+    ----------
+    alpha : float
+        Inside the α range the profiles were measured at (linear between them).
+    d_over_zeta : array_like
+        Gap per layer over the fibers' ⟨ζ0²⟩^½.
+    kmax : int
+        Highest clamped mode of the simulated fibers.
+    profiles : DataFrame, optional
+        Instead of the shipped record (same columns as :func:`load_profiles`; read once per
+        object, so do not modify it between calls).
+
+    Raises
+    ------
+    ValueError
+        When no profile was recorded at that k_max, or ``alpha`` lies outside the measured
+        α; the message says which α are there.
+    """
+    p = _read_profiles() if profiles is None else profiles
+
+    def curves(a, k):
+        return _cached_curves(p, a, k)
+
+    have = profile_alphas(kmax, profiles=p)
+    y = np.log(np.asarray(d_over_zeta, float))
+    if not have:
+        raise ValueError(f"no local-Φ profile recorded at k_max = {kmax}")
+    if not (have[0] <= alpha <= have[-1]):
+        raise ValueError(f"α = {alpha:g} is outside the α where local-Φ profiles were recorded "
+                         f"at k_max = {kmax} ({', '.join(f'{a:g}' for a in have)})")
+    i = int(np.searchsorted(have, alpha))
+    lo, hi = have[max(i - 1, 0)], have[min(i, len(have) - 1)]
+    if alpha in have:
+        lo = hi = alpha
+    parts = [_at_alpha(curves(a, int(kmax)), y) for a in dict.fromkeys((lo, hi))]
+    w = 0.0 if hi == lo else (alpha - lo) / (hi - lo)
+    if len(parts) == 1:
+        parts = parts * 2
+    (m0, s0, r0, n0), (m1, s1, r1, n1) = parts
+    n = min(n0, n1)
+    std = (1 - w) * s0 + w * s1
+    # the two α are independent runs: their means' errors add in quadrature
+    stderr = (np.sqrt(((1 - w) * s0) ** 2 / n0 + (w * s1) ** 2 / n1) if lo != hi
+              else s0 / np.sqrt(n0))  # fmt: skip
+    rng = (max(r0[0], r1[0]), min(r0[1], r1[1]))
+    return LocalPhi(
+        phi=(1 - w) * m0 + w * m1, stderr=stderr, std=std,
+        inside=(y >= rng[0] - 1e-12) & (y <= rng[1] + 1e-12), n_seeds=n,
+        d_over_zeta_range=(float(np.exp(rng[0])), float(np.exp(rng[1]))),
+    )  # fmt: skip

@@ -20,6 +20,11 @@ Stages (all resumable: a rerun reads back the runs already finished in OUT):
   tables), ``runs.csv`` (one row per run), ``extrapolation_check.csv``, ``profiles.png`` and
   ``phi_alpha.png``.
 * ``table``: the same tables from the runs already finished, running none.
+* ``profiles``: the per-step record of the finished production runs (local Φ along each
+  compression, ``profiles.csv``), which ``fiberlab.phi_num.local_phi`` averages; with
+  ``--ship`` merged into ``fiberlab/data/phi_num_profiles.csv`` (rows of the same α, k_max
+  and seed replaced), so that the record outlives the run folders.  It also refits each
+  (α, k_max) from these runs and prints it beside the shipped table's row.
 
 ``--ship`` copies ``phi_num.csv`` to ``fiberlab/data/phi_num.csv`` (the table the report and
 ``fiberlab design`` use); ``--docs`` writes the tables into the marked blocks of a markdown file.
@@ -59,6 +64,10 @@ SCALE_TOLERANCE = 0.05
 SEEDS = [0, 1, 2, 3]
 SCALE_KMAX = 40  # the scale test's k_max (the highest of KMAX: the steepest shapes)
 SHIPPED = Path(__file__).resolve().parents[1] / "fiberlab" / "data" / "phi_num.csv"
+SHIPPED_PROFILES = SHIPPED.with_name("phi_num_profiles.csv")
+#: the per-step columns kept of every production run (fiberlab.phi_num.load_profiles)
+PROFILE_COLUMNS = ["alpha", "kmax", "seed", "step", "D_over_D0", "d", "zeta_rms", "P2d",
+                   "P_ref", "P_self", "status", "phi_local", "phi_local_inf"]
 
 
 def _sweep(path: Path, name: str, system: dict, seeds, analysis=ANALYSIS, protocol=None) -> Path:
@@ -332,6 +341,74 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     return table
 
 
+def profile_record(out: Path) -> pd.DataFrame:
+    """The finished production runs in ``out``, one row per step (PROFILE_COLUMNS)."""
+    _, profiles = collect(out, KMAX)
+    if profiles is None:
+        raise SystemExit(f"no finished production run in {out}/runs")
+    if "phi_local_inf" not in profiles:
+        profiles["phi_local_inf"] = np.nan
+    return profiles[PROFILE_COLUMNS].sort_values(["kmax", "alpha", "seed", "step"])
+
+
+def merge_profiles(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
+    """``old`` with every (α, k_max, seed) that ``new`` has replaced by ``new``'s rows."""
+    if old is None or old.empty:
+        merged = new
+    else:
+        key = ["alpha", "kmax", "seed"]
+        have = new[key].drop_duplicates().assign(_new=True)
+        kept = old.merge(have, on=key, how="left")
+        merged = pd.concat([kept[kept["_new"].isna()].drop(columns="_new"), new],
+                           ignore_index=True)  # fmt: skip
+    return merged.sort_values(["kmax", "alpha", "seed", "step"]).reset_index(drop=True)
+
+
+def profiles_stage(out: Path, ship=False, docs: Path | None = None) -> pd.DataFrame:
+    """Write ``profiles.csv`` (and ship it merged; ``docs``: the LOCAL_PHI_TABLE of the
+    shipped record); return the window refit of these runs beside the shipped table
+    (``phi_shipped``) — the same runs must give the same Φ."""
+    record = profile_record(out)
+    # every digit: the window criterion can flip between two equally wide windows on a
+    # rounding (α = 3, seed 1 at 8 digits), and the record must refit to the table
+    record.to_csv(out / "profiles.csv", index=False, float_format="%.17g")
+    merged = record
+    if ship:
+        old = pd.read_csv(SHIPPED_PROFILES) if SHIPPED_PROFILES.exists() else None
+        merged = merge_profiles(old, record)
+        merged.to_csv(SHIPPED_PROFILES, index=False, float_format="%.17g")
+        print(f"shipped {SHIPPED_PROFILES}")
+        merged = pd.read_csv(SHIPPED_PROFILES)  # what the package reads, rounding included
+    if docs:
+        write_docs(docs, {"LOCAL_PHI_TABLE": local_markdown(merged)})
+        print(f"local-Φ table written into {docs}")
+    runs, _ = collect(out, KMAX)
+    refit = tabulate(runs)[["alpha", "kmax", "phi", "phi_stderr", "n_seeds"]]
+    shipped = pd.read_csv(SHIPPED)[["alpha", "kmax", "phi", "n_seeds"]]
+    return refit.merge(shipped, on=["alpha", "kmax"], how="left", suffixes=("", "_shipped"))
+
+
+#: gaps d/⟨ζ0²⟩^½ at which the docs tabulate the local Φ
+LOCAL_GRID = [2.0, 1.0, 0.7, 0.5, 0.3, 0.2, 0.15, 0.1]
+
+
+def local_markdown(record: pd.DataFrame) -> str:
+    """The seed-mean local Φ (± the seeds' spread) at LOCAL_GRID, one row per (k_max, α)
+    of ``record`` (what ``fiberlab.phi_num.local_phi`` gives; empty cells lie outside the
+    gaps every seed reached)."""
+    from fiberlab.phi_num import local_phi
+
+    head = ["k_max", "α", "seeds"] + [f"d/⟨ζ0²⟩^½ = {g:g}" if i == 0 else f"{g:g}"
+                                      for i, g in enumerate(LOCAL_GRID)]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (k, a), _ in record.groupby(["kmax", "alpha"]):
+        lp = local_phi(float(a), LOCAL_GRID, kmax=int(k), profiles=record)
+        cells = [f"{v:.2f} ± {e:.2f}" if ok else "" for v, e, ok in
+                 zip(lp.phi, lp.std, lp.inside, strict=True)]  # fmt: skip
+        lines.append(f"| {k} | {a:g} | {lp.n_seeds} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def markdown(table: pd.DataFrame, scale: pd.DataFrame | None = None, check=None) -> str:
     """The tables of docs/simulations.md ("Φ_num(α)") as one text (``phi_num.md``)."""
     return "\n".join(markdown_parts(table, scale, check).values())
@@ -497,7 +574,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-phi-num", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance"],
+    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance",
+                             "profiles"],
                     default="all", help="table: compare and tabulate the finished runs, running "
                     "none; tolerance: the stress-relative f_tol check at α = 5")  # fmt: skip
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000],
@@ -507,7 +585,9 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=len(SEEDS), help="first N seeds (default 4)")
     ap.add_argument("--large", action="store_true",
                     help="scale stage: also α = 2 at 2000 beads, ζ = 6 σ (about 20 min)")
-    ap.add_argument("--ship", action="store_true", help="copy phi_num.csv into fiberlab/data")
+    ap.add_argument("--ship", action="store_true",
+                    help="copy phi_num.csv into fiberlab/data (and merge the runs' per-step "
+                    "record into phi_num_profiles.csv)")  # fmt: skip
     ap.add_argument("--docs", type=Path, help="write the tables into this markdown file's "
                     "<!-- PHI_TABLE --> etc. blocks (docs/simulations.md)")
     args = ap.parse_args(argv)
@@ -518,6 +598,10 @@ def main(argv=None):
         if args.docs and not t.empty:
             write_docs(args.docs, {"TOLERANCE_TABLE": tolerance_markdown(t)})
             print(f"tolerance table written into {args.docs}")
+        return
+    if args.stage == "profiles":
+        t = profiles_stage(args.out, ship=args.ship, docs=args.docs)
+        print(t.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
         return
     if args.stage in ("scale", "table", "all"):
         t = scale_test(args.out, args.jobs, large=args.large, run=args.stage != "table")
@@ -530,12 +614,15 @@ def main(argv=None):
             SHIPPED.parent.mkdir(exist_ok=True)
             shutil.copyfile(args.out / "phi_num.csv", SHIPPED)
             print(f"shipped {SHIPPED}")
+            profiles_stage(args.out, ship=True)
         if args.docs:
             scale = args.out / "scale.csv"
             check = args.out / "extrapolation_check.csv"
-            write_docs(args.docs, markdown_parts(
-                table, pd.read_csv(scale) if scale.exists() else None,
-                pd.read_csv(check) if check.exists() else None))  # fmt: skip
+            parts = markdown_parts(table, pd.read_csv(scale) if scale.exists() else None,
+                                   pd.read_csv(check) if check.exists() else None)  # fmt: skip
+            if SHIPPED_PROFILES.exists():
+                parts["LOCAL_PHI_TABLE"] = local_markdown(pd.read_csv(SHIPPED_PROFILES))
+            write_docs(args.docs, parts)
             print(f"tables written into {args.docs}")
     print(f"figures and CSV in {args.out}")
 

@@ -232,3 +232,90 @@ def test_p_self_at_a_fixed_gap_hardly_depends_on_d0(alpha):
     for d0 in (5.0, 6.0, 9.0, 15.0):
         ratio = p_self_2d(d, q=q, z=z, kappa=2000.0, d0=d0) / base
         assert np.all(np.abs(ratio - 1) <= 0.0135), (d0, ratio)
+
+
+def test_a_local_phi_is_compared_step_by_step(monkeypatch):
+    """A stack that is exactly mean field with a Φ that drifts with d/⟨ζ0²⟩^½ meets a design
+    that carries the same local Φ, and misses one Φ per α by the drift."""
+    from fiberlab import phi_num
+
+    rows = [dict(alpha=a, kmax=40, seed=s, step=i, d=y, zeta_rms=1.0,
+                 phi_local_inf=1.0 + 0.3 * np.log(y) + off)
+            for a in (2.0, 4.0) for s, off in ((0, -0.02), (1, 0.02))
+            for i, y in enumerate(np.geomspace(2.0, 0.02, 14))]  # fmt: skip
+    monkeypatch.setattr(phi_num, "_read_profiles", lambda: pd.DataFrame(rows))
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    big, _ = loop_systems(DESIGN, s)
+    local = PhiModel(local=True)
+    t = _theory_table(DESIGN, s, 1.0)
+    t["zeta_rms"] = big["zeta_rms"]
+    f = phi_num.local_phi(DESIGN["alpha"], t["d"] / t["zeta_rms"]).phi
+    t["P2d"] = t["P_ref"] + f * t["P_self"]
+    x = np.geomspace(1.1, 25.0, 25)
+    variables = {k: Variable(k, value=float(v)) for k, v in DESIGN.items()}
+    target = Target(x=x, P_Pa=design_pressure(x, DESIGN, phi=local), tolerance=0.1)
+    res = compare_loop(DesignProblem(target, variables, local), DESIGN, {0: t}, {0: t},
+                       settings=s)  # fmt: skip
+    assert res.dev_design < 1e-3 and res.dev_realised < 1e-3
+    assert res.dev_all_steps < 0.5  # beyond the window too (ln–ln target interpolation only)
+    assert np.isnan(res.calibration["window_residual"])  # a local Φ has no window residual
+    assert res.calibration["phi_seed_spread"] > 0
+    mid = float(np.median(res.mean["phi_design"]))
+    one = compare_loop(DesignProblem(target, variables, PhiModel("given", mid, 0.0)), DESIGN,
+                       {0: t}, {0: t}, settings=s)  # fmt: skip
+    assert one.dev_design > 1
+
+
+def test_features_are_measured_on_the_simulated_stack():
+    """A features-only target is judged on the simulated seed mean inside the window: an
+    exactly mean-field stack meets features taken from the design's EOS, and one stiffer by
+    30 % misses them; a feature outside the window is not measured, and says why."""
+    from fiberlab.design import Feature, tangent_stiffness
+
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(DESIGN, s, 1.0)
+    probe = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s)
+    lo, hi = probe.x_window
+    xa = math.sqrt(lo * hi)
+    Pa = float(design_pressure(xa, DESIGN, phi=1.0)[0])
+    Ka = float(tangent_stiffness(xa, DESIGN, phi=1.0)[0])
+    feats = (Feature("pressure", xa, Pa, 0.1), Feature("stiffness", xa, Ka, 0.1),
+             Feature("compression", Pa, xa, 0.1), Feature("pressure", 1.01, 1.0, 0.1))
+    variables = {k: Variable(k, value=float(v)) for k, v in DESIGN.items()}
+    prob = DesignProblem(Target(x=np.zeros(0), P_Pa=np.zeros(0), tolerance=0.1, features=feats),
+                         variables, PhiModel("given", 1.0, 0.0))  # fmt: skip
+    res = compare_loop(prob, DESIGN, {0: t}, {0: t}, settings=s)
+    f = res.features
+    assert list(f["kind"]) == ["pressure", "stiffness", "compression", "pressure"]
+    assert f["dev"].iloc[:3].max() < 0.5, f  # ln–ln interpolation between steps only
+    assert np.isnan(f["dev"].iloc[3]) and "outside the window" in f["note"].iloc[3]
+    assert res.ok and "3 of 4 features" in res.verdict
+    stiff = t.assign(P2d=t["P_ref"] + 1.3 * t["P_self"])
+    miss = compare_loop(prob, DESIGN, {0: stiff}, {0: stiff}, settings=s)
+    assert not miss.ok and miss.verdict.startswith("misses")
+    assert json.dumps(miss.to_dict()["features"], default=float)
+
+
+def test_few_points_that_miss_are_not_hidden_by_a_feature_that_meets():
+    """Window points too few to be compared alone still count once a feature is measured;
+    a simulated stiffness that is not positive is an infinite miss, with the reason."""
+    from fiberlab.closed_loop import sim_features
+    from fiberlab.design import Feature
+
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(DESIGN, s, 1.0)
+    probe = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s)
+    lo, hi = probe.x_window
+    xa = math.sqrt(lo * hi)
+    Pa = float(design_pressure(xa, DESIGN, phi=1.0)[0])
+    x2 = np.array([lo / 1.01, lo * 1.3])  # around the window's first two steps, 3× too high
+    target = Target(x=x2, P_Pa=3 * design_pressure(x2, DESIGN, phi=1.0), tolerance=0.1,
+                    features=(Feature("pressure", xa, Pa, 0.1),))  # fmt: skip
+    variables = {k: Variable(k, value=float(v)) for k, v in DESIGN.items()}
+    res = compare_loop(DesignProblem(target, variables, PhiModel("given", 1.0, 0.0)), DESIGN,
+                       {0: t}, {0: t}, settings=s)  # fmt: skip
+    assert 0 < int(res.mean["P_target_Pa"][res.mean["in_window"]].notna().sum()) < 4
+    assert not res.ok and res.dev_target > 5 and "1 of 1 features" in res.verdict
+    falling = pd.DataFrame({"x": [2.0, 3.0, 4.0], "P_sim_Pa": [3.0, 2.0, 1.0]})
+    f = sim_features((Feature("stiffness", 3.0, 50.0, 0.1),), falling)
+    assert f["dev"].iloc[0] == np.inf and "not positive" in f["note"].iloc[0]

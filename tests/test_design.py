@@ -245,7 +245,7 @@ def test_phi_from_a_measured_sample(tmp_path):
 
 def test_the_documented_example_runs_with_the_shipped_phi():
     """docs/examples/design_target.toml (docs/design.md) is valid and has feasible designs
-    with Φ from the shipped Φ_num table, every one inside the bounds it states."""
+    with Φ from the shipped simulations, every one inside the bounds it states."""
     from fiberlab.design import load_design
 
     root = __import__("pathlib").Path(__file__).resolve().parents[1]
@@ -256,7 +256,8 @@ def test_the_documented_example_runs_with_the_shipped_phi():
     for v in prob.free:
         lo, hi = res.ranges[v.name]
         assert v.bounds[0] * (1 - 1e-9) <= lo <= hi <= v.bounds[1] * (1 + 1e-9)
-    assert "Φ_num(α) of fiberlab's simulations" in res.phi_source
+    # the shipped record holds k_max 40, so Φ is the local one by default
+    assert prob.phi.local and "local Φ(d/⟨ζ0²⟩^½) of fiberlab's simulations" in res.phi_source
 
 
 # ------------------------------------------------------------------------- what-if
@@ -343,3 +344,88 @@ def test_a_material_sets_the_kappa_bounds(tmp_path):
     p.write_text(TOML.replace('kappa = ["1e-10 N*m**2", "1e-8 N*m**2"]', 'material = "wool"'))
     with pytest.raises(ConfigError, match="unknown material 'wool'"):
         load_design(p)
+
+
+# ------------------------------------------------------------------ a compression-dependent Φ
+
+
+@pytest.fixture()
+def record(monkeypatch):
+    """A local-Φ record at α = 2 and 5 (k_max 40): Φ = 1.2 + 0.25 ln(d/ζ) + (α − 2)/10,
+    seeds ±0.05 around it, d/ζ from 0.05 to 3."""
+    import pandas as pd
+
+    from fiberlab import phi_num
+
+    rows = []
+    for a in (2.0, 5.0):
+        for seed, off in ((0, -0.05), (1, 0.05)):
+            for step, y in enumerate(np.geomspace(3.0, 0.05, 12)):
+                rows.append(dict(alpha=a, kmax=40, seed=seed, step=step, d=2 * y, zeta_rms=2.0,
+                                 phi_local_inf=1.2 + 0.25 * np.log(y) + (a - 2) / 10 + off))
+    rec = pd.DataFrame(rows)
+    monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
+    return rec
+
+
+def test_a_local_phi_follows_the_gap_over_the_roughness(record):
+    from fiberlab.design import design_stress_parts
+
+    x = np.array([1.2, 2.0, 3.0])
+    m = PhiModel(local=True)
+    y = TRUE["D0_m"] / (x * math.sqrt(TRUE["fiber_count"]) * TRUE["zeta_rms_m"])
+    want = 1.2 + 0.25 * np.log(y) + (TRUE["alpha"] - 2) / 10
+    np.testing.assert_allclose(m.at(TRUE, x), want, rtol=1e-12)
+    pr, ps = design_stress_parts(x, TRUE)
+    np.testing.assert_allclose(design_pressure(x, TRUE, phi=m), pr + want * ps, rtol=1e-12)
+    assert m.alpha_range() == (2.0, 5.0)
+    with pytest.raises(ValueError, match="simulations only"):
+        PhiModel("given", 1.0, 0.1, local=True)
+
+
+def test_round_trip_with_a_local_phi(record):
+    x = np.geomspace(1.1, 4.0, 30)
+    m = PhiModel(local=True)
+    target = Target(x=x, P_Pa=design_pressure(x, TRUE, phi=m), tolerance=0.05)
+    variables = {k: Variable(k, value=float(v)) for k, v in TRUE.items()}
+    variables["kappa_J_m"] = Variable("kappa_J_m", bounds=(1e-10, 1e-8))
+    res = solve_design(DesignProblem(target, variables, m), n_samples=32, seed=1)
+    assert res.feasible and res.best_misfit < 1e-6
+    assert res.best["kappa_J_m"] == pytest.approx(1e-9, rel=1e-4)
+    assert "local Φ" in res.phi_source and "runs from" in res.phi_source
+    # the same target read with one Φ per α is not met by the true design
+    one = DesignProblem(target, {k: Variable(k, value=float(v)) for k, v in TRUE.items()},
+                        PhiModel("given", float(m.at(TRUE, [2.0])[0]), 0.0))  # fmt: skip
+    assert np.max(np.abs(misfit(one, TRUE))) > 1
+
+
+@pytest.mark.parametrize(
+    "phi, match",
+    [
+        ("[phi]\nlocal = true\nvalue = 1.0\n", "cannot go with a given value"),
+        ("[phi]\nlocal = 1\n", "give true or false"),
+        ("[phi]\nlocall = true\n", r"unknown key\(s\) \['locall'\] in \[phi\]"),
+        ("[phi]\nstderr = 0.1\n", "stderr needs a value"),
+    ],
+)
+def test_bad_phi_tables_are_one_line_errors(tmp_path, phi, match):
+    p = tmp_path / "target.toml"
+    p.write_text(_no_phi(TOML) + phi)
+    with pytest.raises(ConfigError, match=match):
+        load_design(p)
+
+
+def test_load_design_reads_a_local_phi(tmp_path, record):
+    p = tmp_path / "target.toml"
+    p.write_text(_no_phi(TOML) + "[phi]\nlocal = true\n")
+    prob = load_design(p)
+    assert prob.phi.local and prob.phi.source == "simulation" and prob.phi.kmax_table == 40
+
+
+def _no_phi(text):
+    """TOML without its [phi] table (it is the file's last table but [design], if any)."""
+    i = text.find("[phi]")
+    if i < 0:
+        return text
+    j = text.find("\n[", i + 1)
+    return text[:i] + (text[j + 1:] if j >= 0 else "")

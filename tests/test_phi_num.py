@@ -61,3 +61,88 @@ def test_verdict_follows_the_neighbouring_rows():
     assert phi_num.verdict(2.0, table=t) == "ok"
     assert phi_num.verdict(2.5, table=t) == "α = 3: bead-limited: x"
     assert phi_num.verdict(5.0, table=t) == "ok"
+
+
+# ---------------------------------------------------------------------------- local Φ profiles
+
+
+def _profiles():
+    """Two α, two seeds each; ζ = 2, so d/ζ = d/2; local Φ linear in ln d per seed."""
+    rows = []
+    for a, base in ((2.0, 1.0), (4.0, 2.0)):
+        for seed, off in ((0, -0.1), (1, 0.1)):
+            for step, d in enumerate([8.0, 4.0, 2.0, 1.0]):
+                rows.append(dict(alpha=a, kmax=40, seed=seed, step=step, d=d, zeta_rms=2.0,
+                                 phi_local_inf=base + off + 0.5 * np.log(d / 2.0)))
+    return pd.DataFrame(rows)
+
+
+def test_local_phi_is_the_seed_mean_linear_in_alpha_and_log_gap():
+    p = _profiles()
+    y = np.array([0.5, 1.0, 2.0 ** 0.5, 4.0])  # d/ζ on, and between, the steps
+    lp = phi_num.local_phi(2.0, y, profiles=p)
+    np.testing.assert_allclose(lp.phi, 1.0 + 0.5 * np.log(y), rtol=1e-12)
+    np.testing.assert_allclose(lp.std, np.std([-0.1, 0.1], ddof=1), rtol=1e-12)
+    np.testing.assert_allclose(lp.stderr, lp.std / np.sqrt(2))
+    assert lp.inside.all() and lp.n_seeds == 2
+    assert lp.d_over_zeta_range == pytest.approx((0.5, 4.0))
+    mid = phi_num.local_phi(3.0, y, profiles=p)
+    np.testing.assert_allclose(mid.phi, 1.5 + 0.5 * np.log(y), rtol=1e-12)
+
+
+def test_local_phi_holds_the_ends_and_says_so():
+    lp = phi_num.local_phi(2.0, [0.1, 10.0], profiles=_profiles())
+    np.testing.assert_allclose(lp.phi, [1.0 + 0.5 * np.log(0.5), 1.0 + 0.5 * np.log(4.0)])
+    assert not lp.inside.any()
+
+
+@pytest.mark.parametrize("alpha, kmax, match", [(1.5, 40, "outside the α"),
+                                                (3.0, 30, "no local-Φ profile")])
+def test_local_phi_refuses_what_was_not_recorded(alpha, kmax, match):
+    with pytest.raises(ValueError, match=match):
+        phi_num.local_phi(alpha, [1.0], kmax=kmax, profiles=_profiles())
+
+
+def test_the_shipped_record_is_what_the_shipped_table_was_fitted_on():
+    """Refitting every recorded run (extrapolated, window criterion) gives the table's Φ_num
+    wherever the record holds all the table's seeds."""
+    from fiberlab.sim.analysis import PhiWindow, fit_phi_window
+
+    rec = phi_num.load_profiles()
+    table = load_table()
+    window = PhiWindow(**phi_num.ANALYSIS)
+    checked = 0
+    for (a, k), g in rec.groupby(["alpha", "kmax"]):
+        row = table[(table["alpha"] == a) & (table["kmax"] == k)]
+        if row.empty or g["seed"].nunique() != int(row["n_seeds"].iloc[0]):
+            continue
+        phis = []
+        for _, s in g.groupby("seed"):
+            s = s[np.isfinite(s["phi_local_inf"])].copy()
+            s["P2d"] = s["P_ref"] + s["phi_local_inf"] * s["P_self"]
+            phis.append(fit_phi_window(s, window).phi)
+        assert np.mean(phis) == pytest.approx(float(row["phi"].iloc[0]), rel=1e-4), (a, k)
+        checked += 1
+    assert checked >= 1
+
+
+def test_local_phi_between_alpha_of_unequal_seeds_and_ranges():
+    """Three seeds at α = 2 (spread s), two at α = 4 over a narrower range (spread 2s): the
+    blend's spread is linear in α, the standard errors add in quadrature, and `inside` is
+    the intersection of both α's ranges."""
+    rows = []
+    for a, offs, ds in ((2.0, (-0.1, 0.0, 0.1), (8.0, 4.0, 2.0, 1.0)),
+                        (4.0, (-0.2, 0.2), (4.0, 2.0))):  # fmt: skip
+        for seed, off in enumerate(offs):
+            for step, d in enumerate(ds):
+                rows.append(dict(alpha=a, kmax=40, seed=seed, step=step, d=d, zeta_rms=1.0,
+                                 phi_local_inf=1.0 + off))  # fmt: skip
+    p = pd.DataFrame(rows)
+    lp = phi_num.local_phi(2.5, [1.0, 3.0], profiles=p)
+    s2, s4 = 0.1, np.std([-0.2, 0.2], ddof=1)
+    np.testing.assert_allclose(lp.phi, 1.0, atol=1e-12)
+    np.testing.assert_allclose(lp.std, 0.75 * s2 + 0.25 * s4)
+    np.testing.assert_allclose(lp.stderr, np.sqrt((0.75 * s2) ** 2 / 3 + (0.25 * s4) ** 2 / 2))
+    assert lp.n_seeds == 2 and lp.inside.tolist() == [False, True]
+    assert lp.d_over_zeta_range == pytest.approx((2.0, 4.0))
+    assert phi_num.profile_alphas(40, profiles=p) == [2.0, 4.0]

@@ -10,12 +10,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture()
-def pn(monkeypatch):
+def pn_module():
     path = ROOT / "pipelines" / "phi_num.py"
     spec = importlib.util.spec_from_file_location("phi_num_pipeline", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture()
+def pn(monkeypatch):
+    mod = pn_module()
     monkeypatch.setattr(mod, "ALPHAS", [3.0])
     monkeypatch.setattr(mod, "KMAX", [8])
     monkeypatch.setattr(mod, "SCALE_KMAX", 8)
@@ -54,6 +59,29 @@ def test_scale_test_production_and_table(pn, tmp_path):
     # tabulating without running reads the same runs back
     again = pn.production(tmp_path, run=False)
     pd.testing.assert_frame_equal(table, again)
+    # the per-step record holds every step of both runs, and local_phi reads it
+    rec = pn.profile_record(tmp_path)
+    assert list(rec.columns) == pn.PROFILE_COLUMNS
+    assert set(rec["seed"]) == {0, 1} and (rec.groupby("seed").size() == 9).all()
+    from fiberlab.phi_num import local_phi
+
+    assert rec["phi_local_inf"].notna().sum() >= 8  # both runs were extrapolated
+    good = rec[np.isfinite(rec["phi_local_inf"]) & (rec["d"] > 0)]
+    y = (good["d"] / good["zeta_rms"]).median()
+    lp = local_phi(3.0, [y], kmax=8, profiles=rec)
+    assert np.isfinite(lp.phi[0]) and lp.n_seeds == 2
+    assert pn.local_markdown(rec).splitlines()[2].startswith("| 8 | 3 | 2 |")
+
+
+def test_merged_record_replaces_the_runs_it_has_again():
+    old = pd.DataFrame({"alpha": [2.0, 2.0, 3.0], "kmax": 40, "seed": [0, 1, 0], "step": 0,
+                        "phi_local_inf": [1.0, 2.0, 3.0]})  # fmt: skip
+    new = pd.DataFrame({"alpha": [2.0, 5.0], "kmax": 40, "seed": [1, 0], "step": 0,
+                        "phi_local_inf": [20.0, 50.0]})  # fmt: skip
+    m = pn_module().merge_profiles(old, new)
+    got = {(r.alpha, r.seed): r.phi_local_inf for r in m.itertuples()}
+    assert got == {(2.0, 0): 1.0, (2.0, 1): 20.0, (3.0, 0): 3.0, (5.0, 0): 50.0}
+    assert pn_module().merge_profiles(None, new).shape == new.shape
 
 
 def _compare(x, phi_local, status="converged"):

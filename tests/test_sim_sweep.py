@@ -250,3 +250,19 @@ def test_pld_task_records_its_window_and_draws_its_profile(tmp_path):
     w = run_sweep(q, out_dir=tmp_path / "out2", jobs=1, progress=False).iloc[0]
     assert pd.isna(w.get("phi")) and "no mean-field window" in w["phi_withheld"]
     assert (tmp_path / "out2" / "tasks" / w["task"] / "phi_profile.png").exists()
+
+
+def test_a_sweep_of_another_system_leaves_the_folder_alone(tmp_path):
+    """Running a different sweep into a folder whose task folders hold other runs is refused
+    in one line, and the folder's summary.csv (and every task) stays as it was."""
+    from fiberlab.errors import UsageError
+
+    one = SWEEP.replace("amplitude = [0.5, 1.0]", "amplitude = 0.5").replace("[0, 1]", "[0]")
+    out = tmp_path / "out"
+    run_sweep(_write(tmp_path, one), out_dir=out, jobs=1, progress=False)
+    before = (out / "summary.csv").read_bytes()
+    other = one.replace("kappa = 1000.0", "kappa = 1200.0")  # same task ids, other system
+    with pytest.raises(UsageError, match="holds runs of a different sweep") as exc:
+        run_sweep(_write(tmp_path, other), out_dir=out, jobs=1, progress=False)
+    assert "\n" not in str(exc.value)
+    assert (out / "summary.csv").read_bytes() == before

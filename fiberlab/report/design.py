@@ -65,12 +65,12 @@ def eos_figure(problem, result, *, simulated=None, ax=None):
     xs = np.geomspace(1.02, max(4.0, float(t.x.max()) * 1.1 if t.x.size else 4.0), 80)
     feas = _feasible_params(problem, result)
     if feas:
-        curves = np.array([design_pressure(xs, p, phi=problem.phi(p["alpha"]).value,
+        curves = np.array([design_pressure(xs, p, phi=problem.phi,
                                            quality=problem.quality) for p in feas])  # fmt: skip
         ax.fill_between(xs, curves.min(axis=0), curves.max(axis=0), color="C0", alpha=0.2,
                         lw=0, label=f"feasible designs ({len(feas)} shown)")  # fmt: skip
     best = result.best
-    P = design_pressure(xs, best, phi=result.phi.value, quality=problem.quality)
+    P = design_pressure(xs, best, phi=problem.phi, quality=problem.quality)
     ax.plot(xs, P, "-", color="C0", lw=1.5, label="best design")
     if t.x.size:
         err = np.vstack([t.P_Pa * (1 - 1 / (1 + t.tolerance)), t.P_Pa * t.tolerance])
@@ -200,8 +200,11 @@ def render_design_html(problem, result, *, title="fiberlab design", provenance="
         f"{int(result.samples['feasible'].sum())} feasible of {len(result.samples)} designs "
         f"evaluated; {result.evaluations} EOS evaluations in {result.seconds:.1f} s.</p>",
         f"<p>{esc(provenance)}</p>" if provenance else "",
-        f"<p>Φ: {esc(result.phi_source)}; at the best design Φ = {esc(str(result.phi))}. "
-        "Φ's own error is not inside the tolerance: the designs' stresses scale with it.</p>",
+        f"<p>Φ: {esc(result.phi_source)}; "
+        + (f"the window Φ_num at the best design's α, for reference, is "
+           f"{esc(str(result.phi))}. " if problem.phi.local
+           else f"at the best design Φ = {esc(str(result.phi))}. ")
+        + "Φ's own error is not inside the tolerance: the designs' stresses scale with it.</p>",
         "<h2>Variables</h2>",
         _table(["variable", "", "bounds", "best design", "range over the feasible designs"], rows),
         "<h2>What the target does not pin</h2>",
@@ -279,8 +282,9 @@ def closed_loop_figure(problem, loop):
         xs = np.geomspace(max(1.0 + 1e-6, float(m["x"].min())), float(m["x"].max()), 100)
         from ..design import design_pressure
 
-        top.plot(xs, design_pressure(xs, loop.params, phi=loop.phi.value, quality=problem.quality),
-                 "-", color="C0", label=f"design's EOS (Φ = {loop.phi.value:.3g})")  # fmt: skip
+        what = "local Φ" if problem.phi.local else f"Φ = {loop.phi.value:.3g}"
+        top.plot(xs, design_pressure(xs, loop.params, phi=problem.phi, quality=problem.quality),
+                 "-", color="C0", label=f"design's EOS ({what})")  # fmt: skip
     if t.x.size:
         err = np.vstack([t.P_Pa * (1 - 1 / (1 + t.tolerance)), t.P_Pa * t.tolerance])
         top.errorbar(t.x, t.P_Pa, yerr=err, fmt="o", ms=3, color="k", capsize=2,

@@ -37,7 +37,7 @@ from ..errors import ConfigError, FiberlabError
 from ..outputs import atomic_write_file
 from ..text import one_line, show_value
 from .minimize import FireParams
-from .protocol import Protocol
+from .protocol import DIFFERENT_RUN, Protocol
 
 if TYPE_CHECKING:
     from .analysis import PhiWindow
@@ -884,6 +884,14 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
             else:
                 os.environ[v] = val
     order = {t["id"]: i for i, t in enumerate(tasks)}
+    foreign = [r["task"] for r in rows if DIFFERENT_RUN in str(r.get("error", ""))]
+    if foreign:
+        # those task folders are another sweep's: its summary.csv describes them, keep it
+        raise UsageError(
+            f"{out} holds runs of a different sweep (tasks {', '.join(foreign[:3])}"
+            f"{' …' if len(foreign) > 3 else ''} have another system or protocol): run this "
+            "sweep into another folder; nothing of that sweep was changed"
+        )
     summary = pd.DataFrame(rows).sort_values("task", key=lambda s: s.map(order))
     summary = summary.reset_index(drop=True)
     try:
