@@ -113,6 +113,7 @@ def main(argv=None) -> int:
             doc = json.loads((out / f"alpha{a:g}" / "design.json").read_text())
             cl = rejudge(tgt, doc, Path(args.runs) / f"alpha{a:g}", TOLERANCE).to_dict()
             wall = doc["closed_loop"].get("seconds") or math.nan
+            local = "local = true" in tgt.read_text()  # the kept target's own model
         else:
             target_file(tgt, a, local=local)
             t0 = time.perf_counter()

@@ -225,7 +225,8 @@ def _close_loop(problem, res, settings, tmp, args):
     cal = loop.calibration
     own = [f"±{v:.1%} of the stress from {what}" for v, what in (
         (cal["phi_stderr"], "its standard error"),
-        (cal["phi_seed_spread"], f"the table's seed spread (mean of {n} stacks)"),
+        (cal["phi_seed_spread"], f"the table's seed spread (mean of {n} stack"
+                                 f"{'s' if n > 1 else ''})"),
         (cal["window_residual"], "the residual of one Φ over a window (the table's rms ln P)"),
         (cal["sampling"], f"the spectrum of the {n * settings.n_fibers} simulated fibers"),
     ) if v == v]  # fmt: skip

@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from . import phi_num as _table
-from .errors import ConfigError
+from .errors import ConfigError, UsageError
 from .results import Estimate
 
 __all__ = [
@@ -713,7 +713,12 @@ def run_closed_loop(problem, params: dict, out_dir, *, settings: LoopSettings | 
         path.write_text(sweep_toml(name, system, s.seeds, protocol=s.protocol, fire=s.fire,
                                    analysis=s.analysis))  # fmt: skip
         runs = (out / "runs" if runs_dir is None else Path(runs_dir)) / name
-        tables[name] = _tables(run_sweep(path, out_dir=runs, jobs=jobs, progress=progress), path)
+        try:
+            summary = run_sweep(path, out_dir=runs, jobs=jobs, progress=progress)
+        except UsageError as exc:  # a kept runs folder of another design
+            raise ConfigError(f"{exc}" + (" (give --loop-runs another folder)"
+                                          if runs_dir is not None else ""), path) from None
+        tables[name] = _tables(summary, path)
     return compare_loop(problem, params, tables["stack"], tables.get("half_copy"), settings=s,
                         seconds=time.perf_counter() - t0)
 

@@ -148,7 +148,7 @@ def _recorded(kmax: int) -> bool:
 
     try:
         return bool(profile_alphas(int(kmax)))
-    except OSError:  # an installation without the record: one Φ per α
+    except (OSError, ValueError, KeyError):  # no (readable) record: one Φ per α
         return False
 
 
@@ -394,8 +394,10 @@ class DesignResult:
         the target cannot resolve (e.g. a stiffer, smoother population for a softer,
         rougher one).
     phi : Estimate
-        Φ at the best design's α.
+        Φ at the best design's α (with a local Φ: the table's window Φ_num there, for
+        reference; NaN where the table has none).
     phi_source : str
+        Where Φ came from, in words (for a local Φ with its range over the target).
     evaluations : int
         Forward-model (EOS) evaluations used.
     seconds : float
@@ -411,6 +413,7 @@ class DesignResult:
     phi_source: str
     evaluations: int
     seconds: float
+    phi_local: bool = False
 
     @property
     def feasible(self) -> bool:
@@ -433,6 +436,7 @@ class DesignResult:
             "phi": self.phi.value,
             "phi_stderr": self.phi.stderr,
             "phi_source": self.phi_source,
+            "phi_local": self.phi_local,
             "n_samples": len(self.samples),
             "n_feasible": int(self.samples["feasible"].sum()),
             "evaluations": self.evaluations,
@@ -518,6 +522,10 @@ def solve_design(
             rows_e.append(f(_values(problem, u[None, :])[0]))
 
     evaluate(_sample(problem, n_samples, lo, hi, seed))
+    if not np.isfinite(np.max(np.abs(np.array(rows_e)), axis=1)).any():
+        raise ConfigError(
+            f"no design in the bounds can be evaluated (Φ: {problem.phi.describe()}; its α "
+            f"range {problem.phi.alpha_range()}): check the fixed variables against it")
     for r in range(refine_rounds):
         E = np.array(rows_e)
         worst = np.max(np.abs(E), axis=1)
@@ -584,7 +592,7 @@ def solve_design(
     return DesignResult(
         best=best, best_misfit=float(worst[ib]), samples=samples, ranges=ranges,
         degenerate=degenerate, tradeoffs=tradeoffs, phi=_window_phi(problem, best["alpha"]),
-        phi_source=_phi_source(problem, best), evaluations=f.n,
+        phi_source=_phi_source(problem, best), evaluations=f.n, phi_local=bool(problem.phi.local),
         seconds=time.perf_counter() - t0,
     )  # fmt: skip
 
@@ -603,7 +611,9 @@ def _window_phi(problem, alpha) -> Estimate:
 def _phi_source(problem, best) -> str:
     """Where Φ comes from; for a local Φ also its range over the target at the best design."""
     text = problem.phi.describe(best["alpha"])
-    x = problem.target.x
+    t = problem.target
+    x = np.concatenate([t.x] + [[f.at] for f in t.features if f.kind != "compression"]
+                       + [[f.value] for f in t.features if f.kind == "compression"])  # fmt: skip
     if not problem.phi.local or not x.size:
         return text
     try:
@@ -611,10 +621,11 @@ def _phi_source(problem, best) -> str:
     except ValueError as exc:
         return f"{text} ({exc})"
     text += (f"; at the best design Φ runs from {lp.phi.min():.3g} to {lp.phi.max():.3g} over "
-             f"the target's D0/D (seed spread up to ±{np.nanmax(lp.std):.2g}, "
+             f"the target's D0/D (points and features; seed spread up to "
+             f"±{np.nanmax(lp.std):.2g}, "
              f"{lp.n_seeds} seeds)")  # fmt: skip
     if not lp.inside.all():
-        text += (f"; {int((~lp.inside).sum())} of the target's points lie outside the simulated "
+        text += (f"; {int((~lp.inside).sum())} of the target's items lie outside the simulated "
                  f"gaps d/⟨ζ0²⟩^½ {lp.d_over_zeta_range[0]:.3g}–{lp.d_over_zeta_range[1]:.3g} "
                  "(Φ held at the nearest end there)")  # fmt: skip
     return text
@@ -846,7 +857,8 @@ def load_design(path, *, calibration=None, sample=None) -> DesignProblem:
     if not k0.free and not k1.free and not k0.value < k1.value:
         raise ConfigError("[fibers] need kmin < kmax", path)
     target = _target(data.get("target", {}), path)
-    phi = _phi(data.get("phi", {}), path, calibration, sample, variables["kmax"])
+    phi = _phi(data.get("phi", {}), path, calibration, sample, variables["kmax"],
+               variables["alpha"])  # fmt: skip
     quality = data.get("design", {}).get("quality", "standard")
     if quality not in ("fast", "standard", "precise"):
         raise ConfigError(f"[design] quality must be fast, standard or precise, got "
@@ -922,7 +934,7 @@ def _results_sample(path, sample, what):
     return samples, samples[sample]
 
 
-def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
+def _phi(p: dict, path, calibration, sample, kmax_var, alpha_var=None) -> PhiModel:
     extra = set(p) - {"kmax_table", "value", "stderr", "local"}
     if extra:
         raise ConfigError(f"unknown key(s) {sorted(extra)} in [phi] (allowed: kmax_table, "
@@ -955,19 +967,26 @@ def _phi(p: dict, path, calibration, sample, kmax_var) -> PhiModel:
     if want not in have:
         raise ConfigError(f"[phi] kmax_table = {want}: the Φ_num table has k_max {have}; "
                           "give kmax_table", path)  # fmt: skip
-    if local is None:
-        return PhiModel(source="simulation", kmax_table=want)  # local where recorded
-    if local:
-        from .phi_num import load_profiles
+    from .phi_num import profile_alphas
 
-        try:
-            have_p = sorted(int(k) for k in load_profiles()["kmax"].unique())
-        except OSError as exc:
-            raise ConfigError(f"[phi] local = true: the local-Φ record is missing from this "
+    try:
+        recorded = profile_alphas(want)
+    except (OSError, ValueError, KeyError) as exc:
+        if local:
+            raise ConfigError(f"[phi] local = true: the local-Φ record cannot be read in this "
                               f"installation ({exc.__class__.__name__})", path) from None
-        if want not in have_p:
-            raise ConfigError(f"[phi] local = true at kmax_table = {want}: local-Φ profiles "
-                              f"were recorded at k_max {have_p} only", path)  # fmt: skip
+        recorded = []
+    if alpha_var is None:
+        span = None
+    else:
+        span = alpha_var.bounds if alpha_var.free else (alpha_var.value, alpha_var.value)
+    covers = bool(recorded) and (span is None or recorded[0] <= span[0] and span[1]
+                                 <= recorded[-1])  # fmt: skip
+    if local is None:  # the local Φ where it was recorded for this design's α, else one per α
+        return PhiModel(source="simulation", kmax_table=want, local=covers)
+    if local and not recorded:
+        raise ConfigError(f"[phi] local = true at kmax_table = {want}: no local-Φ profile was "
+                          "recorded at that k_max", path)  # fmt: skip
     return PhiModel(source="simulation", kmax_table=want, local=local)
 
 

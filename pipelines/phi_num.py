@@ -401,8 +401,12 @@ def local_markdown(record: pd.DataFrame) -> str:
     head = ["k_max", "α", "seeds"] + [f"d/⟨ζ0²⟩^½ = {g:g}" if i == 0 else f"{g:g}"
                                       for i, g in enumerate(LOCAL_GRID)]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for (k, a), _ in record.groupby(["kmax", "alpha"]):
-        lp = local_phi(float(a), LOCAL_GRID, kmax=int(k), profiles=record)
+    from fiberlab.phi_num import profile_alphas
+
+    pairs = [(int(k), a) for k in sorted(record["kmax"].unique())
+             for a in profile_alphas(int(k), profiles=record)]  # fmt: skip
+    for k, a in pairs:
+        lp = local_phi(float(a), LOCAL_GRID, kmax=k, profiles=record)
         cells = [f"{v:.2f} ± {e:.2f}" if ok else "" for v, e, ok in
                  zip(lp.phi, lp.std, lp.inside, strict=True)]  # fmt: skip
         lines.append(f"| {k} | {a:g} | {lp.n_seeds} | " + " | ".join(cells) + " |")
@@ -628,4 +632,9 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    from fiberlab.errors import FiberlabError
+
+    try:
+        main()
+    except FiberlabError as exc:  # e.g. a sweep folder of other runs: one line, no traceback
+        sys.exit(f"error: {exc}")

@@ -52,9 +52,9 @@ def _theory_table(params, settings, phi_sim):
                          "status": "converged"})  # fmt: skip
 
 
-def _target_file(path, *, zeta_rms_m=DESIGN["zeta_rms_m"], x=(1.5, 2, 3, 5, 10, 20)):
+def _target_file(path, *, zeta_rms_m=DESIGN["zeta_rms_m"], x=(1.5, 2, 3, 5, 10, 20), phi=1.0):
     """A target file of DESIGN's EOS (Φ given = 1) with κ free, ±20 %."""
-    P = design_pressure(list(x), dict(DESIGN, zeta_rms_m=zeta_rms_m), phi=1.0)
+    P = design_pressure(list(x), dict(DESIGN, zeta_rms_m=zeta_rms_m), phi=phi)
     path.write_text(
         f"[target]\ntolerance = 0.2\nD0_over_D = [{', '.join(f'{v:g}' for v in x)}]\n"
         f"pressure = [{', '.join(f'{v:.6g}' for v in P)}]\n"
@@ -319,3 +319,21 @@ def test_few_points_that_miss_are_not_hidden_by_a_feature_that_meets():
     falling = pd.DataFrame({"x": [2.0, 3.0, 4.0], "P_sim_Pa": [3.0, 2.0, 1.0]})
     f = sim_features((Feature("stiffness", 3.0, 50.0, 0.1),), falling)
     assert f["dev"].iloc[0] == np.inf and "not positive" in f["note"].iloc[0]
+
+
+def test_cli_design_with_the_default_local_phi_closes_the_loop_step_by_step(tmp_path):
+    """Without `local` in [phi] Φ comes from the shipped local-Φ record: the solve, the loop's
+    prediction per step and the page all use it."""
+    from fiberlab.cli import main
+
+    p = tmp_path / "t.toml"
+    _target_file(p, phi=PhiModel(kmax_table=40))  # the default at k_max 40: the local Φ
+    p.write_text(p.read_text().split("[phi]")[0] + "[phi]\nkmax_table = 40\n")
+    out = tmp_path / "o"
+    main(["design", str(p), "--out", str(out), "--close-loop", "--loop-beads", "128",
+          "--loop-fibers", "4", "--loop-seeds", "1", "--jobs", "1"])  # fmt: skip
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["phi_source"].startswith("local Φ(d/⟨ζ0²⟩^½)")
+    mean = pd.read_csv(out / "closed_loop" / "mean.csv")
+    assert mean["phi_design"].nunique() > 1  # Φ varies along the compression
+    assert "The prediction uses the local Φ" in (out / "design.html").read_text()

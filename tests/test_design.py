@@ -256,8 +256,13 @@ def test_the_documented_example_runs_with_the_shipped_phi():
     for v in prob.free:
         lo, hi = res.ranges[v.name]
         assert v.bounds[0] * (1 - 1e-9) <= lo <= hi <= v.bounds[1] * (1 + 1e-9)
-    # the shipped record holds k_max 40, so Φ is the local one by default
-    assert prob.phi.local and "local Φ(d/⟨ζ0²⟩^½) of fiberlab's simulations" in res.phi_source
+    # the local Φ by default where the shipped record covers the example's α (3.5–5)
+    from fiberlab.phi_num import profile_alphas
+
+    have = profile_alphas(40)
+    assert prob.phi.local == (have[0] <= 3.5 and have[-1] >= 5.0)
+    want = "local Φ(d/⟨ζ0²⟩^½)" if prob.phi.local else "Φ_num(α)"
+    assert f"{want} of fiberlab's simulations" in res.phi_source
 
 
 # ------------------------------------------------------------------------- what-if
@@ -429,3 +434,36 @@ def _no_phi(text):
         return text
     j = text.find("\n[", i + 1)
     return text[:i] + (text[j + 1:] if j >= 0 else "")
+
+
+def test_the_default_phi_is_local_only_where_the_record_covers_the_alpha(tmp_path, monkeypatch):
+    """No `local` key: the local Φ when the record holds the design's whole α range at the
+    table's k_max, else one Φ per α; `local = true` at an unrecorded k_max is refused."""
+    import pandas as pd
+
+    from fiberlab import phi_num
+
+    rows = [dict(alpha=a, kmax=40, seed=s, step=i, d=y, zeta_rms=1.0, phi_local_inf=1.0 + s / 10)
+            for a in (2.0, 4.0) for s in (0, 1) for i, y in enumerate(np.geomspace(3, 0.05, 8))]
+    rec = pd.DataFrame(rows)
+    monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
+    p = tmp_path / "target.toml"
+    p.write_text(_no_phi(TOML).replace("alpha = [2.0, 5.0]", "alpha = [2.5, 3.5]"))
+    assert load_design(p).phi.local
+    p.write_text(_no_phi(TOML))  # α up to 5: beyond the record
+    prob = load_design(p)
+    assert prob.phi.source == "simulation" and not prob.phi.local
+    p.write_text(_no_phi(TOML) + "[phi]\nlocal = true\nkmax_table = 30\n")
+    with pytest.raises(ConfigError, match="no local-Φ profile was recorded at that k_max"):
+        load_design(p)
+
+
+def test_a_design_that_cannot_be_evaluated_anywhere_is_a_one_line_error(record):
+    x = np.geomspace(1.1, 4.0, 5)
+    variables = {k: Variable(k, value=float(v)) for k, v in TRUE.items()}
+    variables["alpha"] = Variable("alpha", value=6.0)  # outside every recorded α
+    variables["kappa_J_m"] = Variable("kappa_J_m", bounds=(1e-10, 1e-8))
+    prob = DesignProblem(Target(x=x, P_Pa=np.ones(5), tolerance=0.1), variables,
+                         PhiModel(local=True))  # fmt: skip
+    with pytest.raises(ConfigError, match="no design in the bounds can be evaluated"):
+        solve_design(prob, n_samples=8)

@@ -261,8 +261,11 @@ def test_a_sweep_of_another_system_leaves_the_folder_alone(tmp_path):
     out = tmp_path / "out"
     run_sweep(_write(tmp_path, one), out_dir=out, jobs=1, progress=False)
     before = (out / "summary.csv").read_bytes()
-    other = one.replace("kappa = 1000.0", "kappa = 1200.0")  # same task ids, other system
+    tasks = sorted(p.name for p in (out / "tasks").iterdir())
+    # same task ids, another system, and one task more: refused before anything runs
+    other = one.replace("kappa = 1000.0", "kappa = 1200.0").replace("[0]", "[0, 1]")
     with pytest.raises(UsageError, match="holds runs of a different sweep") as exc:
         run_sweep(_write(tmp_path, other), out_dir=out, jobs=1, progress=False)
-    assert "\n" not in str(exc.value)
+    assert "\n" not in str(exc.value) and "nothing was run" in str(exc.value)
     assert (out / "summary.csv").read_bytes() == before
+    assert sorted(p.name for p in (out / "tasks").iterdir()) == tasks

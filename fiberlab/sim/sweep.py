@@ -37,7 +37,7 @@ from ..errors import ConfigError, FiberlabError
 from ..outputs import atomic_write_file
 from ..text import one_line, show_value
 from .minimize import FireParams
-from .protocol import DIFFERENT_RUN, Protocol
+from .protocol import Protocol
 
 if TYPE_CHECKING:
     from .analysis import PhiWindow
@@ -863,6 +863,14 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     else:
         n_jobs = _n_workers(jobs, cfg, sweep_path)
         _time_note(cfg, n_jobs, sweep_path)
+    foreign = _foreign_tasks(tasks, proto, out)
+    if foreign:
+        # those task folders are another sweep's: running into them would mix two sweeps
+        raise UsageError(
+            f"{out} holds runs of a different sweep (tasks {', '.join(foreign[:3])}"
+            f"{' …' if len(foreign) > 3 else ''} have another system or protocol): run this "
+            "sweep into another folder; nothing was run or changed"
+        )
     saved = {v: os.environ.get(v) for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
     if scheduler is None and n_jobs > 1:
         _single_thread_env()  # inherited by the spawned workers before they import numba
@@ -884,14 +892,6 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
             else:
                 os.environ[v] = val
     order = {t["id"]: i for i, t in enumerate(tasks)}
-    foreign = [r["task"] for r in rows if DIFFERENT_RUN in str(r.get("error", ""))]
-    if foreign:
-        # those task folders are another sweep's: its summary.csv describes them, keep it
-        raise UsageError(
-            f"{out} holds runs of a different sweep (tasks {', '.join(foreign[:3])}"
-            f"{' …' if len(foreign) > 3 else ''} have another system or protocol): run this "
-            "sweep into another folder; nothing of that sweep was changed"
-        )
     summary = pd.DataFrame(rows).sort_values("task", key=lambda s: s.map(order))
     summary = summary.reset_index(drop=True)
     try:
@@ -906,6 +906,32 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     except Exception as exc:  # noqa: BLE001 - the figure is a view of summary.csv
         print(f"note: summary.png not written: {_error_text(exc)}", file=sys.stderr)
     return summary
+
+
+def _foreign_tasks(tasks, protocol_dict, out) -> list:
+    """Ids of the tasks whose folder in ``out`` already holds a run of another system or
+    protocol (the check :func:`fiberlab.sim.protocol.run_compression` makes, made for every
+    task before any runs)."""
+    from .protocol import _meta, _same_run
+    from .systems import make_stack
+
+    foreign = []
+    proto = Protocol.from_dict(protocol_dict)
+    for task in tasks:
+        meta = Path(out) / "tasks" / task["id"] / "meta.json"
+        if not meta.is_file():
+            continue
+        params = dict(task["params"])
+        if task["kind"] != "ref":
+            params["seed"] = task["seed"]
+        try:
+            old = json.loads(meta.read_text())
+            stack = make_stack(task["kind"], **params)
+        except (OSError, ValueError, TypeError):
+            continue  # unreadable or unbuildable: the task itself says so in its error row
+        if not _same_run(old, _meta(stack, proto)):
+            foreign.append(task["id"])
+    return foreign
 
 
 def _profile_figure(table: pd.DataFrame, fit, title: str, path):
