@@ -322,10 +322,6 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
         α; the message says which α are there.
     """
     p = _read_profiles() if profiles is None else profiles
-
-    def curves(a, k):
-        return _cached_curves(p, a, k)
-
     have = profile_alphas(kmax, profiles=p)
     y = np.log(np.asarray(d_over_zeta, float))
     if not have:
@@ -337,7 +333,7 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
     lo, hi = have[max(i - 1, 0)], have[min(i, len(have) - 1)]
     if alpha in have:
         lo = hi = alpha
-    parts = [_at_alpha(curves(a, int(kmax)), y) for a in dict.fromkeys((lo, hi))]
+    parts = [_at_alpha(_cached_curves(p, a, int(kmax)), y) for a in dict.fromkeys((lo, hi))]
     w = 0.0 if hi == lo else (alpha - lo) / (hi - lo)
     if len(parts) == 1:
         parts = parts * 2

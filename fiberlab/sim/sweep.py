@@ -674,9 +674,7 @@ def run_task(task: dict, protocol_dict: dict, out_dir: str, phi_window=None) -> 
 
     phi_window = PhiWindow() if phi_window is None else phi_window
 
-    params = dict(task["params"])
-    if task["kind"] != "ref":
-        params["seed"] = task["seed"]
+    params = _task_params(task)
     row = {"task": task["id"], "kind": task["kind"], "seed": task["seed"], **task["params"]}
     folder = Path(out_dir) / "tasks" / task["id"]
     t0 = time.perf_counter()
@@ -908,6 +906,14 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     return summary
 
 
+def _task_params(task) -> dict:
+    """The ``make_stack`` keywords of a task: its parameters and, but for ref, its seed."""
+    params = dict(task["params"])
+    if task["kind"] != "ref":
+        params["seed"] = task["seed"]
+    return params
+
+
 def _foreign_tasks(tasks, protocol_dict, out) -> list:
     """Ids of the tasks whose folder in ``out`` already holds a run of another system or
     protocol (the check :func:`fiberlab.sim.protocol.run_compression` makes, made for every
@@ -921,12 +927,9 @@ def _foreign_tasks(tasks, protocol_dict, out) -> list:
         meta = Path(out) / "tasks" / task["id"] / "meta.json"
         if not meta.is_file():
             continue
-        params = dict(task["params"])
-        if task["kind"] != "ref":
-            params["seed"] = task["seed"]
         try:
             old = json.loads(meta.read_text())
-            stack = make_stack(task["kind"], **params)
+            stack = make_stack(task["kind"], **_task_params(task))
         except (OSError, ValueError, TypeError):
             continue  # unreadable or unbuildable: the task itself says so in its error row
         if not _same_run(old, _meta(stack, proto)):
