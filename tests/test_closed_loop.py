@@ -266,18 +266,23 @@ def test_a_local_phi_is_compared_step_by_step(monkeypatch):
     assert one.dev_design > 1
 
 
+def _exact_stack_and_window():
+    """An exactly mean-field stack of DESIGN (Φ = 1), its window on the design's axis, the
+    window's middle and the design's stress there."""
+    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
+    t = _theory_table(DESIGN, s, 1.0)
+    window = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s).x_window
+    xa = math.sqrt(window[0] * window[1])
+    return s, t, window, xa, float(design_pressure(xa, DESIGN, phi=1.0)[0])
+
+
 def test_features_are_measured_on_the_simulated_stack():
     """A features-only target is judged on the simulated seed mean inside the window: an
     exactly mean-field stack meets features taken from the design's EOS, and one stiffer by
     30 % misses them; a feature outside the window is not measured, and says why."""
     from fiberlab.design import Feature, tangent_stiffness
 
-    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
-    t = _theory_table(DESIGN, s, 1.0)
-    probe = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s)
-    lo, hi = probe.x_window
-    xa = math.sqrt(lo * hi)
-    Pa = float(design_pressure(xa, DESIGN, phi=1.0)[0])
+    s, t, (lo, hi), xa, Pa = _exact_stack_and_window()
     Ka = float(tangent_stiffness(xa, DESIGN, phi=1.0)[0])
     feats = (Feature("pressure", xa, Pa, 0.1), Feature("stiffness", xa, Ka, 0.1),
              Feature("compression", Pa, xa, 0.1), Feature("pressure", 1.01, 1.0, 0.1))
@@ -302,12 +307,7 @@ def test_few_points_that_miss_are_not_hidden_by_a_feature_that_meets():
     from fiberlab.closed_loop import sim_features
     from fiberlab.design import Feature
 
-    s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
-    t = _theory_table(DESIGN, s, 1.0)
-    probe = compare_loop(_problem(), DESIGN, {0: t}, {0: t}, settings=s)
-    lo, hi = probe.x_window
-    xa = math.sqrt(lo * hi)
-    Pa = float(design_pressure(xa, DESIGN, phi=1.0)[0])
+    s, t, (lo, hi), xa, Pa = _exact_stack_and_window()
     x2 = np.array([lo / 1.01, lo * 1.3])  # around the window's first two steps, 3× too high
     target = Target(x=x2, P_Pa=3 * design_pressure(x2, DESIGN, phi=1.0), tolerance=0.1,
                     features=(Feature("pressure", xa, Pa, 0.1),))  # fmt: skip
