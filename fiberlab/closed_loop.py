@@ -515,15 +515,11 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     -------
     ClosedLoopResult
     """
+    from .design import _window_phi
     from .sim.analysis import fit_phi, mean_field_window
 
     s = LoopSettings() if settings is None else settings
-    try:
-        phi = problem.phi(params["alpha"])
-    except ValueError:  # a local Φ needs no window Φ_num: the table may have none here
-        if not problem.phi.local:
-            raise
-        phi = Estimate(math.nan, math.nan)
+    phi = _window_phi(problem, params["alpha"])
     try:
         spread = _table.phi_seed_std(params["alpha"], kmax=problem.phi.kmax_table) \
             if problem.phi.source == "simulation" else math.nan
@@ -620,7 +616,7 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
     x_window = (float(inw["x"].min()), float(inw["x"].max())) if len(inw) else None
     band = math.hypot(*[v for v in cal.values() if np.isfinite(v)])
     feats = sim_features(problem.target.features, inw)
-    judged = feats[feats["dev"].notna()] if len(feats) else feats
+    judged = feats[feats["dev"].notna()]
     points = bool(window is not None and len(inw)
                   and n_t >= min(s.window().min_points, len(inw)))  # fmt: skip
     # every item compared: the window's points (one tolerance; fewer than the criterion's
@@ -661,7 +657,7 @@ def compare_loop(problem, params: dict, big: dict, small: dict | None = None, *,
             verdict = (f"misses the target in the mean-field window ({where}; worst "
                        f"{dev_t:.2f} tolerance units, beyond the prediction's stated errors "
                        f"±{band:.0%})")
-    if problem.phi.local and len(inw) and "phi_outside" in inw:
+    if problem.phi.local and len(inw):
         k = int(inw["phi_outside"].sum())
         if k:
             notes.append(f"{k} of the {len(inw)} window steps lie at gaps the local-Φ record "

@@ -16,8 +16,8 @@ value is quoted with its k_max.
 The record ``fiberlab/data/phi_num_profiles.csv`` keeps every step of the table's runs (their
 local Φ along the compression, extrapolated as the table is), written by
 ``python pipelines/phi_num.py --stage profiles --ship``: :func:`local_phi` averages it into a
-Φ that depends on the gap per layer over ⟨ζ0²⟩^½, which ``fiberlab design`` uses with
-``[phi] local = true``.
+Φ that depends on the gap per layer over ⟨ζ0²⟩^½, which ``fiberlab design`` uses by default
+where it is recorded (``[phi] local = false``: one Φ per α).
 """
 
 from __future__ import annotations
@@ -70,10 +70,15 @@ FIRE = dict(max_iter=300000)
 ANALYSIS = dict(max_rms_log=0.1, min_gap=0.0, min_points=4)
 
 
-@functools.lru_cache(maxsize=1)
-def _read() -> pd.DataFrame:
-    with resources.files("fiberlab").joinpath(TABLE).open("rb") as f:
+@functools.lru_cache(maxsize=2)
+def _package_csv(name: str) -> pd.DataFrame:
+    """A CSV of the package's data (the table or the record), read once."""
+    with resources.files("fiberlab").joinpath(name).open("rb") as f:
         return pd.read_csv(f)
+
+
+def _read() -> pd.DataFrame:
+    return _package_csv(TABLE)
 
 
 def load_table() -> pd.DataFrame:
@@ -183,10 +188,8 @@ def verdict(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
 # ---------------------------------------------------------------------------- local Φ profiles
 
 
-@functools.lru_cache(maxsize=1)
 def _read_profiles() -> pd.DataFrame:
-    with resources.files("fiberlab").joinpath(PROFILES).open("rb") as f:
-        return pd.read_csv(f)
+    return _package_csv(PROFILES)
 
 
 def load_profiles() -> pd.DataFrame:

@@ -341,9 +341,10 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     return table
 
 
-def profile_record(out: Path) -> pd.DataFrame:
-    """The finished production runs in ``out``, one row per step (PROFILE_COLUMNS)."""
-    _, profiles = collect(out, KMAX)
+def profile_record(out: Path, collected=None) -> pd.DataFrame:
+    """The finished production runs in ``out``, one row per step (PROFILE_COLUMNS);
+    ``collected``: what :func:`collect` already returned for them."""
+    _, profiles = collect(out, KMAX) if collected is None else collected
     if profiles is None:
         raise SystemExit(f"no finished production run in {out}/runs")
     if "phi_local_inf" not in profiles:
@@ -368,7 +369,8 @@ def profiles_stage(out: Path, ship=False, docs: Path | None = None) -> pd.DataFr
     """Write ``profiles.csv`` (and ship it merged; ``docs``: the LOCAL_PHI_TABLE of the
     shipped record); return the window refit of these runs beside the shipped table
     (``phi_shipped``) — the same runs must give the same Φ."""
-    record = profile_record(out)
+    collected = collect(out, KMAX)
+    record = profile_record(out, collected)
     # every digit: the window criterion can flip between two equally wide windows on a
     # rounding (α = 3, seed 1 at 8 digits), and the record must refit to the table
     record.to_csv(out / "profiles.csv", index=False, float_format="%.17g")
@@ -382,8 +384,7 @@ def profiles_stage(out: Path, ship=False, docs: Path | None = None) -> pd.DataFr
     if docs:
         write_docs(docs, {"LOCAL_PHI_TABLE": local_markdown(merged)})
         print(f"local-Φ table written into {docs}")
-    runs, _ = collect(out, KMAX)
-    refit = tabulate(runs)[["alpha", "kmax", "phi", "phi_stderr", "n_seeds"]]
+    refit = tabulate(collected[0])[["alpha", "kmax", "phi", "phi_stderr", "n_seeds"]]
     shipped = pd.read_csv(SHIPPED)[["alpha", "kmax", "phi", "n_seeds"]]
     return refit.merge(shipped, on=["alpha", "kmax"], how="left", suffixes=("", "_shipped"))
 
@@ -396,13 +397,11 @@ def local_markdown(record: pd.DataFrame) -> str:
     """The seed-mean local Φ (± the seeds' spread) at LOCAL_GRID, one row per (k_max, α)
     of ``record`` (what ``fiberlab.phi_num.local_phi`` gives; empty cells lie outside the
     gaps every seed reached)."""
-    from fiberlab.phi_num import local_phi
+    from fiberlab.phi_num import local_phi, profile_alphas
 
     head = ["k_max", "α", "seeds"] + [f"d/⟨ζ0²⟩^½ = {g:g}" if i == 0 else f"{g:g}"
                                       for i, g in enumerate(LOCAL_GRID)]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    from fiberlab.phi_num import profile_alphas
-
     pairs = [(int(k), a) for k in sorted(record["kmax"].unique())
              for a in profile_alphas(int(k), profiles=record)]  # fmt: skip
     for k, a in pairs:

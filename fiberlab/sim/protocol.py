@@ -352,10 +352,6 @@ def _npz_writer(arrays):
     return write
 
 
-#: why a run folder is refused: it holds another system's or protocol's run
-DIFFERENT_RUN = "folder holds a run of a different system or protocol"
-
-
 def _meta(stack: Stack, protocol: Protocol) -> dict:
     return {"system": stack.params, "protocol": protocol.to_dict(), "format": 1}
 
@@ -414,7 +410,10 @@ def run_compression(
     if meta_path is not None and meta_path.exists():
         old = json.loads(meta_path.read_text())
         if not _same_run(old, meta):
-            raise ConfigError(f"{DIFFERENT_RUN}; use another out_dir", out)
+            raise ConfigError(
+                "folder holds a run of a different system or protocol; use another out_dir",
+                out,
+            )
         if (out / "final.npz").exists():
             return pd.read_csv(out / "run.csv")
 
