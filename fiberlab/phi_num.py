@@ -14,8 +14,8 @@ withheld, and :func:`phi_num` says so.
 value is quoted with its k_max.
 
 The record ``fiberlab/data/phi_num_profiles.csv`` keeps every step of the table's runs (their
-local Φ along the compression, extrapolated as the table is), written by
-``python pipelines/phi_num.py --stage profiles --ship``: :func:`local_phi` averages it into a
+local Φ along the compression, extrapolated as the table is); the table is tabulated from it
+(``python pipelines/phi_num.py --stage table --ship``), and :func:`local_phi` averages it into a
 Φ that depends on the gap per layer over ⟨ζ0²⟩^½, which ``fiberlab design`` uses by default
 where it is recorded (``[phi] local = false``: one Φ per α).
 """
@@ -200,7 +200,8 @@ def load_profiles() -> pd.DataFrame:
     and ``P_self`` (ε/σ²) of the 1000-bead run, its local Φ ``phi_local`` and
     ``phi_local_inf``, the local Φ extrapolated to infinite bead resolution with the run's
     half-size copy (NaN where the copy did not converge).  Written by
-    ``python pipelines/phi_num.py --stage profiles --ship``; the runs themselves are not kept.
+    ``python pipelines/phi_num.py --stage table --ship``, which tabulates the shipped table
+    from it; the runs themselves are not kept.
 
     Examples
     --------

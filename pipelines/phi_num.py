@@ -13,28 +13,31 @@ Stages (all resumable: a rerun reads back the runs already finished in OUT):
 
 * ``scale``: each α at k_max = 40, seed 0, as (N_b, ζ) = (500, 1.5 σ) and its exact 2× copy
   (1000, 3 σ): same random amplitudes, every length halved.  In the continuum both have the
-  same Φ; the bead chain does not scale.  ``--large`` adds (2000, 6 σ) copies at
-  LARGE_ALPHAS, which check the extrapolation.  Writes ``scale.csv`` and ``scale.png``.
+  same Φ; the bead chain does not scale.  ``--large`` adds the (2000, 6 σ) copies at every α
+  (CHECK_SWEEP), which check the extrapolation.  Writes
+  ``scale.csv`` and ``scale.png``.
 * ``production``: 20 × 1000 beads, ζ = 3 σ, α ∈ ALPHAS × k_max ∈ KMAX × seeds, each with its
-  500-bead copy.  Writes ``phi_num.csv`` (one row per α and k_max), ``phi_num.md`` (the doc's
-  tables), ``runs.csv`` (one row per run), ``extrapolation_check.csv``, ``profiles.png`` and
-  ``phi_alpha.png``.
-* ``table``: the same tables from the runs already finished, running none.
-* ``profiles``: the per-step record of the finished production runs (local Φ along each
-  compression, ``profiles.csv``), which ``fiberlab.phi_num.local_phi`` averages; with
-  ``--ship`` merged into ``fiberlab/data/phi_num_profiles.csv`` (rows of the same α, k_max
-  and seed replaced), so that the record outlives the run folders.  It also refits each
-  (α, k_max) from these runs and prints it beside the shipped table's row.
+  500-bead copy.  Writes the runs' records (``profiles.csv``: every step of every run, the
+  local Φ extrapolated to infinite bead resolution; ``checks.csv``: every step of the
+  2000-bead copies), and what is built from them alone: ``phi_num.csv`` (one row per α and
+  k_max), ``phi_num.md`` (the doc's tables), ``runs.csv`` (one row per run),
+  ``extrapolation_check.csv``, ``profiles.png`` and ``phi_alpha.png``.
+* ``table``: the same from the runs already finished, running none.
+* ``tolerance``: α = 5 rerun with a stress-relative force tolerance beside the absolute one.
 
-``--ship`` copies ``phi_num.csv`` to ``fiberlab/data/phi_num.csv`` (the table the report and
-``fiberlab design`` use); ``--docs`` writes the tables into the marked blocks of a markdown file.
+The records are what outlives the run folders: ``--ship`` merges them into
+``fiberlab/data/phi_num_profiles.csv`` and ``phi_num_checks.csv`` (a run recorded again
+replaces its rows) and tabulates ``fiberlab/data/phi_num.csv`` (the table the report and
+``fiberlab design`` use) from the whole merged record, so that seeds run in different
+sessions add up.  ``--docs`` writes the shipped tables into the marked blocks of a markdown
+file.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
-import shutil
 import sys
 from pathlib import Path
 
@@ -65,9 +68,21 @@ SEEDS = [0, 1, 2, 3]
 SCALE_KMAX = 40  # the scale test's k_max (the highest of KMAX: the steepest shapes)
 SHIPPED = Path(__file__).resolve().parents[1] / "fiberlab" / "data" / "phi_num.csv"
 SHIPPED_PROFILES = SHIPPED.with_name("phi_num_profiles.csv")
+SHIPPED_CHECKS = SHIPPED.with_name("phi_num_checks.csv")
 #: the per-step columns kept of every production run (fiberlab.phi_num.load_profiles)
 PROFILE_COLUMNS = ["alpha", "kmax", "seed", "step", "D_over_D0", "d", "zeta_rms", "P2d",
                    "P_ref", "P_self", "status", "phi_local", "phi_local_inf"]
+PROFILE_KEY = ["alpha", "kmax", "seed"]
+#: the per-step columns kept of every double-size copy (fiberlab/data/phi_num_checks.csv):
+#: its design ⟨ζ0²⟩^½, its stress-relative tolerance (0: the absolute one alone), and the
+#: residual force and work it took, beside the stresses
+CHECK_COLUMNS = ["alpha", "kmax", "seed", "n_beads", "zeta_rms_design", "f_tol_rel", "step",
+                 "D_over_D0", "d", "zeta_rms", "P2d", "P_ref", "P_self", "status", "phi_local",
+                 "f_max", "Lx", "iterations"]
+CHECK_KEY = ["alpha", "kmax", "seed", "n_beads", "f_tol_rel"]
+#: the stress-relative force tolerance of the double-size copies and the tolerance stage:
+#: every step relaxed to max bead force ≤ F_TOL_REL · P σ
+F_TOL_REL = 0.002
 
 
 def _sweep(path: Path, name: str, system: dict, seeds, analysis=ANALYSIS, protocol=None) -> Path:
@@ -97,49 +112,23 @@ def _tables(out: Path, name: str, kmax=40, seed=0) -> dict:
     }
 
 
-def _pair(small: dict, big: dict, sizes: str) -> pd.DataFrame:
-    """Local Φ of a stack and of its 2× copy at the same steps (same protocol: same D/D0)."""
-    rows = []
-    for a in sorted(set(small) & set(big)):
-        ts, tb = small[a], big[a]
-        m = ts[["step", "D_over_D0", "d", "phi_local", "status"]].merge(
-            tb[["step", "d", "phi_local", "status"]], on="step", suffixes=("_small", "_big")
-        )
-        m = m[(m["status_small"] == "converged") & (m["status_big"] == "converged")]
-        m = m.drop(columns=["status_small", "status_big"]).dropna()
-        m.insert(0, "sizes", sizes)
-        m.insert(0, "alpha", a)
-        m["ratio"] = m["phi_local_big"] / m["phi_local_small"]
-        rows.append(m)
-    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
-
-
-LARGE_ALPHAS = [2.0, 5.0]  # where the 2000-bead copy checks the extrapolation
-
-
-def large_name(alpha) -> str:
-    """Sweep of the double-size copy (SCALE_LARGE) at ``alpha`` (k_max 40, seed 0)."""
-    return "scale2000" if alpha == 2.0 else f"scale2000_alpha{alpha:g}"
+#: the double-size copies that check the extrapolation: SCALE_LARGE at every α, k_max 40,
+#: seed 0, with the production runs' absolute force tolerance (the law checked is that of
+#: the runs shipped); where the tolerance stage reran one with the stress-relative tolerance,
+#: that better-relaxed copy is the one compared (``_large``)
+CHECK_SWEEP = "scale2000"
 
 
 def scale_test(out: Path, jobs=None, large=False, run=True) -> pd.DataFrame:
     """Each α at k_max 40, seed 0: (500, 1.5 σ) against its 2× copy (1000, 3 σ), and with
-    ``large`` (1000, 3 σ) against (2000, 6 σ) at LARGE_ALPHAS; ``scale.csv``, ``scale.png``.
+    ``large`` (1000, 3 σ) against (2000, 6 σ) (CHECK_SWEEP); ``scale.csv``, ``scale.png``.
     ``run=False`` compares the runs already finished, running none."""
     if run:
         _run(out, "scale500", dict(SCALE_SMALL, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
         _run(out, f"kmax{SCALE_KMAX}", dict(PRODUCTION, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
         if large:
-            for a in LARGE_ALPHAS:
-                _run(out, large_name(a), dict(SCALE_LARGE, alpha=[a], kmax=SCALE_KMAX), [0], jobs)
-    big = _tables(out, f"kmax{SCALE_KMAX}", kmax=SCALE_KMAX)
-    parts = [_pair(_tables(out, "scale500", kmax=SCALE_KMAX), big, "500/1000")]
-    huge = {}
-    for a in LARGE_ALPHAS:
-        huge.update(_tables(out, large_name(a), kmax=SCALE_KMAX))
-    if huge:
-        parts.append(_pair(big, huge, "1000/2000"))
-    table = pd.concat(parts, ignore_index=True)
+            _run(out, CHECK_SWEEP, dict(SCALE_LARGE, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
+    table = scale_table(profile_record(out, [SCALE_KMAX]), check_record(out))
     if table.empty:
         raise SystemExit(f"no finished pair of scale-test runs in {out}/runs")
     table.to_csv(out / "scale.csv", index=False, float_format="%.6g")
@@ -165,33 +154,90 @@ def scale_test(out: Path, jobs=None, large=False, run=True) -> pd.DataFrame:
     return table
 
 
-def extrapolation_check(out: Path) -> pd.DataFrame:
-    """At LARGE_ALPHAS: the 2000-bead copy's local Φ against the one the (500, 1000) pair
-    predicts for it under the 1/size law, (3 Φ_1000 − Φ_500)/2, per step."""
-    small = _tables(out, "scale500", kmax=SCALE_KMAX)
-    big = _tables(out, f"kmax{SCALE_KMAX}", kmax=SCALE_KMAX)
+def _seed0(record: pd.DataFrame, alpha) -> pd.DataFrame:
+    """The scale test's run at ``alpha`` (k_max SCALE_KMAX, seed 0): its steps where it and
+    its half-size copy converged, with the copy's local Φ (``phi_local_500``), which the
+    record keeps as 2 Φ_1000 − Φ_∞."""
+    r = record[(record["alpha"] == alpha) & (record["kmax"] == SCALE_KMAX)
+               & (record["seed"] == 0) & (record["status"] == "converged")]  # fmt: skip
+    r = r[np.isfinite(r["phi_local_inf"]) & np.isfinite(r["phi_local"])]
+    r = r[["step", "D_over_D0", "phi_local", "phi_local_inf"]].rename(
+        columns={"phi_local": "phi_local_1000"})
+    return r.assign(phi_local_500=2 * r["phi_local_1000"] - r["phi_local_inf"])
+
+
+def _large(checks: pd.DataFrame | None) -> dict:
+    """α → the double-size copy's converged steps (``step``, ``phi_local_2000``) at k_max
+    SCALE_KMAX, seed 0: the stress-relative run where there is one, else the absolute one."""
+    if checks is None or checks.empty:
+        return {}
+    c = checks[(checks["kmax"] == SCALE_KMAX) & (checks["seed"] == 0)
+               & (checks["n_beads"] == SCALE_LARGE["n_beads"])
+               & (checks["status"] == "converged") & np.isfinite(checks["phi_local"])]  # fmt: skip
+    found = {}
+    for a, g in c.groupby("alpha"):
+        tols = set(g["f_tol_rel"])
+        rel = sorted(t for t in tols if t > 0)
+        tol = F_TOL_REL if F_TOL_REL in tols else (rel[0] if rel else 0.0)
+        found[float(a)] = g[g["f_tol_rel"] == tol][["step", "D_over_D0", "phi_local",
+                                                    "f_tol_rel"]].rename(
+            columns={"phi_local": "phi_local_2000", "D_over_D0": "D_over_D0_2000"})
+    return found
+
+
+def _join(run: pd.DataFrame, large: pd.DataFrame) -> pd.DataFrame:
+    """A run's steps beside its 2000-bead copy's, on the step, which the same protocol puts
+    at the same D/D0 (refused when it does not: a copy run with other steps)."""
+    m = run.merge(large, on="step")
+    if not np.allclose(m["D_over_D0"], m["D_over_D0_2000"], rtol=1e-9, atol=0):
+        raise SystemExit("a 2000-bead copy's steps lie at other D/D0 than its stack's: "
+                         "it was not run with the production protocol")
+    return m.drop(columns="D_over_D0_2000")
+
+
+def scale_table(record: pd.DataFrame, checks: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The scale test from the records: per α and step (k_max SCALE_KMAX, seed 0) the local
+    Φ of a stack (``phi_local_small``) and of its 2× copy (``phi_local_big``), for the pairs
+    500/1000 (every recorded α) and 1000/2000 (where ``checks`` has the 2000-bead copy)."""
     rows = []
-    for a in LARGE_ALPHAS:
-        huge = _tables(out, large_name(a), kmax=SCALE_KMAX).get(a)
-        if huge is None or a not in small or a not in big:
+    large = _large(checks)
+    for a in sorted(record["alpha"].unique()) if len(record) else []:
+        r = _seed0(record, a)
+        if r.empty:
             continue
-        m = _pair(small, big, "500/1000")
-        m = m[m["alpha"] == a][["step", "D_over_D0", "phi_local_small", "phi_local_big"]]
-        h = _pair(big, {a: huge}, "1000/2000")[["step", "phi_local_big"]]
-        m = m.merge(h.rename(columns={"phi_local_big": "phi_local_2000"}), on="step")
-        m = m.rename(columns={"phi_local_small": "phi_local_500",
-                              "phi_local_big": "phi_local_1000"})  # fmt: skip
+        pairs = [("500/1000", r.assign(phi_local_small=r["phi_local_500"],
+                                       phi_local_big=r["phi_local_1000"]))]  # fmt: skip
+        if float(a) in large:
+            h = _join(r, large[float(a)])
+            pairs.append(("1000/2000", h.assign(phi_local_small=h["phi_local_1000"],
+                                                phi_local_big=h["phi_local_2000"])))  # fmt: skip
+        for sizes, m in pairs:
+            m = m[["step", "D_over_D0", "phi_local_small", "phi_local_big"]].copy()
+            m.insert(0, "sizes", sizes)
+            m.insert(0, "alpha", float(a))
+            m["ratio"] = m["phi_local_big"] / m["phi_local_small"]
+            rows.append(m)
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def extrapolation_check(record: pd.DataFrame, checks: pd.DataFrame | None) -> pd.DataFrame:
+    """Where ``checks`` has a 2000-bead copy: its local Φ against the one the (500, 1000) pair
+    of the record predicts for it under the 1/size law, (3 Φ_1000 − Φ_500)/2, per step."""
+    rows = []
+    for a, h in _large(checks).items():
+        m = _join(_seed0(record, a), h)
+        if m.empty:
+            continue
         m.insert(0, "alpha", a)
         m["predicted_2000"] = (3 * m["phi_local_1000"] - m["phi_local_500"]) / 2
         m["deviation"] = m["predicted_2000"] / m["phi_local_2000"] - 1
-        m["phi_local_inf"] = 2 * m["phi_local_1000"] - m["phi_local_500"]
-        rows.append(m)
+        rows.append(m[["alpha", "step", "D_over_D0", "phi_local_500", "phi_local_1000",
+                       "phi_local_2000", "predicted_2000", "deviation", "phi_local_inf",
+                       "f_tol_rel"]])  # fmt: skip
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
 def _runs_by_key(out: Path, name: str) -> dict:
-    import json
-
     found = {}
     for task in sorted((out / "runs" / name / "tasks").glob("*")):
         if (task / "final.npz").exists() and (task / "compare.csv").exists():
@@ -200,67 +246,132 @@ def _runs_by_key(out: Path, name: str) -> dict:
     return found
 
 
-def collect(out: Path, kmaxes) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Every finished production run at ``kmaxes``: Φ fitted by the window criterion on the
-    run extrapolated with its half-size copy (``phi``…,
-    :func:`fiberlab.sim.analysis.extrapolate_resolution`), and on the
-    1000-bead run alone (``phi_1000``…).
+def profile_record(out: Path, kmaxes=None) -> pd.DataFrame:
+    """Every finished production run in ``out`` at ``kmaxes`` (default KMAX), one row per
+    step (PROFILE_COLUMNS), with ``phi_local_inf`` (the local Φ extrapolated to infinite bead
+    resolution, :func:`fiberlab.sim.analysis.extrapolate_resolution`) where its half-size
+    copy converged too.  Reads the run folders, not the sweeps' summaries, so that it also
+    records a production that is still running."""
+    from fiberlab.sim.analysis import extrapolate_resolution
 
-    Returns (one row per run, the runs' compare tables stacked, with ``phi_local_inf``).
-    Reads the run folders, not the sweeps' summaries, so that it also tabulates a production
-    that is still running.
-    """
-    from fiberlab.sim.analysis import PhiWindow, extrapolate_resolution, fit_phi_window
-
-    window = PhiWindow(**ANALYSIS)
-    rows, tables = [], []
-    for kmax in kmaxes:
+    tables = []
+    for kmax in KMAX if kmaxes is None else kmaxes:
         copies = _runs_by_key(out, copy_name(kmax))
         for key, (task, system) in _runs_by_key(out, f"kmax{kmax}").items():
             t = pd.read_csv(task / "compare.csv")
-            row = {k: system[k] for k in ("alpha", "kmax", "seed", "n_fibers", "n_beads",
-                                          "zeta_rms", "kmin", "kappa")}  # fmt: skip
-            row.update(task=f"kmax{kmax}/{task.name}", zeta_rms_realised=t["zeta_rms"].iloc[0],
-                       converged=bool((t["status"] == "converged").all()),
-                       criterion=window.describe())  # fmt: skip
-            fits = {"1000": t}
+            t["phi_local_inf"] = np.nan
             if key in copies:
                 ext = extrapolate_resolution(t, pd.read_csv(copies[key][0] / "compare.csv"))
-                fits[""] = ext
-                t = t.merge(ext[["step", "phi_local_inf"]], on="step", how="left")
-            else:
-                row["withheld"] = f"no half-size copy ({copy_name(kmax)}) of this run yet"
-            for tag, table in fits.items():
-                sfx = f"_{tag}" if tag else ""
-                try:
-                    fit = fit_phi_window(table, window)
-                except ValueError as exc:
-                    row[f"withheld{sfx}"] = str(exc)
-                    continue
-                row.update({
-                    f"phi{sfx}": fit.phi, f"rms_log{sfx}": fit.rms_log,
-                    f"n_points{sfx}": fit.n_points, f"D_over_D0_lo{sfx}": fit.window[0],
-                    f"D_over_D0_hi{sfx}": fit.window[1], f"d_lo{sfx}": fit.d_range[0],
-                })  # fmt: skip
-            rows.append(row)
-            for k in ("alpha", "kmax", "seed"):
+                t = t.drop(columns="phi_local_inf").merge(ext[["step", "phi_local_inf"]],
+                                                          on="step", how="left")  # fmt: skip
+            for k in PROFILE_KEY:
                 t[k] = system[k]
-            tables.append(t)
-    runs = pd.DataFrame(rows)
-    return runs, (pd.concat(tables, ignore_index=True) if tables else None)
+            tables.append(t[PROFILE_COLUMNS])
+    if not tables:
+        return pd.DataFrame(columns=PROFILE_COLUMNS)
+    return pd.concat(tables, ignore_index=True).sort_values(
+        ["kmax", "alpha", "seed", "step"]).reset_index(drop=True)
+
+
+def check_record(out: Path) -> pd.DataFrame:
+    """Every finished double-size copy (SCALE_LARGE's bead count) in any sweep of ``out``,
+    one row per step (CHECK_COLUMNS; ``f_tol_rel`` 0: the absolute tolerance alone).  Found
+    by what the runs are, not by their sweep's name: the tolerance stage's 2000-bead run is
+    one of them."""
+    tables, seen = [], set()
+    for task in sorted((out / "runs").glob("*/tasks/*")):
+        if not ((task / "final.npz").exists() and (task / "compare.csv").exists()):
+            continue
+        meta = json.loads((task / "meta.json").read_text())
+        system = meta["system"]
+        if int(system["n_beads"]) != SCALE_LARGE["n_beads"]:
+            continue
+        proto = meta["protocol"]
+        if any(proto.get(k) != PROTOCOL[k] for k in ("D_end_ratio", "n_steps")):
+            continue  # other steps: not a copy of a production run
+        rel = float(proto.get("f_tol_rel") or 0.0)
+        key = (float(system["alpha"]), int(system["kmax"]), int(system["seed"]), rel)
+        if key in seen:
+            print(f"{task}: a second run of α = {key[0]:g}, k_max {key[1]}, seed {key[2]}, "
+                  f"f_tol_rel {rel:g}; the first one found is kept", file=sys.stderr)
+            continue
+        seen.add(key)
+        t = pd.read_csv(task / "compare.csv")
+        t = t.assign(alpha=key[0], kmax=key[1], seed=key[2], n_beads=int(system["n_beads"]),
+                     zeta_rms_design=float(system["zeta_rms"]), f_tol_rel=rel)  # fmt: skip
+        tables.append(t[CHECK_COLUMNS])
+    if not tables:
+        return pd.DataFrame(columns=CHECK_COLUMNS)
+    return pd.concat(tables, ignore_index=True).sort_values(CHECK_KEY + ["step"]).reset_index(
+        drop=True)
+
+
+def runs_from_record(record: pd.DataFrame) -> pd.DataFrame:
+    """One row per recorded run: Φ fitted by the window criterion on the run extrapolated to
+    infinite bead resolution (``phi``…) and on the 1000-bead run alone (``phi_1000``…).
+    The table is built from the record alone, so that the shipped record re-tabulates
+    without the run folders."""
+    from fiberlab.sim.analysis import PhiWindow, fit_phi_window
+
+    window = PhiWindow(**ANALYSIS)
+    rows = []
+    for (a, k, s), t in record.groupby(PROFILE_KEY):
+        t = t.sort_values("step")
+        row = {"alpha": float(a), "kmax": int(k), "seed": int(s)}
+        row.update({c: PRODUCTION[c] for c in ("n_fibers", "n_beads", "zeta_rms", "kmin",
+                                               "kappa")})  # fmt: skip
+        row.update(zeta_rms_realised=float(t["zeta_rms"].iloc[0]),
+                   converged=bool((t["status"] == "converged").all()),
+                   criterion=window.describe())  # fmt: skip
+        fits = {"1000": t}
+        ext = t[np.isfinite(t["phi_local_inf"])]
+        if len(ext):
+            fits[""] = ext.assign(P2d=ext["P_ref"] + ext["phi_local_inf"] * ext["P_self"])
+        else:
+            row["withheld"] = (f"no half-size copy ({copy_name(k)}) of this run, or it "
+                               "converged at no step")  # fmt: skip
+        for tag, table in fits.items():
+            sfx = f"_{tag}" if tag else ""
+            try:
+                fit = fit_phi_window(table, window)
+            except ValueError as exc:
+                row[f"withheld{sfx}"] = str(exc)
+                continue
+            row.update({
+                f"phi{sfx}": fit.phi, f"rms_log{sfx}": fit.rms_log,
+                f"n_points{sfx}": fit.n_points, f"D_over_D0_lo{sfx}": fit.window[0],
+                f"D_over_D0_hi{sfx}": fit.window[1], f"d_lo{sfx}": fit.d_range[0],
+            })  # fmt: skip
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def verdict(alpha, kmax, lo, hi, check: pd.DataFrame | None) -> str:
+    """The verdict of an extrapolated Φ_num whose seeds' windows span D/D0 ``lo``–``hi``:
+    "ok" when the 2000-bead copy at that α (``check``, :func:`extrapolation_check`, run at
+    k_max SCALE_KMAX) confirms the extrapolation within SCALE_TOLERANCE over the window."""
+    check = check if check is not None else pd.DataFrame()
+    checked = sorted(set(check["alpha"])) if len(check) else []
+    c = check[check["alpha"] == alpha] if len(check) else check
+    # 1e-5: a window read back from the table's 6 digits still holds its edge steps
+    c = c[(c["D_over_D0"] >= lo * (1 - 1e-5)) & (c["D_over_D0"] <= hi * (1 + 1e-5))] \
+        if len(c) else c
+    if not len(c):
+        where = ", ".join(f"{x:g}" for x in checked) or "no α"
+        return ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
+                f"extrapolation ran at α = {where}, not here")  # fmt: skip
+    dev = float(np.max(np.abs(c["deviation"])))
+    text = (f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
+            f"D/D0 {lo:.3g}–{hi:.3g}" if dev <= SCALE_TOLERANCE else
+            f"extrapolated, but the 2000-bead copy differs by {dev:.1%} in the window")  # fmt: skip
+    return text + (f" (checked at k_max {SCALE_KMAX})" if kmax != SCALE_KMAX else "")
 
 
 def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per (α, k_max): Φ_num (extrapolated to infinite bead resolution) as mean ±
-    s.e. over the seeds, the 1000-bead value beside it, and the verdict.
-
-    "ok" when every seed was extrapolated and, at that α, the 2000-bead copy confirms the
-    extrapolation within SCALE_TOLERANCE over the seed-0 window (``check``, from
-    :func:`extrapolation_check`); else the verdict says what is missing.
-    """
+    s.e. over the seeds, the 1000-bead value beside it, and the verdict (:func:`verdict`;
+    it also says when some seeds could not be extrapolated)."""
     rows = []
-    check = check if check is not None else pd.DataFrame()
-    checked = sorted(set(check["alpha"])) if len(check) else []
     for (a, k), g in runs.groupby(["alpha", "kmax"]):
         n_runs = len(g)
         done = g[g["phi"].notna()] if "phi" in g else g.iloc[:0]
@@ -269,27 +380,10 @@ def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFr
         phi = done["phi"] if have else None
         if not have:
             why = g["withheld"].dropna() if "withheld" in g else pd.Series([], dtype=str)
-            verdict = "withheld: " + (why.iloc[0] if len(why) else "no mean-field window")
+            text = "withheld: " + (why.iloc[0] if len(why) else "no mean-field window")
         else:
-            lo, hi = done["D_over_D0_lo"].min(), done["D_over_D0_hi"].max()
-            c = check[(check["alpha"] == a)] if len(check) else check
-            c = c[(c["D_over_D0"] >= lo * (1 - 1e-9)) & (c["D_over_D0"] <= hi * (1 + 1e-9))] \
-                if len(c) else c
-            if len(c):
-                dev = float(np.max(np.abs(c["deviation"])))
-                verdict = (
-                    f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
-                    f"D/D0 {lo:.3g}–{hi:.3g}" if dev <= SCALE_TOLERANCE else
-                    f"extrapolated, but the 2000-bead copy differs by {dev:.1%} in the window"
-                )  # fmt: skip
-                if k != SCALE_KMAX:
-                    verdict += f" (checked at k_max {SCALE_KMAX})"
-            else:
-                where = ", ".join(f"{x:g}" for x in checked) or "no α"
-                verdict = ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
-                           f"extrapolation ran at α = {where}, not here")  # fmt: skip
-        if have and n < n_runs:
-            verdict += f"; {n} of {n_runs} seeds extrapolated (the others' copies are missing)"
+            text = verdict(a, k, done["D_over_D0_lo"].min(), done["D_over_D0_hi"].max(), check)
+        text += _seeds_note(n, n_runs) if have else ""
         first = g.iloc[0]
         p1000 = g["phi_1000"] if "phi_1000" in g else pd.Series([np.nan])
         m = len(p1000)
@@ -308,7 +402,7 @@ def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFr
             "zeta_rms": float(g["zeta_rms_realised"].mean()),
             "zeta_rms_design": first["zeta_rms"], "n_fibers": first["n_fibers"],
             "n_beads": first["n_beads"], "kmin": first["kmin"], "kappa": first["kappa"],
-            "criterion": first["criterion"], "verdict": verdict,
+            "criterion": first["criterion"], "verdict": text,
         })  # fmt: skip
     return pd.DataFrame(rows).sort_values(["kmax", "alpha"]).reset_index(drop=True)
 
@@ -320,73 +414,154 @@ def copy_name(kmax) -> str:
 
 def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     """Every α × k_max × seed, each with its half-size copy (``run=False``: only tabulate
-    the runs already finished); returns the per-(α, k_max) table (``phi_num.csv``)."""
+    the runs already finished); returns the per-(α, k_max) table of the runs in ``out``
+    (``phi_num.csv``), and writes their records (``profiles.csv``, ``checks.csv``)."""
     if run:
         for kmax in KMAX:
             _run(out, f"kmax{kmax}", dict(PRODUCTION, alpha=ALPHAS, kmax=kmax), seeds, jobs)
             _run(out, copy_name(kmax), dict(SCALE_SMALL, alpha=ALPHAS, kmax=kmax), seeds, jobs)
-    runs, profiles = collect(out, KMAX)
-    if runs.empty:
+    record, checks = profile_record(out), check_record(out)
+    if record.empty:
         raise SystemExit(f"no finished production run in {out}/runs")
+    _write_csv(record, out / "profiles.csv", RECORD_FORMAT)
+    _write_csv(checks, out / "checks.csv", RECORD_FORMAT)
+    runs = runs_from_record(record)
     runs.to_csv(out / "runs.csv", index=False, float_format="%.6g")
-    check = extrapolation_check(out)
+    check = extrapolation_check(record, checks)
     if len(check):
         check.to_csv(out / "extrapolation_check.csv", index=False, float_format="%.6g")
     table = tabulate(runs, check)
-    table.to_csv(out / "phi_num.csv", index=False, float_format="%.6g")
-    scale = out / "scale.csv"
-    parts = markdown_parts(table, pd.read_csv(scale) if scale.exists() else None, check)
+    _write_csv(table, out / "phi_num.csv", TABLE_FORMAT)
+    parts = docs_parts(table, record, checks)
     (out / "phi_num.md").write_text("\n\n".join(parts.values()) + "\n", encoding="utf-8")
-    _figures(out, table, profiles)
+    _figures(out, table, record)
     return table
 
 
-def profile_record(out: Path, collected=None) -> pd.DataFrame:
-    """The finished production runs in ``out``, one row per step (PROFILE_COLUMNS);
-    ``collected``: what :func:`collect` already returned for them."""
-    _, profiles = collect(out, KMAX) if collected is None else collected
-    if profiles is None:
-        raise SystemExit(f"no finished production run in {out}/runs")
-    if "phi_local_inf" not in profiles:
-        profiles["phi_local_inf"] = np.nan
-    return profiles[PROFILE_COLUMNS].sort_values(["kmax", "alpha", "seed", "step"])
+#: every digit in the records: the window criterion can flip between two equally wide
+#: windows on a rounding (α = 3, seed 1 at 8 digits), and the record must refit to the table
+RECORD_FORMAT = "%.17g"
+TABLE_FORMAT = "%.6g"
 
 
-def merge_profiles(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
-    """``old`` with every (α, k_max, seed) that ``new`` has replaced by ``new``'s rows."""
+def _write_csv(frame: pd.DataFrame, path: Path, float_format: str):
+    """Write ``frame`` to ``path`` atomically (a sibling temporary file, then a rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    frame.to_csv(tmp, index=False, float_format=float_format)
+    tmp.replace(path)
+
+
+def _read_csv(path: Path) -> pd.DataFrame | None:
+    return pd.read_csv(path) if path.exists() else None
+
+
+def merge_records(old: pd.DataFrame | None, new: pd.DataFrame, key=None, order=None
+                  ) -> pd.DataFrame:  # fmt: skip
+    """``old`` with every run (``key``: default α, k_max, seed) that ``new`` has replaced by
+    ``new``'s rows, sorted by ``order`` (default k_max, α, seed) and step."""
+    key = PROFILE_KEY if key is None else key
+    order = ["kmax", "alpha", "seed"] if order is None else order
     if old is None or old.empty:
         merged = new
+    elif new.empty:
+        merged = old
     else:
-        key = ["alpha", "kmax", "seed"]
         have = new[key].drop_duplicates().assign(_new=True)
         kept = old.merge(have, on=key, how="left")
         merged = pd.concat([kept[kept["_new"].isna()].drop(columns="_new"), new],
                            ignore_index=True)  # fmt: skip
-    return merged.sort_values(["kmax", "alpha", "seed", "step"]).reset_index(drop=True)
+    return merged.sort_values(order + ["step"]).reset_index(drop=True)
 
 
-def profiles_stage(out: Path, ship=False, docs: Path | None = None) -> pd.DataFrame:
-    """Write ``profiles.csv`` (and ship it merged; ``docs``: the LOCAL_PHI_TABLE of the
-    shipped record); return the window refit of these runs beside the shipped table
-    (``phi_shipped``) — the same runs must give the same Φ."""
-    collected = collect(out, KMAX)
-    record = profile_record(out, collected)
-    # every digit: the window criterion can flip between two equally wide windows on a
-    # rounding (α = 3, seed 1 at 8 digits), and the record must refit to the table
-    record.to_csv(out / "profiles.csv", index=False, float_format="%.17g")
-    merged = record
-    if ship:
-        old = pd.read_csv(SHIPPED_PROFILES) if SHIPPED_PROFILES.exists() else None
-        merged = merge_profiles(old, record)
-        merged.to_csv(SHIPPED_PROFILES, index=False, float_format="%.17g")
-        print(f"shipped {SHIPPED_PROFILES}")
-        merged = pd.read_csv(SHIPPED_PROFILES)  # what the package reads, rounding included
-    if docs:
-        write_docs(docs, {"LOCAL_PHI_TABLE": local_markdown(merged)})
-        print(f"local-Φ table written into {docs}")
-    refit = tabulate(collected[0])[["alpha", "kmax", "phi", "phi_stderr", "n_seeds"]]
-    shipped = pd.read_csv(SHIPPED)[["alpha", "kmax", "phi", "n_seeds"]]
-    return refit.merge(shipped, on=["alpha", "kmax"], how="left", suffixes=("", "_shipped"))
+def _round_trip(frame: pd.DataFrame, float_format: str) -> pd.DataFrame:
+    """``frame`` as it reads back from a CSV written with ``float_format``."""
+    import io
+
+    buf = io.StringIO()
+    frame.to_csv(buf, index=False, float_format=float_format)
+    buf.seek(0)
+    return pd.read_csv(buf)
+
+
+def _extrapolated(record: pd.DataFrame) -> pd.Series:
+    """Per run (PROFILE_KEY) of a record: how many steps have an extrapolated local Φ."""
+    if record is None or record.empty:
+        return pd.Series(dtype=int)
+    return record.groupby(PROFILE_KEY)["phi_local_inf"].apply(lambda x: int(np.isfinite(x).sum()))
+
+
+def _seeds_note(n: int, n_runs: int) -> str:
+    return (f"; {n} of {n_runs} seeds extrapolated (the others' copies are missing)"
+            if 0 < n < n_runs else "")  # fmt: skip
+
+
+def ship(out: Path) -> pd.DataFrame:
+    """Merge the records of the runs in ``out`` into the package's (a run recorded again
+    replaces its rows) and re-tabulate the package's table from the merged records.
+
+    Nothing shipped is lost: a run whose record has fewer extrapolated steps than the
+    shipped one (its half-size copy unfinished) does not replace it, and a row of the
+    shipped table is replaced only by one of at least as many runs (rows tabulated before
+    the record existed, k_max 30 and 20 with seeds 0–1, stay until every one of their seeds
+    is recorded again).  Kept rows have their verdicts judged again against the merged
+    checks.  All three files are computed first and then written, each atomically.
+    Returns the new table beside the one it replaces (``phi_was``, ``n_seeds_was``).
+    """
+    old_record, new = _read_csv(SHIPPED_PROFILES), profile_record(out)
+    if old_record is not None and len(new):
+        had, has = _extrapolated(old_record), _extrapolated(new)
+        worse = [k for k in has.index if k in had.index and has[k] < had[k]]
+        for k in worse:
+            print(f"not shipped: α = {k[0]:g}, k_max {k[1]}, seed {k[2]} has {has[k]} "
+                  f"extrapolated steps, the shipped record {had[k]} (is its half-size copy "
+                  "finished?)", file=sys.stderr)  # fmt: skip
+        if worse:
+            keys = pd.MultiIndex.from_frame(new[PROFILE_KEY])
+            new = new[~keys.isin(worse)]
+    # what the package will read back, rounding included, is what gets tabulated
+    record = _round_trip(merge_records(old_record, new), RECORD_FORMAT)
+    checks = _round_trip(merge_records(_read_csv(SHIPPED_CHECKS), check_record(out), CHECK_KEY,
+                                       order=CHECK_KEY), RECORD_FORMAT)  # fmt: skip
+    if record.empty:
+        raise SystemExit(f"nothing to ship: no finished production run in {out}/runs and "
+                         "no shipped record")  # fmt: skip
+    check = extrapolation_check(record, checks)
+    table = tabulate(runs_from_record(record), check)
+    old = _read_csv(SHIPPED)
+    if old is not None and len(old):
+        o = old.set_index(["alpha", "kmax"])
+        t = table.set_index(["alpha", "kmax"])
+        fewer = [k for k in t.index if k in o.index and t.loc[k, "n_runs"] < o.loc[k, "n_runs"]]
+        for k in fewer:
+            print(f"kept the shipped row α = {k[0]:g}, k_max {k[1]}: it has "
+                  f"{o.loc[k, 'n_runs']} runs, the record {t.loc[k, 'n_runs']} (record every "
+                  "one of its seeds to replace it)", file=sys.stderr)  # fmt: skip
+        kept = o[~o.index.isin(t.drop(index=fewer).index)].reset_index()
+        for i, r in kept.iterrows():
+            if np.isfinite(r["phi"]):
+                kept.loc[i, "verdict"] = verdict(r["alpha"], r["kmax"], r["D_over_D0_lo_min"],
+                                                 r["D_over_D0_hi_max"], check) + _seeds_note(
+                    int(r["n_seeds"]), int(r["n_runs"]))  # fmt: skip
+        table = pd.concat([t.drop(index=fewer).reset_index(), kept], ignore_index=True)
+        table = table.sort_values(["kmax", "alpha"]).reset_index(drop=True)
+    _write_csv(record, SHIPPED_PROFILES, RECORD_FORMAT)
+    _write_csv(checks, SHIPPED_CHECKS, RECORD_FORMAT)
+    _write_csv(table, SHIPPED, TABLE_FORMAT)
+    for p in (SHIPPED, SHIPPED_PROFILES, SHIPPED_CHECKS):
+        print(f"shipped {p}")
+    if len(check):
+        print(check.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    was = old if old is not None else pd.DataFrame(columns=["alpha", "kmax", "phi", "n_seeds"])
+    return table[["alpha", "kmax", "phi", "phi_stderr", "n_seeds", "verdict"]].merge(
+        was[["alpha", "kmax", "phi", "n_seeds"]], on=["alpha", "kmax"], how="left",
+        suffixes=("", "_was"))  # fmt: skip
+
+
+def docs_parts(table: pd.DataFrame, record: pd.DataFrame, checks: pd.DataFrame | None) -> dict:
+    """The marked blocks of docs/simulations.md from a table and the records it came from."""
+    parts = markdown_parts(table, scale_table(record, checks), extrapolation_check(record, checks))
+    parts["LOCAL_PHI_TABLE"] = local_markdown(record)
+    return parts
 
 
 #: gaps d/⟨ζ0²⟩^½ at which the docs tabulate the local Φ
@@ -412,11 +587,6 @@ def local_markdown(record: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def markdown(table: pd.DataFrame, scale: pd.DataFrame | None = None, check=None) -> str:
-    """The tables of docs/simulations.md ("Φ_num(α)") as one text (``phi_num.md``)."""
-    return "\n".join(markdown_parts(table, scale, check).values())
-
-
 def markdown_parts(table: pd.DataFrame, scale=None, check=None) -> dict:
     """{"PHI_TABLE": …, "SCALE_TABLE": …, "CHECK_TABLE": …}: Φ_num per α and k_max, the scale
     test's local-Φ ratio per step, and the check of the extrapolation."""
@@ -440,13 +610,14 @@ def markdown_parts(table: pd.DataFrame, scale=None, check=None) -> dict:
     lines = []
     if scale is not None and not scale.empty:
         for sizes, g in scale.groupby("sizes"):
-            steps = sorted(g["D_over_D0"].unique(), reverse=True)
+            # the same protocol's steps, equal to rounding across α
+            steps = sorted(g["D_over_D0"].round(6).unique(), reverse=True)
             lines += [f"\nScale test {sizes} beads: local Φ of the 2× copy / local Φ − 1 (%), "
                       "by step (D/D0):\n",
                       "| α | " + " | ".join(f"{x:.3g}" for x in steps) + " |",
                       "|---" * (len(steps) + 1) + "|"]  # fmt: skip
             for a, ga in g.groupby("alpha"):
-                by = dict(zip(ga["D_over_D0"], ga["ratio"], strict=True))
+                by = dict(zip(ga["D_over_D0"].round(6), ga["ratio"], strict=True))
                 cells = [f"{100 * (by[x] - 1):+.0f}" if x in by else "" for x in steps]
                 lines.append(f"| {a:g} | " + " | ".join(cells) + " |")
     parts["SCALE_TABLE"] = "\n".join(lines).strip()
@@ -514,7 +685,6 @@ def _figures(out, table, profiles):
 #: The tolerance check: α = 5 (k_max 40, seed 0), where the 2000-bead copy contradicts the
 #: extrapolation, rerun at 500, 1000 and 2000 beads with a stress-relative force tolerance.
 TOLERANCE_ALPHA = 5.0
-F_TOL_REL = 0.002
 TOLERANCE_SIZES = {500: SCALE_SMALL, 1000: PRODUCTION, 2000: SCALE_LARGE}
 
 
@@ -530,7 +700,7 @@ def tolerance_check(out: Path, jobs=None, run=True, sizes=(500, 1000, 2000)) -> 
     def old_name(n):  # the absolute-tolerance run of that size
         if n == PRODUCTION["n_beads"]:
             return f"kmax{SCALE_KMAX}"
-        return "scale500" if n == SCALE_SMALL["n_beads"] else large_name(TOLERANCE_ALPHA)
+        return "scale500" if n == SCALE_SMALL["n_beads"] else CHECK_SWEEP
 
     rows = []
     for n in sizes:
@@ -577,8 +747,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-phi-num", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance",
-                             "profiles"],
+    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance"],
                     default="all", help="table: compare and tabulate the finished runs, running "
                     "none; tolerance: the stress-relative f_tol check at α = 5")  # fmt: skip
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000],
@@ -587,12 +756,13 @@ def main(argv=None):
                     help="tolerance stage: compare the runs already finished, running none")
     ap.add_argument("--seeds", type=int, default=len(SEEDS), help="first N seeds (default 4)")
     ap.add_argument("--large", action="store_true",
-                    help="scale stage: also α = 2 at 2000 beads, ζ = 6 σ (about 20 min)")
+                    help="scale stage: also the 2000-bead, 6 σ copies of seed 0 at every α, "
+                    "which check the extrapolation (hours)")  # fmt: skip
     ap.add_argument("--ship", action="store_true",
-                    help="copy phi_num.csv into fiberlab/data (and merge the runs' per-step "
-                    "record into phi_num_profiles.csv)")  # fmt: skip
-    ap.add_argument("--docs", type=Path, help="write the tables into this markdown file's "
-                    "<!-- PHI_TABLE --> etc. blocks (docs/simulations.md)")
+                    help="merge the runs' records into fiberlab/data and re-tabulate the "
+                    "shipped table from the whole record")  # fmt: skip
+    ap.add_argument("--docs", type=Path, help="write the shipped table and records into this "
+                    "markdown file's <!-- PHI_TABLE --> etc. blocks (docs/simulations.md)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.stage == "tolerance":
@@ -601,32 +771,24 @@ def main(argv=None):
         if args.docs and not t.empty:
             write_docs(args.docs, {"TOLERANCE_TABLE": tolerance_markdown(t)})
             print(f"tolerance table written into {args.docs}")
-        return
-    if args.stage == "profiles":
-        t = profiles_stage(args.out, ship=args.ship, docs=args.docs)
-        print(t.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
-        return
-    if args.stage in ("scale", "table", "all"):
+    have = not profile_record(args.out).empty
+    if args.stage in ("scale", "all") or (
+            args.stage == "table" and not profile_record(args.out, [SCALE_KMAX]).empty):
         t = scale_test(args.out, args.jobs, large=args.large, run=args.stage != "table")
         print(t.to_string(index=False, float_format=lambda x: f"{x:.3g}"))
-    if args.stage in ("production", "table", "all"):
+    if args.stage in ("production", "all") or (args.stage == "table" and have):
         table = production(args.out, args.jobs, SEEDS[: args.seeds], run=args.stage != "table")
         print(table.drop(columns="criterion").to_string(index=False,
                                                         float_format=lambda x: f"{x:.3g}"))
-        if args.ship:
-            SHIPPED.parent.mkdir(exist_ok=True)
-            shutil.copyfile(args.out / "phi_num.csv", SHIPPED)
-            print(f"shipped {SHIPPED}")
-            profiles_stage(args.out, ship=True)
-        if args.docs:
-            scale = args.out / "scale.csv"
-            check = args.out / "extrapolation_check.csv"
-            parts = markdown_parts(table, pd.read_csv(scale) if scale.exists() else None,
-                                   pd.read_csv(check) if check.exists() else None)  # fmt: skip
-            if SHIPPED_PROFILES.exists():
-                parts["LOCAL_PHI_TABLE"] = local_markdown(pd.read_csv(SHIPPED_PROFILES))
-            write_docs(args.docs, parts)
-            print(f"tables written into {args.docs}")
+    elif args.stage == "table":
+        print(f"no finished production run in {args.out}/runs: nothing to tabulate there")
+    if args.ship:
+        t = ship(args.out)
+        print(t.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+    if args.docs:
+        write_docs(args.docs, docs_parts(pd.read_csv(SHIPPED), pd.read_csv(SHIPPED_PROFILES),
+                                         _read_csv(SHIPPED_CHECKS)))  # fmt: skip
+        print(f"the shipped tables written into {args.docs}")
     print(f"figures and CSV in {args.out}")
 
 

@@ -103,29 +103,6 @@ def test_local_phi_refuses_what_was_not_recorded(alpha, kmax, match):
         phi_num.local_phi(alpha, [1.0], kmax=kmax, profiles=_profiles())
 
 
-def test_the_shipped_record_is_what_the_shipped_table_was_fitted_on():
-    """Refitting every recorded run (extrapolated, window criterion) gives the table's Φ_num
-    wherever the record holds all the table's seeds."""
-    from fiberlab.sim.analysis import PhiWindow, fit_phi_window
-
-    rec = phi_num.load_profiles()
-    table = load_table()
-    window = PhiWindow(**phi_num.ANALYSIS)
-    checked = 0
-    for (a, k), g in rec.groupby(["alpha", "kmax"]):
-        row = table[(table["alpha"] == a) & (table["kmax"] == k)]
-        if row.empty or g["seed"].nunique() != int(row["n_seeds"].iloc[0]):
-            continue
-        phis = []
-        for _, s in g.groupby("seed"):
-            s = s[np.isfinite(s["phi_local_inf"])].copy()
-            s["P2d"] = s["P_ref"] + s["phi_local_inf"] * s["P_self"]
-            phis.append(fit_phi_window(s, window).phi)
-        assert np.mean(phis) == pytest.approx(float(row["phi"].iloc[0]), rel=1e-4), (a, k)
-        checked += 1
-    assert checked >= 1
-
-
 def test_local_phi_between_alpha_of_unequal_seeds_and_ranges():
     """Three seeds at α = 2 (spread s), two at α = 4 over a narrower range (spread 2s): the
     blend's spread is linear in α, the standard errors add in quadrature, and `inside` is

@@ -37,7 +37,13 @@ def test_scale_test_production_and_table(pn, tmp_path):
     scale = pn.scale_test(tmp_path, jobs=1)
     assert set(scale["sizes"]) == {"500/1000"} and (scale["alpha"] == 3.0).all()
     # the copy is exact: same D/D0 steps, every gap doubled
-    np.testing.assert_allclose(scale["d_big"], 2 * scale["d_small"], rtol=0.02)
+    small = pd.read_csv(next((tmp_path / "runs" / "scale500" / "tasks").glob("*/compare.csv")))
+    big = pd.read_csv(next((tmp_path / "runs" / "kmax8" / "tasks").glob("*/compare.csv")))
+    np.testing.assert_allclose(big["D_over_D0"], small["D_over_D0"], rtol=1e-12)
+    np.testing.assert_allclose(big["d"], 2 * small["d"], rtol=0.02)
+    # the scale table is read from the record: its small side is the copy's own local Φ
+    s = small.set_index("step")["phi_local"]
+    np.testing.assert_allclose(scale["phi_local_small"], s.loc[scale["step"]], rtol=1e-9)
     table = pn.production(tmp_path, jobs=1, seeds=[0, 1])
     assert len(table) == 1
     row = table.iloc[0]
@@ -49,7 +55,7 @@ def test_scale_test_production_and_table(pn, tmp_path):
     runs = pd.read_csv(tmp_path / "runs.csv")
     assert set(runs["seed"]) == {0, 1}
     for f in ("phi_num.csv", "phi_num.md", "runs.csv", "scale.csv", "scale.png",
-              "profiles.png", "phi_alpha.png"):  # fmt: skip
+              "profiles.png", "phi_alpha.png", "profiles.csv"):  # fmt: skip
         assert (tmp_path / f).stat().st_size > 0, f
     # the written table has the columns fiberlab.phi_num reads
     from fiberlab import phi_num
@@ -59,8 +65,10 @@ def test_scale_test_production_and_table(pn, tmp_path):
     # tabulating without running reads the same runs back
     again = pn.production(tmp_path, run=False)
     pd.testing.assert_frame_equal(table, again)
+    # the written record alone gives the same table: what outlives the run folders suffices
+    rec = pd.read_csv(tmp_path / "profiles.csv")
+    pd.testing.assert_frame_equal(pn.tabulate(pn.runs_from_record(rec)), table)
     # the per-step record holds every step of both runs, and local_phi reads it
-    rec = pn.profile_record(tmp_path)
     assert list(rec.columns) == pn.PROFILE_COLUMNS
     assert set(rec["seed"]) == {0, 1} and (rec.groupby("seed").size() == 9).all()
     from fiberlab.phi_num import local_phi
@@ -73,15 +81,123 @@ def test_scale_test_production_and_table(pn, tmp_path):
     assert pn.local_markdown(rec).splitlines()[2].startswith("| 8 | 3 | 2 |")
 
 
+@pytest.fixture()
+def large(pn, monkeypatch):
+    """The tiny stacks with their double-size copy (256 beads, ζ = 2 σ)."""
+    monkeypatch.setattr(pn, "SCALE_LARGE", dict(n_fibers=4, n_beads=256, zeta_rms=2.0, kmin=1,
+                                                kappa=1000.0))  # fmt: skip
+    return pn
+
+
+def test_the_double_size_copy_checks_the_extrapolation(large, tmp_path):
+    """``--large`` runs the 2× copy with the production tolerance; the check record finds it
+    by what it is, and the verdict follows its deviation from the prediction."""
+    pn = large
+    scale = pn.scale_test(tmp_path, jobs=1, large=True)
+    assert set(scale["sizes"]) == {"500/1000", "1000/2000"}
+    checks = pn.check_record(tmp_path)
+    assert list(checks.columns) == pn.CHECK_COLUMNS
+    assert (checks["n_beads"] == 256).all() and (checks["f_tol_rel"] == 0).all()
+    table = pn.production(tmp_path, jobs=1, seeds=[0])
+    check = pd.read_csv(tmp_path / "extrapolation_check.csv")
+    assert len(check) >= 4 and (check["alpha"] == 3.0).all()
+    np.testing.assert_allclose(check["predicted_2000"],  # the CSV has 6 digits
+                               (3 * check["phi_local_1000"] - check["phi_local_500"]) / 2,
+                               rtol=1e-5)  # fmt: skip
+    big = scale[scale["sizes"] == "1000/2000"].set_index("step")["phi_local_big"]
+    np.testing.assert_allclose(check["phi_local_2000"], big.loc[check["step"]], rtol=1e-5)
+    row = table.iloc[0]
+    if np.isfinite(row["phi"]):
+        inside = check[(check["D_over_D0"] >= row["D_over_D0_lo_min"] * (1 - 1e-9))
+                       & (check["D_over_D0"] <= row["D_over_D0_hi_max"] * (1 + 1e-9))]
+        dev = np.abs(inside["deviation"]).max()
+        want = "ok: extrapolated" if dev <= pn.SCALE_TOLERANCE else "extrapolated, but"
+        assert row["verdict"].startswith(want) and f"{dev:.1%}" in row["verdict"]
+    # the same copy relaxed to the stress-relative tolerance beside it: that one is compared
+    pn._run(tmp_path, "rel", dict(pn.SCALE_LARGE, alpha=[3.0], kmax=8), [0], 1,
+            protocol=dict(pn.PROTOCOL, f_tol_rel=pn.F_TOL_REL))  # fmt: skip
+    both = pn.check_record(tmp_path)
+    assert sorted(set(both["f_tol_rel"])) == [0.0, pn.F_TOL_REL]
+    rel = both[both["f_tol_rel"] == pn.F_TOL_REL]
+    deep = rel[rel["step"] > 0]
+    assert (deep["f_max"] <= pn.F_TOL_REL * deep["P2d"] * deep["Lx"] / 256 * (1 + 1e-9)).all()
+    rec = pd.read_csv(tmp_path / "profiles.csv")
+    pd.testing.assert_frame_equal(pn.extrapolation_check(rec, both),
+                                  pn.extrapolation_check(rec, rel))  # fmt: skip
+    # a copy run with other steps is no copy of the production run: not a check
+    pn._run(tmp_path, "steps", dict(pn.SCALE_LARGE, alpha=[3.0], kmax=8), [1], 1,
+            protocol=dict(pn.PROTOCOL, n_steps=5))  # fmt: skip
+    assert len(pn.check_record(tmp_path)) == len(both)
+
+
+def test_ship_merges_the_records_and_tabulates_the_whole(large, tmp_path, monkeypatch, capsys):
+    """Shipping twice changes nothing; a seed shipped later adds to the row instead of
+    replacing it; a row the record does not hold is kept with its verdict judged again, and
+    so is a row of more runs than the record has; a run without its half-size copy does not
+    replace the shipped one."""
+    pn = large
+    data = tmp_path / "data"
+    data.mkdir()
+    for name, f in (("SHIPPED", "phi_num.csv"), ("SHIPPED_PROFILES", "phi_num_profiles.csv"),
+                    ("SHIPPED_CHECKS", "phi_num_checks.csv")):  # fmt: skip
+        monkeypatch.setattr(pn, name, data / f)
+    first, second = tmp_path / "first", tmp_path / "second"
+    pn.production(first, jobs=1, seeds=[0])
+    pn.production(second, jobs=1, seeds=[1])
+    pn._run(second, pn.CHECK_SWEEP, dict(pn.SCALE_LARGE, alpha=[3.0], kmax=8), [0], 1)
+    # an earlier table's row, tabulated before the record existed
+    earlier = pd.read_csv(first / "phi_num.csv").assign(alpha=9.0, phi=1.5, D_over_D0_lo_min=0.1,
+                                                        D_over_D0_hi_max=1.0, verdict="old")
+    pn._write_csv(earlier, pn.SHIPPED, pn.TABLE_FORMAT)
+    pn.ship(first)
+    t1 = pd.read_csv(pn.SHIPPED)
+    assert list(t1["alpha"]) == [3.0, 9.0] and list(t1["n_runs"]) == [1, 1]
+    assert np.isfinite(t1["phi"]).all() and t1["n_seeds"].iloc[0] == 1
+    assert t1["verdict"].iloc[1].startswith("extrapolated (2 Φ_1000 − Φ_500)")
+    out = pn.ship(second)
+    t2 = pd.read_csv(pn.SHIPPED)
+    rec = pd.read_csv(pn.SHIPPED_PROFILES)
+    assert sorted(rec["seed"].unique()) == [0, 1] and t2["n_runs"].iloc[0] == 2
+    assert out["n_seeds_was"].iloc[0] == 1 and out["n_seeds"].iloc[0] == 2
+    # both seeds' table is what one folder of both seeds would give
+    both = pn.tabulate(pn.runs_from_record(rec),
+                       pn.extrapolation_check(rec, pd.read_csv(pn.SHIPPED_CHECKS)))
+    assert np.isfinite(both["phi"]).all()
+    np.testing.assert_allclose(t2["phi"].iloc[:1], both["phi"], rtol=1e-5)
+    assert t2["verdict"].iloc[0] == both["verdict"].iloc[0]
+    assert t2["verdict"].iloc[0].startswith(("ok: extrapolated", "extrapolated, but"))
+    # the kept row is judged against the check at its own α only: α = 9 has none
+    assert "ran at α = 3, not here" in t2["verdict"].iloc[1]
+    pn.ship(second)
+    pd.testing.assert_frame_equal(pd.read_csv(pn.SHIPPED), t2)
+    assert not list(data.glob(".*.tmp"))
+    # a run whose half-size copy is not there: the shipped record of it stays
+    third = tmp_path / "third"
+    pn._run(third, "kmax8", dict(pn.PRODUCTION, alpha=[3.0], kmax=8), [0], 1)
+    pn.ship(third)
+    assert "not shipped: α = 3, k_max 8, seed 0" in capsys.readouterr().err
+    pd.testing.assert_frame_equal(pd.read_csv(pn.SHIPPED_PROFILES), rec)
+    # a shipped row of more runs than the record holds is not replaced by fewer
+    more = t2.copy()
+    more.loc[0, ["n_runs", "n_seeds", "phi"]] = [5, 5, 0.5]
+    pn._write_csv(more, pn.SHIPPED, pn.TABLE_FORMAT)
+    pn.ship(second)
+    assert "kept the shipped row α = 3, k_max 8: it has 5 runs, the record 2" in \
+        capsys.readouterr().err
+    t3 = pd.read_csv(pn.SHIPPED)
+    assert t3["phi"].iloc[0] == 0.5 and t3["verdict"].iloc[0] == t2["verdict"].iloc[0]
+
+
 def test_merged_record_replaces_the_runs_it_has_again():
     old = pd.DataFrame({"alpha": [2.0, 2.0, 3.0], "kmax": 40, "seed": [0, 1, 0], "step": 0,
                         "phi_local_inf": [1.0, 2.0, 3.0]})  # fmt: skip
     new = pd.DataFrame({"alpha": [2.0, 5.0], "kmax": 40, "seed": [1, 0], "step": 0,
                         "phi_local_inf": [20.0, 50.0]})  # fmt: skip
-    m = pn_module().merge_profiles(old, new)
+    m = pn_module().merge_records(old, new)
     got = {(r.alpha, r.seed): r.phi_local_inf for r in m.itertuples()}
     assert got == {(2.0, 0): 1.0, (2.0, 1): 20.0, (3.0, 0): 3.0, (5.0, 0): 50.0}
-    assert pn_module().merge_profiles(None, new).shape == new.shape
+    assert pn_module().merge_records(None, new).shape == new.shape
+    assert pn_module().merge_records(old, new.iloc[:0]).shape == old.shape
 
 
 def _compare(x, phi_local, status="converged"):
@@ -147,3 +263,37 @@ def test_tolerance_check_compares_the_relative_and_absolute_runs(pn, tmp_path, m
     assert deep["iterations_rel"].sum() > deep["iterations_abs"].sum()
     np.testing.assert_allclose(deep["phi_ratio"], 1.0, atol=0.05)
     assert (tmp_path / "tolerance.csv").is_file()
+
+
+def test_the_shipped_table_is_what_the_shipped_records_give():
+    """fiberlab/data/phi_num.csv re-tabulates from phi_num_profiles.csv and
+    phi_num_checks.csv row for row, verdicts included; a row that no record holds yet
+    carries the verdict the current checks give its window."""
+    pn = pn_module()
+    rec, checks = pd.read_csv(pn.SHIPPED_PROFILES), pn._read_csv(pn.SHIPPED_CHECKS)
+    check = pn.extrapolation_check(rec, checks)
+    again = pn.tabulate(pn.runs_from_record(rec), check)
+    shipped = pd.read_csv(pn.SHIPPED)
+    m = shipped.merge(again, on=["alpha", "kmax"], suffixes=("", "_again"))
+    assert len(m) == len(again) >= 6
+    for c in ("phi", "phi_stderr", "rms_log_max", "D_over_D0_hi_max", "phi_1000", "zeta_rms"):
+        np.testing.assert_allclose(m[c], m[f"{c}_again"], rtol=1e-5, err_msg=c)  # 6 digits
+    assert (m["n_seeds"] == m["n_seeds_again"]).all()
+    assert (m["verdict"] == m["verdict_again"]).all()
+    kept = shipped[~shipped.set_index(["alpha", "kmax"]).index.isin(m.set_index(
+        ["alpha", "kmax"]).index)]
+    for r in kept.itertuples():
+        assert r.verdict == pn.verdict(r.alpha, r.kmax, r.D_over_D0_lo_min, r.D_over_D0_hi_max,
+                                       check), (r.alpha, r.kmax)
+
+
+def test_scale_markdown_puts_each_step_in_one_column():
+    """Two α whose protocol puts the same steps at D/D0 equal only to rounding."""
+    x = np.array([0.8031933025143414, 0.1])
+    scale = pd.DataFrame({"alpha": [2.0, 2.0, 3.0, 3.0], "sizes": "500/1000",
+                          "D_over_D0": [x[0], x[1], x[0] * (1 + 2e-16), x[1]],
+                          "ratio": [1.1, 1.2, 1.3, 1.4]})  # fmt: skip
+    table = pd.DataFrame(columns=["kmax"])
+    text = pn_module().markdown_parts(table, scale)["SCALE_TABLE"].splitlines()
+    assert text[2] == "| α | 0.803 | 0.1 |"
+    assert text[4:] == ["| 2 | +10 | +20 |", "| 3 | +30 | +40 |"]
