@@ -50,6 +50,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import fiberlab.phi_num as _settings  # noqa: E402
+from fiberlab.outputs import atomic_write_file  # noqa: E402
 from fiberlab.sim.sweep import run_sweep, sweep_toml  # noqa: E402
 
 ALPHAS = [2.0, 2.5, 3.0, 3.5, 4.0, 5.0]
@@ -346,10 +347,13 @@ def runs_from_record(record: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def verdict(alpha, kmax, lo, hi, check: pd.DataFrame | None) -> str:
+def verdict(alpha, kmax, lo, hi, check: pd.DataFrame | None, n_seeds=0, n_runs=0) -> str:
     """The verdict of an extrapolated Φ_num whose seeds' windows span D/D0 ``lo``–``hi``:
     "ok" when the 2000-bead copy at that α (``check``, :func:`extrapolation_check`, run at
-    k_max SCALE_KMAX) confirms the extrapolation within SCALE_TOLERANCE over the window."""
+    k_max SCALE_KMAX) confirms the extrapolation within SCALE_TOLERANCE over the window;
+    it also says when only ``n_seeds`` of the row's ``n_runs`` could be extrapolated."""
+    note = (f"; {n_seeds} of {n_runs} seeds extrapolated (the others' copies are missing)"
+            if 0 < n_seeds < n_runs else "")  # fmt: skip
     check = check if check is not None else pd.DataFrame()
     checked = sorted(set(check["alpha"])) if len(check) else []
     c = check[check["alpha"] == alpha] if len(check) else check
@@ -359,12 +363,12 @@ def verdict(alpha, kmax, lo, hi, check: pd.DataFrame | None) -> str:
     if not len(c):
         where = ", ".join(f"{x:g}" for x in checked) or "no α"
         return ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
-                f"extrapolation ran at α = {where}, not here")  # fmt: skip
+                f"extrapolation ran at α = {where}, not here" + note)  # fmt: skip
     dev = float(np.max(np.abs(c["deviation"])))
     text = (f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
             f"D/D0 {lo:.3g}–{hi:.3g}" if dev <= SCALE_TOLERANCE else
             f"extrapolated, but the 2000-bead copy differs by {dev:.1%} in the window")  # fmt: skip
-    return text + (f" (checked at k_max {SCALE_KMAX})" if kmax != SCALE_KMAX else "")
+    return text + (f" (checked at k_max {SCALE_KMAX})" if kmax != SCALE_KMAX else "") + note
 
 
 def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -382,8 +386,8 @@ def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFr
             why = g["withheld"].dropna() if "withheld" in g else pd.Series([], dtype=str)
             text = "withheld: " + (why.iloc[0] if len(why) else "no mean-field window")
         else:
-            text = verdict(a, k, done["D_over_D0_lo"].min(), done["D_over_D0_hi"].max(), check)
-        text += _seeds_note(n, n_runs) if have else ""
+            text = verdict(a, k, done["D_over_D0_lo"].min(), done["D_over_D0_hi"].max(), check,
+                           n, n_runs)  # fmt: skip
         first = g.iloc[0]
         p1000 = g["phi_1000"] if "phi_1000" in g else pd.Series([np.nan])
         m = len(p1000)
@@ -445,10 +449,8 @@ TABLE_FORMAT = "%.6g"
 
 
 def _write_csv(frame: pd.DataFrame, path: Path, float_format: str):
-    """Write ``frame`` to ``path`` atomically (a sibling temporary file, then a rename)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    frame.to_csv(tmp, index=False, float_format=float_format)
-    tmp.replace(path)
+    """Write ``frame`` to ``path`` atomically (:func:`fiberlab.outputs.atomic_write_file`)."""
+    atomic_write_file(path, lambda tmp: frame.to_csv(tmp, index=False, float_format=float_format))
 
 
 def _read_csv(path: Path) -> pd.DataFrame | None:
@@ -488,11 +490,6 @@ def _extrapolated(record: pd.DataFrame) -> pd.Series:
     if record is None or record.empty:
         return pd.Series(dtype=int)
     return record.groupby(PROFILE_KEY)["phi_local_inf"].apply(lambda x: int(np.isfinite(x).sum()))
-
-
-def _seeds_note(n: int, n_runs: int) -> str:
-    return (f"; {n} of {n_runs} seeds extrapolated (the others' copies are missing)"
-            if 0 < n < n_runs else "")  # fmt: skip
 
 
 def ship(out: Path) -> pd.DataFrame:
@@ -540,8 +537,8 @@ def ship(out: Path) -> pd.DataFrame:
         for i, r in kept.iterrows():
             if np.isfinite(r["phi"]):
                 kept.loc[i, "verdict"] = verdict(r["alpha"], r["kmax"], r["D_over_D0_lo_min"],
-                                                 r["D_over_D0_hi_max"], check) + _seeds_note(
-                    int(r["n_seeds"]), int(r["n_runs"]))  # fmt: skip
+                                                 r["D_over_D0_hi_max"], check, int(r["n_seeds"]),
+                                                 int(r["n_runs"]))  # fmt: skip
         table = pd.concat([t.drop(index=fewer).reset_index(), kept], ignore_index=True)
         table = table.sort_values(["kmax", "alpha"]).reset_index(drop=True)
     _write_csv(record, SHIPPED_PROFILES, RECORD_FORMAT)
@@ -771,9 +768,9 @@ def main(argv=None):
         if args.docs and not t.empty:
             write_docs(args.docs, {"TOLERANCE_TABLE": tolerance_markdown(t)})
             print(f"tolerance table written into {args.docs}")
-    have = not profile_record(args.out).empty
-    if args.stage in ("scale", "all") or (
-            args.stage == "table" and not profile_record(args.out, [SCALE_KMAX]).empty):
+    kmaxes = set(profile_record(args.out)["kmax"])  # what the folder holds finished
+    have = bool(kmaxes)
+    if args.stage in ("scale", "all") or (args.stage == "table" and SCALE_KMAX in kmaxes):
         t = scale_test(args.out, args.jobs, large=args.large, run=args.stage != "table")
         print(t.to_string(index=False, float_format=lambda x: f"{x:.3g}"))
     if args.stage in ("production", "all") or (args.stage == "table" and have):

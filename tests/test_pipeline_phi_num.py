@@ -284,7 +284,7 @@ def test_the_shipped_table_is_what_the_shipped_records_give():
         ["alpha", "kmax"]).index)]
     for r in kept.itertuples():
         assert r.verdict == pn.verdict(r.alpha, r.kmax, r.D_over_D0_lo_min, r.D_over_D0_hi_max,
-                                       check), (r.alpha, r.kmax)
+                                       check, r.n_seeds, r.n_runs), (r.alpha, r.kmax)
 
 
 def test_scale_markdown_puts_each_step_in_one_column():
