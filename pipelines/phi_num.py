@@ -307,36 +307,76 @@ def check_record(out: Path) -> pd.DataFrame:
         drop=True)
 
 
-def runs_from_record(record: pd.DataFrame) -> pd.DataFrame:
+def confirmed_steps(check: pd.DataFrame | None) -> dict:
+    """α → the steps where the 2000-bead copy (``check``, :func:`extrapolation_check`)
+    confirms the extrapolated local Φ within SCALE_TOLERANCE: the only steps a Φ_num window
+    may hold at that α (steps, not D/D0: every run follows the same PROTOCOL)."""
+    if check is None or not len(check):
+        return {}
+    good = check[np.abs(check["deviation"]) <= SCALE_TOLERANCE]
+    return {float(a): set(good.loc[good["alpha"] == a, "step"].astype(int))
+            for a in sorted(set(check["alpha"]))}  # fmt: skip
+
+
+#: the production window criterion, beside the mean-field one, where the α has a check
+CONFIRMED = f"only steps the 2000-bead copy confirms within {SCALE_TOLERANCE:.0%}"
+
+
+def _no_confirmed_window(window, table: pd.DataFrame, allowed) -> str:
+    """Why a run has no window among its confirmed steps, naming the stretches of them."""
+    r = table["D_over_D0"].to_numpy(float)
+    order = np.argsort(-r)
+    runs, cur = [], []
+    for i in order:
+        if allowed[i]:
+            cur.append(r[i])
+        elif cur:
+            runs.append(cur)
+            cur = []
+    if cur:
+        runs.append(cur)
+    where = ", ".join(f"{c[0]:.3g}–{c[-1]:.3g}" if len(c) > 1 else f"{c[0]:.3g}" for c in runs)
+    return (f"no mean-field window ({window.describe()}) among the steps the 2000-bead copy "
+            f"confirms within {SCALE_TOLERANCE:.0%} (D/D0 {where or 'none'})")
+
+
+def runs_from_record(record: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per recorded run: Φ fitted by the window criterion on the run extrapolated to
     infinite bead resolution (``phi``…) and on the 1000-bead run alone (``phi_1000``…).
-    The table is built from the record alone, so that the shipped record re-tabulates
-    without the run folders."""
+    Where ``check`` (:func:`extrapolation_check`) holds the run's α, the extrapolated fit's
+    window holds only the steps it confirms (:func:`confirmed_steps`): Φ_num is fitted
+    where mean field applies and the bead resolution is shown not to matter.  The table is
+    built from the records alone, so that the shipped records re-tabulate without the run
+    folders."""
     from fiberlab.sim.analysis import PhiWindow, fit_phi_window
 
     window = PhiWindow(**ANALYSIS)
+    confirmed = confirmed_steps(check)
     rows = []
     for (a, k, s), t in record.groupby(PROFILE_KEY):
         t = t.sort_values("step")
+        steps = confirmed.get(float(a))
         row = {"alpha": float(a), "kmax": int(k), "seed": int(s)}
         row.update({c: PRODUCTION[c] for c in ("n_fibers", "n_beads", "zeta_rms", "kmin",
                                                "kappa")})  # fmt: skip
         row.update(zeta_rms_realised=float(t["zeta_rms"].iloc[0]),
                    converged=bool((t["status"] == "converged").all()),
-                   criterion=window.describe())  # fmt: skip
-        fits = {"1000": t}
+                   criterion=window.describe() + ("" if steps is None else f"; {CONFIRMED}"))
+        fits = {"1000": (t, None)}
         ext = t[np.isfinite(t["phi_local_inf"])]
         if len(ext):
-            fits[""] = ext.assign(P2d=ext["P_ref"] + ext["phi_local_inf"] * ext["P_self"])
+            fits[""] = (ext.assign(P2d=ext["P_ref"] + ext["phi_local_inf"] * ext["P_self"]),
+                        None if steps is None else ext["step"].isin(steps).to_numpy())
         else:
             row["withheld"] = (f"no half-size copy ({copy_name(k)}) of this run, or it "
                                "converged at no step")  # fmt: skip
-        for tag, table in fits.items():
+        for tag, (table, allowed) in fits.items():
             sfx = f"_{tag}" if tag else ""
             try:
-                fit = fit_phi_window(table, window)
+                fit = fit_phi_window(table, window, allowed=allowed)
             except ValueError as exc:
-                row[f"withheld{sfx}"] = str(exc)
+                row[f"withheld{sfx}"] = (str(exc) if allowed is None else
+                                         _no_confirmed_window(window, table, allowed))
                 continue
             row.update({
                 f"phi{sfx}": fit.phi, f"rms_log{sfx}": fit.rms_log,
@@ -347,24 +387,31 @@ def runs_from_record(record: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def verdict(alpha, kmax, lo, hi, check: pd.DataFrame | None, n_seeds=0, n_runs=0) -> str:
-    """The verdict of an extrapolated Φ_num whose seeds' windows span D/D0 ``lo``–``hi``:
-    "ok" when the 2000-bead copy at that α (``check``, :func:`extrapolation_check`, run at
-    k_max SCALE_KMAX) confirms the extrapolation within SCALE_TOLERANCE over the window;
-    it also says when only ``n_seeds`` of the row's ``n_runs`` could be extrapolated."""
-    note = (f"; {n_seeds} of {n_runs} seeds extrapolated (the others' copies are missing)"
+def verdict(alpha, kmax, windows, check: pd.DataFrame | None, n_seeds=0, n_runs=0,
+            why="their half-size copies are missing") -> str:
+    """The verdict of an extrapolated Φ_num fitted in the D/D0 ``windows`` ((lo, hi) of each
+    seed): "ok" when the 2000-bead copy at that α (``check``, :func:`extrapolation_check`,
+    run at k_max SCALE_KMAX) confirms the extrapolation within SCALE_TOLERANCE at every
+    step of every window; it also says when only ``n_seeds`` of the row's ``n_runs`` have a
+    value, and ``why`` the others have none."""
+    note = (f"; {n_seeds} of {n_runs} seeds have a value (the others: {why})"
             if 0 < n_seeds < n_runs else "")  # fmt: skip
     check = check if check is not None else pd.DataFrame()
     checked = sorted(set(check["alpha"])) if len(check) else []
     c = check[check["alpha"] == alpha] if len(check) else check
-    # 1e-5: a window read back from the table's 6 digits still holds its edge steps
-    c = c[(c["D_over_D0"] >= lo * (1 - 1e-5)) & (c["D_over_D0"] <= hi * (1 + 1e-5))] \
-        if len(c) else c
+    if len(c):
+        r = c["D_over_D0"].to_numpy(float)
+        # 1e-5: a window read back from the table's 6 digits still holds its edge steps
+        inside = np.zeros(len(c), bool)
+        for lo, hi in windows:
+            inside |= (r >= lo * (1 - 1e-5)) & (r <= hi * (1 + 1e-5))
+        c = c[inside]
     if not len(c):
         where = ", ".join(f"{x:g}" for x in checked) or "no α"
         return ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
                 f"extrapolation ran at α = {where}, not here" + note)  # fmt: skip
     dev = float(np.max(np.abs(c["deviation"])))
+    lo, hi = min(w[0] for w in windows), max(w[1] for w in windows)
     text = (f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
             f"D/D0 {lo:.3g}–{hi:.3g}" if dev <= SCALE_TOLERANCE else
             f"extrapolated, but the 2000-bead copy differs by {dev:.1%} in the window")  # fmt: skip
@@ -386,8 +433,11 @@ def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFr
             why = g["withheld"].dropna() if "withheld" in g else pd.Series([], dtype=str)
             text = "withheld: " + (why.iloc[0] if len(why) else "no mean-field window")
         else:
-            text = verdict(a, k, done["D_over_D0_lo"].min(), done["D_over_D0_hi"].max(), check,
-                           n, n_runs)  # fmt: skip
+            others = (g.loc[g["phi"].isna(), "withheld"].dropna() if "withheld" in g
+                      else pd.Series([], dtype=str))  # fmt: skip
+            windows = list(zip(done["D_over_D0_lo"], done["D_over_D0_hi"], strict=True))
+            text = verdict(a, k, windows, check, n, n_runs,
+                           **({"why": others.iloc[0]} if len(others) else {}))
         first = g.iloc[0]
         p1000 = g["phi_1000"] if "phi_1000" in g else pd.Series([np.nan])
         m = len(p1000)
@@ -429,9 +479,9 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
         raise SystemExit(f"no finished production run in {out}/runs")
     _write_csv(record, out / "profiles.csv", RECORD_FORMAT)
     _write_csv(checks, out / "checks.csv", RECORD_FORMAT)
-    runs = runs_from_record(record)
-    runs.to_csv(out / "runs.csv", index=False, float_format="%.6g")
     check = extrapolation_check(record, checks)
+    runs = runs_from_record(record, check)
+    runs.to_csv(out / "runs.csv", index=False, float_format="%.6g")
     if len(check):
         check.to_csv(out / "extrapolation_check.csv", index=False, float_format="%.6g")
     table = tabulate(runs, check)
@@ -523,7 +573,7 @@ def ship(out: Path) -> pd.DataFrame:
         raise SystemExit(f"nothing to ship: no finished production run in {out}/runs and "
                          "no shipped record")  # fmt: skip
     check = extrapolation_check(record, checks)
-    table = tabulate(runs_from_record(record), check)
+    table = tabulate(runs_from_record(record, check), check)
     old = _read_csv(SHIPPED)
     if old is not None and len(old):
         o = old.set_index(["alpha", "kmax"])
@@ -536,9 +586,9 @@ def ship(out: Path) -> pd.DataFrame:
         kept = o[~o.index.isin(t.drop(index=fewer).index)].reset_index()
         for i, r in kept.iterrows():
             if np.isfinite(r["phi"]):
-                kept.loc[i, "verdict"] = verdict(r["alpha"], r["kmax"], r["D_over_D0_lo_min"],
-                                                 r["D_over_D0_hi_max"], check, int(r["n_seeds"]),
-                                                 int(r["n_runs"]))  # fmt: skip
+                kept.loc[i, "verdict"] = verdict(
+                    r["alpha"], r["kmax"], [(r["D_over_D0_lo_min"], r["D_over_D0_hi_max"])],
+                    check, int(r["n_seeds"]), int(r["n_runs"]))
         table = pd.concat([t.drop(index=fewer).reset_index(), kept], ignore_index=True)
         table = table.sort_values(["kmax", "alpha"]).reset_index(drop=True)
     _write_csv(record, SHIPPED_PROFILES, RECORD_FORMAT)

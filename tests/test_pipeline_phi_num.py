@@ -160,8 +160,8 @@ def test_ship_merges_the_records_and_tabulates_the_whole(large, tmp_path, monkey
     assert sorted(rec["seed"].unique()) == [0, 1] and t2["n_runs"].iloc[0] == 2
     assert out["n_seeds_was"].iloc[0] == 1 and out["n_seeds"].iloc[0] == 2
     # both seeds' table is what one folder of both seeds would give
-    both = pn.tabulate(pn.runs_from_record(rec),
-                       pn.extrapolation_check(rec, pd.read_csv(pn.SHIPPED_CHECKS)))
+    check = pn.extrapolation_check(rec, pd.read_csv(pn.SHIPPED_CHECKS))
+    both = pn.tabulate(pn.runs_from_record(rec, check), check)
     assert np.isfinite(both["phi"]).all()
     np.testing.assert_allclose(t2["phi"].iloc[:1], both["phi"], rtol=1e-5)
     assert t2["verdict"].iloc[0] == both["verdict"].iloc[0]
@@ -248,6 +248,66 @@ def test_verdicts(pn):
     assert "ran at α = no α" in none["verdict"]
 
 
+def _record(alpha, seed, phi_inf, kmax=40):
+    """A recorded run of 16 steps whose extrapolated local Φ is ``phi_inf``."""
+    r = 0.03 ** (np.arange(1, 17) / 16)
+    P_ref, P_self = 0.5 / r, 2.0 / r**2
+    return pd.DataFrame({"alpha": alpha, "kmax": kmax, "seed": seed, "step": np.arange(1, 17),
+                         "D_over_D0": r, "d": 10.0 * r, "zeta_rms": 3.0,
+                         "P2d": P_ref + 0.9 * np.asarray(phi_inf) * P_self, "P_ref": P_ref,
+                         "P_self": P_self, "status": "converged", "phi_local": 0.9 * phi_inf,
+                         "phi_local_inf": phi_inf})  # fmt: skip
+
+
+def test_the_window_holds_only_the_steps_the_check_confirms(pn):
+    """Production windows: the mean-field criterion among the steps where the 2000-bead copy
+    confirms the extrapolation within 5 %.  A seed with no such window is withheld and says
+    why; the row's verdict judges the seeds' own windows, not the span between them."""
+    flat = np.full(16, 1.0)
+    climb = np.where(np.arange(1, 17) >= 13, 1.0, 1.0 + 10 * (13 - np.arange(1, 17)))
+    rec = pd.concat([_record(4.0, 0, flat), _record(4.0, 1, climb), _record(4.0, 2, flat),
+                     _record(2.0, 0, flat)], ignore_index=True)  # fmt: skip
+    r = 0.03 ** (np.arange(1, 17) / 16)
+    dev = np.where(np.arange(1, 17) <= 8, -0.3, 0.01)
+    dev[10] = 0.08  # step 11 fails inside the deep part: stretches 9–10 and 12–16 remain
+    check = pd.DataFrame({"alpha": 4.0, "step": np.arange(1, 17), "D_over_D0": r,
+                          "deviation": dev})  # fmt: skip
+    assert pn.confirmed_steps(check) == {4.0: {9, 10, 12, 13, 14, 15, 16}}
+    runs = pn.runs_from_record(rec, check).set_index(["alpha", "seed"])
+    s0 = runs.loc[(4.0, 0)]
+    assert (s0["D_over_D0_lo"], s0["D_over_D0_hi"]) == (r[15], r[11])  # steps 12–16
+    assert s0["phi"] == pytest.approx(1.0) and s0["criterion"].endswith(pn.CONFIRMED)
+    # the 1000-bead column keeps the mean-field criterion alone: every step is constant
+    assert s0["D_over_D0_hi_1000"] == pytest.approx(r[0])
+    # seed 1 is constant on steps 13–16 only, and the climb is far beyond rms ≤ 0.5
+    assert runs.loc[(4.0, 1), "D_over_D0_hi"] == pytest.approx(r[12])
+    # α = 2 has no check: its window is not restricted and its criterion says nothing of one
+    a2 = runs.loc[(2.0, 0)]
+    assert a2["D_over_D0_hi"] == pytest.approx(r[0]) and pn.CONFIRMED not in a2["criterion"]
+    t = pn.tabulate(runs.reset_index(), check).set_index("alpha")
+    assert t.loc[4.0, "verdict"].startswith("ok: extrapolated; the 2000-bead copy confirms it "
+                                            "within 1.0% over D/D0 0.03–0.0721")  # fmt: skip
+    assert "not here" in t.loc[2.0, "verdict"]
+    # a seed without a window among the confirmed steps: withheld, and the row says so
+    few = check.assign(deviation=np.where(np.arange(1, 17) % 3 == 0, 0.2, 0.0))
+    runs2 = pn.runs_from_record(rec[rec["alpha"] == 4.0], few)
+    assert "phi" not in runs2 and runs2["phi_1000"].notna().all()
+    assert pn.tabulate(runs2, few)["verdict"].iloc[0].startswith("withheld: no mean-field window")
+    assert (runs2["withheld"] == "no mean-field window (widest window with rms ln P ≤ 0.5, ≥ 3 "
+            "steps) among the steps the 2000-bead copy confirms within 5% (D/D0 0.803–0.645, "
+            "0.416–0.334, 0.216–0.173, 0.112–0.0897, 0.0579–0.0465, 0.03)").all()
+    half = check.assign(deviation=np.where(np.arange(1, 17) >= 12, 0.0, 0.2))
+    runs3 = pn.runs_from_record(rec[rec["alpha"] == 4.0], half)  # seed 1's climb reaches 12
+    row = pn.tabulate(runs3, half).iloc[0]
+    assert row["n_seeds"] == 3 and row["phi"] == pytest.approx(1.0)
+    # two windows in separate confirmed stretches: the failed step between them is in none
+    v = pn.verdict(4.0, 40, [(r[15], r[11]), (r[9], r[8])], check)
+    assert v.startswith("ok: extrapolated; the 2000-bead copy confirms it within 1.0%")
+    assert "differs by 8.0%" in pn.verdict(4.0, 40, [(r[15], r[8])], check)
+    v = pn.verdict(4.0, 40, [(r[15], r[11])], check, 1, 2, why="no window")
+    assert v.endswith("; 1 of 2 seeds have a value (the others: no window)")
+
+
 def test_tolerance_check_compares_the_relative_and_absolute_runs(pn, tmp_path, monkeypatch):
     """The tolerance stage reruns a stack with f_tol_rel and sets its local Φ and its
     f_max/(P σ) beside the absolute-tolerance run's, step by step."""
@@ -272,7 +332,7 @@ def test_the_shipped_table_is_what_the_shipped_records_give():
     pn = pn_module()
     rec, checks = pd.read_csv(pn.SHIPPED_PROFILES), pn._read_csv(pn.SHIPPED_CHECKS)
     check = pn.extrapolation_check(rec, checks)
-    again = pn.tabulate(pn.runs_from_record(rec), check)
+    again = pn.tabulate(pn.runs_from_record(rec, check), check)
     shipped = pd.read_csv(pn.SHIPPED)
     m = shipped.merge(again, on=["alpha", "kmax"], suffixes=("", "_again"))
     assert len(m) == len(again) >= 6
@@ -283,8 +343,9 @@ def test_the_shipped_table_is_what_the_shipped_records_give():
     kept = shipped[~shipped.set_index(["alpha", "kmax"]).index.isin(m.set_index(
         ["alpha", "kmax"]).index)]
     for r in kept.itertuples():
-        assert r.verdict == pn.verdict(r.alpha, r.kmax, r.D_over_D0_lo_min, r.D_over_D0_hi_max,
-                                       check, r.n_seeds, r.n_runs), (r.alpha, r.kmax)
+        assert r.verdict == pn.verdict(r.alpha, r.kmax, [(r.D_over_D0_lo_min,
+                                       r.D_over_D0_hi_max)], check, r.n_seeds, r.n_runs), (
+            r.alpha, r.kmax)
 
 
 def test_scale_markdown_puts_each_step_in_one_column():

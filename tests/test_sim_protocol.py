@@ -193,6 +193,36 @@ def test_the_window_stays_above_the_bead_scale():
         fit_phi_window(_run_with_local_phi(r, 0.1 / r**2), PhiWindow(max_rms_log=0.02))
 
 
+def test_the_window_holds_only_allowed_steps():
+    """``allowed`` (the steps a resolution check confirms) bars steps from the window: the
+    widest constant stretch is then the widest one inside a run of allowed steps, however
+    wide a window across a barred step would be."""
+    from fiberlab.sim.analysis import PhiWindow, fit_phi_window, mean_field_window
+
+    r = np.geomspace(0.02, 0.6, 30)
+    run = _run_with_local_phi(r, np.full(r.size, 0.9))  # one Φ everywhere
+    assert mean_field_window(run, max_rms_log=0.02) == (r[0], r[-1])
+    allowed = np.ones(r.size, bool)
+    allowed[10] = False  # barred: the stretches 0–9 and 11–29 remain
+    lo, hi = mean_field_window(run, max_rms_log=0.02, allowed=allowed)
+    assert (lo, hi) == (r[11], r[-1])
+    allowed[20] = False  # now 0–9 (10 steps) is the widest in ln D/D0 (11–19 is 9 steps)
+    fit = fit_phi_window(run, PhiWindow(max_rms_log=0.02), allowed=allowed)
+    assert fit.window == (r[0], r[9]) and fit.n_points == 10
+    assert fit.phi == pytest.approx(0.9, rel=1e-6)
+    # a barred step that did not converge bars nothing: it is in no window anyway
+    unconverged = run.assign(status=np.where(np.arange(r.size) == 20, "max_iter", "converged"))
+    assert mean_field_window(unconverged, max_rms_log=0.02, allowed=np.arange(r.size) != 20) \
+        == (r[0], r[-1])
+    few = np.zeros(r.size, bool)
+    few[[0, 1, 2, 5, 6, 7]] = True  # no 4 consecutive allowed steps
+    assert mean_field_window(run, max_rms_log=0.02, allowed=few) is None
+    with pytest.raises(ValueError, match="among its allowed steps"):
+        fit_phi_window(run, PhiWindow(max_rms_log=0.02), allowed=few)
+    with pytest.raises(ValueError, match="allowed has 3 entries for a table of 30 rows"):
+        mean_field_window(run, allowed=[True, True, False])
+
+
 def test_a_stress_relative_tolerance_relaxes_every_step_as_far_relative_to_its_load(tmp_path):
     """f_tol_rel: each step ends with max |F_i| ≤ f_tol_rel · P σ; the absolute tolerance
     alone leaves the lightly loaded steps less relaxed (here up to half the load per bead)."""

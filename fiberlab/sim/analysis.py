@@ -293,7 +293,8 @@ def phi_profile(table: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values("D_over_D0", ascending=False).reset_index(drop=True)
 
 
-def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min_gap=0.0):
+def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min_gap=0.0,
+                      allowed=None):
     """The widest range of D/D0 where one Φ describes the run: the stated criterion for
     fitting Φ_num only where mean field applies.
 
@@ -301,21 +302,34 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min
     (:func:`fit_phi`); the widest one in ln D/D0 whose rms ln residual is at most
     ``max_rms_log`` wins.
 
+    Parameters
+    ----------
+    allowed : array of bool, optional
+        One per row of ``table``: a window never holds a converged step marked False (the
+        steps a resolution check does not confirm), so it lies in one stretch of allowed
+        steps.
+
     Returns
     -------
     (float, float) or None
         (lowest, highest) D/D0 of the window; None when no run of ``min_points`` rows
         meets the criterion.
     """
-    t = _converged(table)
-    t = t[t["d"].to_numpy(float) >= min_gap]
-    r = np.sort(t["D_over_D0"].to_numpy(float))
+    ok = np.ones(len(table), bool) if allowed is None else np.asarray(allowed, bool)
+    if ok.shape != (len(table),):
+        raise ValueError(f"allowed has {ok.size} entries for a table of {len(table)} rows")
+    t = _converged(table.assign(_allowed=ok))
+    t = t[t["d"].to_numpy(float) >= min_gap].sort_values("D_over_D0")
+    r = t["D_over_D0"].to_numpy(float)
+    barred = np.cumsum(~t["_allowed"].to_numpy(bool))  # barred steps up to and with each
     best, span = None, -1.0
     for i in range(r.size):
         for j in range(i + min_points - 1, r.size):
             lo, hi = float(r[i]), float(r[j])
             if lo <= 0:  # d ≤ 0: the excluded-volume regime, not mean field
                 break
+            if barred[j] - (barred[i - 1] if i else 0) > 0:
+                break  # holds a step not allowed, and so does every wider window from i
             width = np.log(hi / lo)
             if width <= span:
                 continue
@@ -328,8 +342,11 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min
     return best
 
 
-def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None) -> PhiFit:
-    """Φ_num of a :func:`compare_pld` table in the window ``window`` chooses.
+def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None, *,
+                   allowed=None) -> PhiFit:
+    """Φ_num of a :func:`compare_pld` table in the window ``window`` chooses (a window of
+    the mean-field criterion only among the rows ``allowed`` marks, as
+    :func:`mean_field_window`).
 
     Raises
     ------
@@ -342,9 +359,11 @@ def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None) -> PhiF
         rng = window.fixed
     else:
         rng = mean_field_window(table, max_rms_log=window.max_rms_log,
-                                min_points=window.min_points, min_gap=window.min_gap)  # fmt: skip
+                                min_points=window.min_points, min_gap=window.min_gap,
+                                allowed=allowed)  # fmt: skip
         if rng is None:
-            raise ValueError(f"no mean-field window: no {window.describe()} in this run")
+            among = "" if allowed is None else " among its allowed steps"
+            raise ValueError(f"no mean-field window: no {window.describe()} in this run{among}")
     fit = fit_phi(table, d_over_d0=rng)
     return replace(fit, criterion=window.describe())
 
