@@ -628,6 +628,13 @@ def _phi_source(problem, best) -> str:
         text += (f"; {int((~lp.inside).sum())} of the target's items lie outside the simulated "
                  f"gaps d/⟨ζ0²⟩^½ {lp.d_over_zeta_range[0]:.3g}–{lp.d_over_zeta_range[1]:.3g} "
                  "(Φ held at the nearest end there)")  # fmt: skip
+    off = lp.inside & ~lp.confirmed
+    if off.any():
+        from .phi_num import CHECK_TOLERANCE
+
+        text += (f"; at {int(off.sum())} of the target's items inside those gaps the 2000-bead "
+                 "scale test does not confirm the local Φ's extrapolation to infinite bead "
+                 f"resolution within {CHECK_TOLERANCE:.0%} (docs/simulations.md, \"Φ_num(α)\")")
     return text
 
 

@@ -18,6 +18,12 @@ local Φ along the compression, extrapolated as the table is); the table is tabu
 (``python pipelines/phi_num.py --stage table --ship``), and :func:`local_phi` averages it into a
 Φ that depends on the gap per layer over ⟨ζ0²⟩^½, which ``fiberlab design`` uses by default
 where it is recorded (``[phi] local = false``: one Φ per α).
+
+The record ``fiberlab/data/phi_num_checks.csv`` keeps every step of the double-size copies
+(2000 beads, seed 0, k_max 40) that check the extrapolation: :func:`extrapolation_check`
+compares them with what the record predicts, and :func:`confirmed_steps` gives the steps
+where the check holds, the only ones a window of the table may hold; :class:`LocalPhi`
+marks the gaps where it holds (``confirmed``).
 """
 
 from __future__ import annotations
@@ -48,6 +54,12 @@ __all__ = [
     "LocalPhi",
     "local_phi",
     "profile_alphas",
+    "DOUBLE_COPY",
+    "CHECKS",
+    "load_checks",
+    "scale_test",
+    "extrapolation_check",
+    "confirmed_steps",
 ]
 
 #: the shipped table, relative to the package
@@ -68,6 +80,18 @@ PROTOCOL = dict(D_end_ratio=0.03, n_steps=16, save_snapshots=False)
 FIRE = dict(max_iter=300000)
 #: The window criterion: the widest range of steps where one Φ holds to rms ln P ≤ 0.1.
 ANALYSIS = dict(max_rms_log=0.1, min_gap=0.0, min_points=4)
+#: The double-size copy (every length doubled) of the seed-0 run at CHECK_KMAX that checks
+#: the extrapolation to infinite bead resolution.
+DOUBLE_COPY = dict(n_fibers=20, n_beads=2000, zeta_rms=6.0, kmin=1, kappa=2000.0)
+#: The check's k_max (the highest of the table's: the steepest shapes).
+CHECK_KMAX = 40
+#: How far the copy's local Φ may differ from the predicted one at a confirmed step.
+CHECK_TOLERANCE = 0.05
+#: The stress-relative force tolerance (max bead force ≤ F_TOL_REL · P σ) of a better-relaxed
+#: copy; where the record has one, it is compared instead of the absolute-tolerance one.
+F_TOL_REL = 0.002
+#: The shipped per-step record of the double-size copies, relative to the package.
+CHECKS = "data/phi_num_checks.csv"
 
 
 @functools.lru_cache(maxsize=2)
@@ -135,12 +159,18 @@ def phi_num(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
     if c.empty:
         raise ValueError(f"Φ_num is withheld at every α for k_max = {kmax} (no mean-field window)")
     a = c["alpha"].to_numpy(float)
+    missing = t[(t["kmax"] == int(kmax)) & t["phi"].isna()]["alpha"]
     if not (a[0] <= alpha <= a[-1]):
+        past = missing[missing > a[-1]] if alpha > a[-1] else missing[missing < a[0]]
+        if len(past):
+            raise ValueError(
+                f"Φ_num is withheld at α = {', '.join(f'{x:g}' for x in sorted(past))} (k_max = "
+                f"{kmax}; its verdict says why); it has a value at α = {a[0]:g}–{a[-1]:g} only"
+            )
         raise ValueError(
             f"α = {alpha:g} is outside the α range where Φ_num was measured at k_max = {kmax} "
             f"({a[0]:g}–{a[-1]:g})"
         )
-    missing = t[(t["kmax"] == int(kmax)) & t["phi"].isna()]["alpha"]
     i = int(np.searchsorted(a, alpha))
     lo, hi = a[max(i - 1, 0)], a[min(i, a.size - 1)]
     gap = missing[(missing > lo) & (missing < hi)]
@@ -234,6 +264,10 @@ class LocalPhi:
         Seeds averaged (the fewest of the neighbouring α).
     d_over_zeta_range : tuple
         The range where ``inside`` holds.
+    confirmed : ndarray of bool
+        Where the double-size copy at each neighbouring α confirms the extrapolation
+        (:func:`confirmed_steps`): between two consecutive confirmed steps, or at one, at the
+        seeds' mean gap of each step.  False also where a neighbouring α has no check.
     """
 
     phi: np.ndarray
@@ -242,6 +276,7 @@ class LocalPhi:
     inside: np.ndarray
     n_seeds: int
     d_over_zeta_range: tuple
+    confirmed: np.ndarray
 
 
 def _seed_curves(p: pd.DataFrame, alpha: float, kmax: int) -> list:
@@ -289,6 +324,38 @@ def _cached_curves(p: pd.DataFrame, alpha: float, kmax: int) -> list:
     return cache[(alpha, kmax)]
 
 
+def _confirmed_spans(p: pd.DataFrame, checks, alpha: float, kmax: int) -> list:
+    """[(lo, hi)] in ln d/ζ where the check at ``alpha`` confirms consecutive steps (or one),
+    cached per record and checks object."""
+    if checks is None or not len(checks):
+        return []
+    cache = _split(p)
+    key = ("confirmed", alpha, kmax, id(checks))
+    hit = cache.get(key)
+    if hit is not None and hit[0] is checks:
+        return hit[1]
+    spans = []
+    steps = confirmed_steps(extrapolation_check(p, checks)).get(alpha, set())
+    g = p[(p["alpha"] == alpha) & (p["kmax"] == kmax) & np.isfinite(p["phi_local_inf"])
+          & (p["d"] > 0)]  # fmt: skip
+    y = np.log(g["d"] / g["zeta_rms"]).groupby(g["step"]).mean()
+    for st in sorted(steps):
+        if st not in y.index:
+            continue
+        nxt = st + 1 if st + 1 in steps and st + 1 in y.index else st
+        a, b = y[st], y[nxt]
+        spans.append((min(a, b), max(a, b)))
+    cache[key] = (checks, spans)
+    return spans
+
+
+def _in_spans(y: np.ndarray, spans: list) -> np.ndarray:
+    ok = np.zeros(y.shape, bool)
+    for lo, hi in spans:
+        ok |= (y >= lo - 1e-9) & (y <= hi + 1e-9)
+    return ok
+
+
 def _at_alpha(curves: list, y: np.ndarray):
     vals = np.array([np.interp(y, cy, cv) for cy, cv in curves])
     lo = max(cy[0] for cy, _ in curves)
@@ -299,7 +366,8 @@ def _at_alpha(curves: list, y: np.ndarray):
 
 
 def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
-              profiles: pd.DataFrame | None = None) -> LocalPhi:
+              profiles: pd.DataFrame | None = None,
+              checks: pd.DataFrame | None = None) -> LocalPhi:
     """The local Φ of the Φ_num runs at ``alpha`` and gaps per layer ``d_over_zeta``
     (= d/⟨ζ0²⟩^½): the compression-dependent alternative to :func:`phi_num`'s one Φ per α.
 
@@ -318,6 +386,10 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
     profiles : DataFrame, optional
         Instead of the shipped record (same columns as :func:`load_profiles`; read once per
         object, so do not modify it between calls).
+    checks : DataFrame, optional
+        The double-size copies that mark where the local Φ is ``confirmed`` (same columns as
+        :func:`load_checks`); by default the shipped ones with the shipped record, none with
+        another ``profiles``.
 
     Raises
     ------
@@ -326,6 +398,8 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
         α; the message says which α are there.
     """
     p = _read_profiles() if profiles is None else profiles
+    if checks is None and profiles is None:
+        checks = _read_checks()
     have = profile_alphas(kmax, profiles=p)
     y = np.log(np.asarray(d_over_zeta, float))
     if not have:
@@ -348,8 +422,165 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
     stderr = (np.sqrt(((1 - w) * s0) ** 2 / n0 + (w * s1) ** 2 / n1) if lo != hi
               else s0 / np.sqrt(n0))  # fmt: skip
     rng = (max(r0[0], r1[0]), min(r0[1], r1[1]))
+    confirmed = np.ones(y.shape, bool)
+    for a in dict.fromkeys((lo, hi)):
+        confirmed &= _in_spans(y, _confirmed_spans(p, checks, float(a), int(kmax)))
     return LocalPhi(
         phi=(1 - w) * m0 + w * m1, stderr=stderr, std=std,
         inside=(y >= rng[0] - 1e-12) & (y <= rng[1] + 1e-12), n_seeds=n,
-        d_over_zeta_range=(float(np.exp(rng[0])), float(np.exp(rng[1]))),
+        d_over_zeta_range=(float(np.exp(rng[0])), float(np.exp(rng[1]))), confirmed=confirmed,
     )  # fmt: skip
+
+
+# ------------------------------------------------------------- the scale test from the records
+
+
+def load_checks() -> pd.DataFrame:
+    """The shipped per-step record of the double-size copies, as a new DataFrame.
+
+    One row per (α, k_max, seed, bead count, ``f_tol_rel``, step): the copy's ``D_over_D0``,
+    ``d``, ``P2d``, ``P_ref``, ``P_self``, its local Φ ``phi_local``, the residual force
+    ``f_max`` and the ``iterations`` it took (``f_tol_rel`` 0: the absolute tolerance alone).
+
+    Examples
+    --------
+    >>> c = load_checks()
+    >>> {"alpha", "n_beads", "step", "phi_local", "f_max"} <= set(c.columns)
+    True
+    """
+    return _read_checks().copy()
+
+
+def _scale_run(profiles: pd.DataFrame, alpha, kmax: int) -> pd.DataFrame:
+    """The scale test's run at ``alpha`` (seed 0): its steps where it and its half-size copy
+    converged, with the copy's local Φ (``phi_local_500``), which the record keeps as
+    2 Φ_1000 − Φ_∞."""
+    r = profiles[(profiles["alpha"] == alpha) & (profiles["kmax"] == kmax)
+                 & (profiles["seed"] == 0) & (profiles["status"] == "converged")]  # fmt: skip
+    r = r[np.isfinite(r["phi_local_inf"]) & np.isfinite(r["phi_local"])]
+    r = r[["step", "D_over_D0", "phi_local", "phi_local_inf"]].rename(
+        columns={"phi_local": "phi_local_1000"})
+    return r.assign(phi_local_500=2 * r["phi_local_1000"] - r["phi_local_inf"])
+
+
+def _double_copies(checks: pd.DataFrame, kmax: int, n_beads: int, f_tol_rel: float) -> dict:
+    """α → the double-size copy's converged steps (``step``, ``phi_local_2000``): the
+    stress-relative run where there is one (``f_tol_rel`` preferred), else the absolute one."""
+    if checks is None or checks.empty:
+        return {}
+    c = checks[(checks["kmax"] == kmax) & (checks["seed"] == 0)
+               & (checks["n_beads"] == n_beads)
+               & (checks["status"] == "converged") & np.isfinite(checks["phi_local"])]  # fmt: skip
+    found = {}
+    for a, g in c.groupby("alpha"):
+        tols = set(g["f_tol_rel"])
+        rel = sorted(t for t in tols if t > 0)
+        tol = f_tol_rel if f_tol_rel in tols else (rel[0] if rel else 0.0)
+        found[float(a)] = g[g["f_tol_rel"] == tol][["step", "D_over_D0", "phi_local",
+                                                    "f_tol_rel"]].rename(
+            columns={"phi_local": "phi_local_2000", "D_over_D0": "D_over_D0_2000"})
+    return found
+
+
+def _join(run: pd.DataFrame, copy: pd.DataFrame) -> pd.DataFrame:
+    """A run's steps beside its double-size copy's, on the step, which the same protocol
+    puts at the same D/D0 (refused when it does not: a copy run with other steps)."""
+    m = run.merge(copy, on="step")
+    if not np.allclose(m["D_over_D0"], m["D_over_D0_2000"], rtol=1e-9, atol=0):
+        raise ValueError("a double-size copy's steps lie at other D/D0 than its stack's: it "
+                         "was not run with the production protocol")
+    return m.drop(columns="D_over_D0_2000")
+
+
+def _read_checks() -> pd.DataFrame:
+    return _package_csv(CHECKS)
+
+
+def _records(profiles, checks):
+    return (_read_profiles() if profiles is None else profiles,
+            _read_checks() if checks is None else checks)  # fmt: skip
+
+
+def scale_test(profiles: pd.DataFrame | None = None, checks: pd.DataFrame | None = None, *,
+               kmax: int = CHECK_KMAX, n_beads: int = DOUBLE_COPY["n_beads"],
+               f_tol_rel: float = F_TOL_REL) -> pd.DataFrame:
+    """The scale test from the records: per α and step (seed 0, ``kmax``) the local Φ of a
+    stack (``phi_local_small``) and of its 2× copy (``phi_local_big``) and their ``ratio``,
+    for the pairs ``sizes`` "500/1000" (every recorded α) and "1000/2000" (where ``checks``
+    has the double-size copy of ``n_beads``).
+
+    ``profiles`` and ``checks`` default to the shipped records (an empty ``checks``: none).
+    """
+    profiles, checks = _records(profiles, checks)
+    rows = []
+    large = _double_copies(checks, kmax, n_beads, f_tol_rel)
+    for a in sorted(profiles["alpha"].unique()) if len(profiles) else []:
+        r = _scale_run(profiles, a, kmax)
+        if r.empty:
+            continue
+        pairs = [("500/1000", r.assign(phi_local_small=r["phi_local_500"],
+                                       phi_local_big=r["phi_local_1000"]))]  # fmt: skip
+        if float(a) in large:
+            h = _join(r, large[float(a)])
+            pairs.append(("1000/2000", h.assign(phi_local_small=h["phi_local_1000"],
+                                                phi_local_big=h["phi_local_2000"])))  # fmt: skip
+        for sizes, m in pairs:
+            m = m[["step", "D_over_D0", "phi_local_small", "phi_local_big"]].copy()
+            m.insert(0, "sizes", sizes)
+            m.insert(0, "alpha", float(a))
+            m["ratio"] = m["phi_local_big"] / m["phi_local_small"]
+            rows.append(m)
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def extrapolation_check(profiles: pd.DataFrame | None = None,
+                        checks: pd.DataFrame | None = None, *, kmax: int = CHECK_KMAX,
+                        n_beads: int = DOUBLE_COPY["n_beads"],
+                        f_tol_rel: float = F_TOL_REL) -> pd.DataFrame:
+    """Where ``checks`` has a double-size copy: its local Φ (``phi_local_2000``) against the
+    one the (500, 1000) pair of the record predicts for it under the 1/size law,
+    ``predicted_2000`` = (3 Φ_1000 − Φ_500)/2, and their ``deviation`` (predicted/measured
+    − 1), per α and step (seed 0, ``kmax``).
+
+    ``profiles`` and ``checks`` default to the shipped records (an empty ``checks``: none).
+
+    Raises
+    ------
+    ValueError
+        When a copy's steps lie at other D/D0 than its stack's.
+    """
+    profiles, checks = _records(profiles, checks)
+    rows = []
+    for a, h in _double_copies(checks, kmax, n_beads, f_tol_rel).items():
+        m = _join(_scale_run(profiles, a, kmax), h)
+        if m.empty:
+            continue
+        m.insert(0, "alpha", a)
+        m["predicted_2000"] = (3 * m["phi_local_1000"] - m["phi_local_500"]) / 2
+        m["deviation"] = m["predicted_2000"] / m["phi_local_2000"] - 1
+        rows.append(m[["alpha", "step", "D_over_D0", "phi_local_500", "phi_local_1000",
+                       "phi_local_2000", "predicted_2000", "deviation", "phi_local_inf",
+                       "f_tol_rel"]])  # fmt: skip
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+
+
+def confirmed_steps(check: pd.DataFrame | None = None, *,
+                    tolerance: float = CHECK_TOLERANCE) -> dict:
+    """α → the steps where the double-size copy confirms the extrapolated local Φ within
+    ``tolerance`` (``check``: :func:`extrapolation_check`, default the shipped one's).
+
+    Steps, not D/D0: every run of the table follows the same protocol, so a step is the
+    same D/D0 at every k_max and seed.  An α absent from the result has no check.
+
+    Examples
+    --------
+    >>> ok = confirmed_steps()
+    >>> sorted(ok[2.0]) == list(range(1, 17))  # at α = 2 every compressed step
+    True
+    """
+    check = extrapolation_check() if check is None else check
+    if check is None or not len(check):
+        return {}
+    good = check[np.abs(check["deviation"]) <= tolerance]
+    return {float(a): set(good.loc[good["alpha"] == a, "step"].astype(int))
+            for a in sorted(set(check["alpha"]))}  # fmt: skip

@@ -59,14 +59,13 @@ KMAX = [40, 30, 20]
 # where `fiberlab design --close-loop` uses them too
 PRODUCTION = _settings.PRODUCTION
 SCALE_SMALL = _settings.HALF_COPY
-SCALE_LARGE = dict(n_fibers=20, n_beads=2000, zeta_rms=6.0, kmin=1, kappa=2000.0)
+SCALE_LARGE = _settings.DOUBLE_COPY
 PROTOCOL = _settings.PROTOCOL
 ANALYSIS = _settings.ANALYSIS
-#: The scale test's tolerance: a stack and its 2× copy agree within it (in local Φ) where the
-#: bead chain does not matter; a fit window reaching below that gap is flagged "bead-limited".
-SCALE_TOLERANCE = 0.05
+#: The scale test's tolerance: the double-size copy confirms a step within it (in local Φ)
+SCALE_TOLERANCE = _settings.CHECK_TOLERANCE
 SEEDS = [0, 1, 2, 3]
-SCALE_KMAX = 40  # the scale test's k_max (the highest of KMAX: the steepest shapes)
+SCALE_KMAX = _settings.CHECK_KMAX
 SHIPPED = Path(__file__).resolve().parents[1] / "fiberlab" / "data" / "phi_num.csv"
 SHIPPED_PROFILES = SHIPPED.with_name("phi_num_profiles.csv")
 SHIPPED_CHECKS = SHIPPED.with_name("phi_num_checks.csv")
@@ -83,7 +82,7 @@ CHECK_COLUMNS = ["alpha", "kmax", "seed", "n_beads", "zeta_rms_design", "f_tol_r
 CHECK_KEY = ["alpha", "kmax", "seed", "n_beads", "f_tol_rel"]
 #: the stress-relative force tolerance of the double-size copies and the tolerance stage:
 #: every step relaxed to max bead force ≤ F_TOL_REL · P σ
-F_TOL_REL = 0.002
+F_TOL_REL = _settings.F_TOL_REL
 
 
 def _sweep(path: Path, name: str, system: dict, seeds, analysis=ANALYSIS, protocol=None) -> Path:
@@ -116,7 +115,7 @@ def _tables(out: Path, name: str, kmax=40, seed=0) -> dict:
 #: the double-size copies that check the extrapolation: SCALE_LARGE at every α, k_max 40,
 #: seed 0, with the production runs' absolute force tolerance (the law checked is that of
 #: the runs shipped); where the tolerance stage reran one with the stress-relative tolerance,
-#: that better-relaxed copy is the one compared (``_large``)
+#: that better-relaxed copy is the one compared (:func:`fiberlab.phi_num.extrapolation_check`)
 CHECK_SWEEP = "scale2000"
 
 
@@ -155,87 +154,24 @@ def scale_test(out: Path, jobs=None, large=False, run=True) -> pd.DataFrame:
     return table
 
 
-def _seed0(record: pd.DataFrame, alpha) -> pd.DataFrame:
-    """The scale test's run at ``alpha`` (k_max SCALE_KMAX, seed 0): its steps where it and
-    its half-size copy converged, with the copy's local Φ (``phi_local_500``), which the
-    record keeps as 2 Φ_1000 − Φ_∞."""
-    r = record[(record["alpha"] == alpha) & (record["kmax"] == SCALE_KMAX)
-               & (record["seed"] == 0) & (record["status"] == "converged")]  # fmt: skip
-    r = r[np.isfinite(r["phi_local_inf"]) & np.isfinite(r["phi_local"])]
-    r = r[["step", "D_over_D0", "phi_local", "phi_local_inf"]].rename(
-        columns={"phi_local": "phi_local_1000"})
-    return r.assign(phi_local_500=2 * r["phi_local_1000"] - r["phi_local_inf"])
+def _copy_kw() -> dict:
+    return dict(kmax=SCALE_KMAX, n_beads=SCALE_LARGE["n_beads"], f_tol_rel=F_TOL_REL)
 
 
-def _large(checks: pd.DataFrame | None) -> dict:
-    """α → the double-size copy's converged steps (``step``, ``phi_local_2000``) at k_max
-    SCALE_KMAX, seed 0: the stress-relative run where there is one, else the absolute one."""
-    if checks is None or checks.empty:
-        return {}
-    c = checks[(checks["kmax"] == SCALE_KMAX) & (checks["seed"] == 0)
-               & (checks["n_beads"] == SCALE_LARGE["n_beads"])
-               & (checks["status"] == "converged") & np.isfinite(checks["phi_local"])]  # fmt: skip
-    found = {}
-    for a, g in c.groupby("alpha"):
-        tols = set(g["f_tol_rel"])
-        rel = sorted(t for t in tols if t > 0)
-        tol = F_TOL_REL if F_TOL_REL in tols else (rel[0] if rel else 0.0)
-        found[float(a)] = g[g["f_tol_rel"] == tol][["step", "D_over_D0", "phi_local",
-                                                    "f_tol_rel"]].rename(
-            columns={"phi_local": "phi_local_2000", "D_over_D0": "D_over_D0_2000"})
-    return found
-
-
-def _join(run: pd.DataFrame, large: pd.DataFrame) -> pd.DataFrame:
-    """A run's steps beside its 2000-bead copy's, on the step, which the same protocol puts
-    at the same D/D0 (refused when it does not: a copy run with other steps)."""
-    m = run.merge(large, on="step")
-    if not np.allclose(m["D_over_D0"], m["D_over_D0_2000"], rtol=1e-9, atol=0):
-        raise SystemExit("a 2000-bead copy's steps lie at other D/D0 than its stack's: "
-                         "it was not run with the production protocol")
-    return m.drop(columns="D_over_D0_2000")
+def _checks(checks: pd.DataFrame | None) -> pd.DataFrame:
+    return pd.DataFrame(columns=CHECK_COLUMNS) if checks is None else checks
 
 
 def scale_table(record: pd.DataFrame, checks: pd.DataFrame | None = None) -> pd.DataFrame:
-    """The scale test from the records: per α and step (k_max SCALE_KMAX, seed 0) the local
-    Φ of a stack (``phi_local_small``) and of its 2× copy (``phi_local_big``), for the pairs
-    500/1000 (every recorded α) and 1000/2000 (where ``checks`` has the 2000-bead copy)."""
-    rows = []
-    large = _large(checks)
-    for a in sorted(record["alpha"].unique()) if len(record) else []:
-        r = _seed0(record, a)
-        if r.empty:
-            continue
-        pairs = [("500/1000", r.assign(phi_local_small=r["phi_local_500"],
-                                       phi_local_big=r["phi_local_1000"]))]  # fmt: skip
-        if float(a) in large:
-            h = _join(r, large[float(a)])
-            pairs.append(("1000/2000", h.assign(phi_local_small=h["phi_local_1000"],
-                                                phi_local_big=h["phi_local_2000"])))  # fmt: skip
-        for sizes, m in pairs:
-            m = m[["step", "D_over_D0", "phi_local_small", "phi_local_big"]].copy()
-            m.insert(0, "sizes", sizes)
-            m.insert(0, "alpha", float(a))
-            m["ratio"] = m["phi_local_big"] / m["phi_local_small"]
-            rows.append(m)
-    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+    """The scale test of ``record`` and ``checks`` (None: no double-size copy), as
+    :func:`fiberlab.phi_num.scale_test` with this script's sizes."""
+    return _settings.scale_test(record, _checks(checks), **_copy_kw())
 
 
 def extrapolation_check(record: pd.DataFrame, checks: pd.DataFrame | None) -> pd.DataFrame:
-    """Where ``checks`` has a 2000-bead copy: its local Φ against the one the (500, 1000) pair
-    of the record predicts for it under the 1/size law, (3 Φ_1000 − Φ_500)/2, per step."""
-    rows = []
-    for a, h in _large(checks).items():
-        m = _join(_seed0(record, a), h)
-        if m.empty:
-            continue
-        m.insert(0, "alpha", a)
-        m["predicted_2000"] = (3 * m["phi_local_1000"] - m["phi_local_500"]) / 2
-        m["deviation"] = m["predicted_2000"] / m["phi_local_2000"] - 1
-        rows.append(m[["alpha", "step", "D_over_D0", "phi_local_500", "phi_local_1000",
-                       "phi_local_2000", "predicted_2000", "deviation", "phi_local_inf",
-                       "f_tol_rel"]])  # fmt: skip
-    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+    """:func:`fiberlab.phi_num.extrapolation_check` of ``record`` and ``checks`` (None: no
+    double-size copy) with this script's sizes."""
+    return _settings.extrapolation_check(record, _checks(checks), **_copy_kw())
 
 
 def _runs_by_key(out: Path, name: str) -> dict:
@@ -308,14 +244,9 @@ def check_record(out: Path) -> pd.DataFrame:
 
 
 def confirmed_steps(check: pd.DataFrame | None) -> dict:
-    """α → the steps where the 2000-bead copy (``check``, :func:`extrapolation_check`)
-    confirms the extrapolated local Φ within SCALE_TOLERANCE: the only steps a Φ_num window
-    may hold at that α (steps, not D/D0: every run follows the same PROTOCOL)."""
-    if check is None or not len(check):
-        return {}
-    good = check[np.abs(check["deviation"]) <= SCALE_TOLERANCE]
-    return {float(a): set(good.loc[good["alpha"] == a, "step"].astype(int))
-            for a in sorted(set(check["alpha"]))}  # fmt: skip
+    """:func:`fiberlab.phi_num.confirmed_steps` of ``check`` (None: no check) at
+    SCALE_TOLERANCE."""
+    return {} if check is None else _settings.confirmed_steps(check, tolerance=SCALE_TOLERANCE)
 
 
 #: the production window criterion, beside the mean-field one, where the α has a check
@@ -325,7 +256,8 @@ CONFIRMED = f"only steps the 2000-bead copy confirms within {SCALE_TOLERANCE:.0%
 def _no_confirmed_window(window, table: pd.DataFrame, allowed) -> str:
     """Why a run has no window among its confirmed steps, naming the stretches of them."""
     r = table["D_over_D0"].to_numpy(float)
-    order = np.argsort(-r)
+    usable = (table["status"] == "converged").to_numpy() | ~np.asarray(allowed, bool)
+    order = [i for i in np.argsort(-r) if usable[i]]
     runs, cur = [], []
     for i in order:
         if allowed[i]:
@@ -363,10 +295,13 @@ def runs_from_record(record: pd.DataFrame, check: pd.DataFrame | None = None) ->
                    converged=bool((t["status"] == "converged").all()),
                    criterion=window.describe() + ("" if steps is None else f"; {CONFIRMED}"))
         fits = {"1000": (t, None)}
-        ext = t[np.isfinite(t["phi_local_inf"])]
-        if len(ext):
-            fits[""] = (ext.assign(P2d=ext["P_ref"] + ext["phi_local_inf"] * ext["P_self"]),
-                        None if steps is None else ext["step"].isin(steps).to_numpy())
+        has = np.isfinite(t["phi_local_inf"]).to_numpy()
+        if has.any():
+            # the steps without an extrapolated Φ stay, unconverged, so that a refuted one
+            # still bars the windows across it
+            ext = t.assign(P2d=t["P_ref"] + t["phi_local_inf"] * t["P_self"],
+                           status=np.where(has, t["status"], "no extrapolation"))  # fmt: skip
+            fits[""] = (ext, None if steps is None else ext["step"].isin(steps).to_numpy())
         else:
             row["withheld"] = (f"no half-size copy ({copy_name(k)}) of this run, or it "
                                "converged at no step")  # fmt: skip
@@ -375,8 +310,13 @@ def runs_from_record(record: pd.DataFrame, check: pd.DataFrame | None = None) ->
             try:
                 fit = fit_phi_window(table, window, allowed=allowed)
             except ValueError as exc:
-                row[f"withheld{sfx}"] = (str(exc) if allowed is None else
-                                         _no_confirmed_window(window, table, allowed))
+                row[f"withheld{sfx}"] = str(exc)
+                if allowed is not None:
+                    try:  # is it the restriction that leaves no window?
+                        fit_phi_window(table, window)
+                        row[f"withheld{sfx}"] = _no_confirmed_window(window, table, allowed)
+                    except ValueError:
+                        pass
                 continue
             row.update({
                 f"phi{sfx}": fit.phi, f"rms_log{sfx}": fit.rms_log,
@@ -385,6 +325,17 @@ def runs_from_record(record: pd.DataFrame, check: pd.DataFrame | None = None) ->
             })  # fmt: skip
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _merged(windows) -> list:
+    """The union of (lo, hi) windows as disjoint spans, lowest first."""
+    out = []
+    for lo, hi in sorted(windows):
+        if out and lo <= out[-1][1] * (1 + 1e-9):
+            out[-1] = (out[-1][0], max(out[-1][1], hi))
+        else:
+            out.append((lo, hi))
+    return out
 
 
 def verdict(alpha, kmax, windows, check: pd.DataFrame | None, n_seeds=0, n_runs=0,
@@ -411,9 +362,9 @@ def verdict(alpha, kmax, windows, check: pd.DataFrame | None, n_seeds=0, n_runs=
         return ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
                 f"extrapolation ran at α = {where}, not here" + note)  # fmt: skip
     dev = float(np.max(np.abs(c["deviation"])))
-    lo, hi = min(w[0] for w in windows), max(w[1] for w in windows)
+    where = ", ".join(f"{lo:.3g}–{hi:.3g}" for lo, hi in _merged(windows))
     text = (f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
-            f"D/D0 {lo:.3g}–{hi:.3g}" if dev <= SCALE_TOLERANCE else
+            f"D/D0 {where}" if dev <= SCALE_TOLERANCE else
             f"extrapolated, but the 2000-bead copy differs by {dev:.1%} in the window")  # fmt: skip
     return text + (f" (checked at k_max {SCALE_KMAX})" if kmax != SCALE_KMAX else "") + note
 
@@ -437,7 +388,7 @@ def tabulate(runs: pd.DataFrame, check: pd.DataFrame | None = None) -> pd.DataFr
                       else pd.Series([], dtype=str))  # fmt: skip
             windows = list(zip(done["D_over_D0_lo"], done["D_over_D0_hi"], strict=True))
             text = verdict(a, k, windows, check, n, n_runs,
-                           **({"why": others.iloc[0]} if len(others) else {}))
+                           **({"why": "; ".join(dict.fromkeys(others))} if len(others) else {}))
         first = g.iloc[0]
         p1000 = g["phi_1000"] if "phi_1000" in g else pd.Series([np.nan])
         m = len(p1000)

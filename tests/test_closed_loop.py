@@ -244,6 +244,7 @@ def test_a_local_phi_is_compared_step_by_step(monkeypatch):
             for a in (2.0, 4.0) for s, off in ((0, -0.02), (1, 0.02))
             for i, y in enumerate(np.geomspace(2.0, 0.02, 14))]  # fmt: skip
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: pd.DataFrame(rows))
+    monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
     s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
     big, _ = loop_systems(DESIGN, s)
     local = PhiModel(local=True)

@@ -370,6 +370,7 @@ def record(monkeypatch):
                                  phi_local_inf=1.2 + 0.25 * np.log(y) + (a - 2) / 10 + off))
     rec = pd.DataFrame(rows)
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
+    monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
     return rec
 
 
@@ -447,6 +448,7 @@ def test_the_default_phi_is_local_only_where_the_record_covers_the_alpha(tmp_pat
             for a in (2.0, 4.0) for s in (0, 1) for i, y in enumerate(np.geomspace(3, 0.05, 8))]
     rec = pd.DataFrame(rows)
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
+    monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
     p = tmp_path / "target.toml"
     p.write_text(_no_phi(TOML).replace("alpha = [2.0, 5.0]", "alpha = [2.5, 3.5]"))
     assert load_design(p).phi.local

@@ -11,10 +11,10 @@ from fiberlab.phi_num import curve, load_table
 def _table():
     return pd.DataFrame(
         {
-            "alpha": [2.0, 3.0, 4.0, 5.0, 2.0, 3.0],
-            "kmax": [40, 40, 40, 40, 20, 20],
-            "phi": [0.8, 1.0, np.nan, 1.2, 1.1, 1.3],
-            "phi_stderr": [0.02, 0.04, np.nan, 0.05, 0.03, 0.03],
+            "alpha": [2.0, 3.0, 4.0, 5.0, 2.0, 3.0, 4.0],
+            "kmax": [40, 40, 40, 40, 20, 20, 20],
+            "phi": [0.8, 1.0, np.nan, 1.2, 1.1, 1.3, np.nan],
+            "phi_stderr": [0.02, 0.04, np.nan, 0.05, 0.03, 0.03, np.nan],
         }
     )
 
@@ -32,6 +32,10 @@ def test_interpolates_linearly_with_its_error():
         (4.5, 40, "withheld at α = 4"),
         (3.5, 40, "withheld at α = 4"),
         (3.0, 30, "no Φ_num measured at k_max = 30"),
+        # a withheld end of the range: said so, not "outside the measured range"
+        (3.5, 20, r"withheld at α = 4 \(k_max = 20; its verdict says why\); it has a value at "
+                  r"α = 2–3 only"),
+        (0.5, 20, "outside the α range where Φ_num was measured at k_max = 20"),
     ],
 )
 def test_refuses_what_was_not_measured(alpha, kmax, match):
@@ -57,7 +61,7 @@ def test_the_shipped_table_carries_its_settings_and_verdicts():
 
 
 def test_verdict_follows_the_neighbouring_rows():
-    t = _table().assign(verdict=["ok", "bead-limited: x", "ok", "ok", "ok", "ok"])
+    t = _table().assign(verdict=["ok", "bead-limited: x", "ok", "ok", "ok", "ok", "withheld"])
     assert phi_num.verdict(2.0, table=t) == "ok"
     assert phi_num.verdict(2.5, table=t) == "α = 3: bead-limited: x"
     assert phi_num.verdict(5.0, table=t) == "ok"
@@ -123,3 +127,60 @@ def test_local_phi_between_alpha_of_unequal_seeds_and_ranges():
     assert lp.n_seeds == 2 and lp.inside.tolist() == [False, True]
     assert lp.d_over_zeta_range == pytest.approx((2.0, 4.0))
     assert phi_num.profile_alphas(40, profiles=p) == [2.0, 4.0]
+
+
+# ------------------------------------------------------------------ the scale test's verdicts
+
+
+def _checked_record(dev):
+    """α = 4, seed 0 (k_max 40), 8 steps with d/ζ = 4, 2, 1, …; a 2000-bead copy whose local
+    Φ the extrapolation predicts with the deviation ``dev`` per step; local Φ_∞ = 1."""
+    steps = np.arange(1, 9)
+    r = 0.5 ** steps
+    rec = pd.DataFrame({"alpha": 4.0, "kmax": 40, "seed": 0, "step": steps, "D_over_D0": r,
+                        "d": 8.0 * r * 2, "zeta_rms": 2.0, "status": "converged",
+                        "phi_local": 0.9, "phi_local_inf": 1.0})  # fmt: skip
+    predicted = (3 * 0.9 - 0.8) / 2  # Φ_500 = 2 Φ_1000 − Φ_∞ = 0.8
+    checks = pd.DataFrame({"alpha": 4.0, "kmax": 40, "seed": 0, "n_beads": 2000,
+                           "f_tol_rel": 0.0, "step": steps, "D_over_D0": r,
+                           "status": "converged",
+                           "phi_local": predicted / (1 + np.asarray(dev))})  # fmt: skip
+    return rec, checks
+
+
+def test_the_extrapolation_check_and_its_confirmed_steps():
+    dev = [0.3, 0.2, 0.04, -0.01, 0.0, 0.08, 0.02, 0.01]
+    rec, checks = _checked_record(dev)
+    check = phi_num.extrapolation_check(rec, checks)
+    np.testing.assert_allclose(check["deviation"], dev, atol=1e-12)
+    np.testing.assert_allclose(check["phi_local_500"], 0.8)
+    assert phi_num.confirmed_steps(check) == {4.0: {3, 4, 5, 7, 8}}
+    assert phi_num.confirmed_steps(check, tolerance=0.1) == {4.0: {3, 4, 5, 6, 7, 8}}
+    # the 500/1000 pair at every α, the 1000/2000 pair where the copy is
+    scale = phi_num.scale_test(rec, checks)
+    assert sorted(set(scale["sizes"])) == ["1000/2000", "500/1000"]
+    assert phi_num.scale_test(rec, checks.iloc[:0])["sizes"].unique().tolist() == ["500/1000"]
+    with pytest.raises(ValueError, match="not run with the production protocol"):
+        phi_num.extrapolation_check(rec, checks.assign(D_over_D0=checks["D_over_D0"] * 1.01))
+    # the local Φ is confirmed between consecutive confirmed steps and at a lone one
+    y = np.array([2.0, 0.5, 0.35, 0.25, 0.125, 0.09, 0.0625, 0.05, 0.03125])  # d/ζ = 8 · 0.5^step
+    lp = phi_num.local_phi(4.0, y, profiles=rec, checks=checks)
+    assert lp.confirmed.tolist() == [False, True, True, True, False, False, True, True, True]
+    # without checks nothing is confirmed; the shipped record comes with the shipped checks
+    assert not phi_num.local_phi(4.0, y, profiles=rec).confirmed.any()
+
+
+def test_the_shipped_local_phi_is_confirmed_where_the_shipped_check_holds():
+    ok = phi_num.confirmed_steps()
+    p = phi_num.load_profiles()
+    for a, steps in ok.items():
+        g = p[(p["alpha"] == a) & (p["kmax"] == 40) & (p["seed"] == 0)].set_index("step")
+        y = (g["d"] / g["zeta_rms"]).to_numpy()
+        lp = phi_num.local_phi(a, y)
+        inner = [s in steps for s in g.index]
+        # at the seeds' mean gap of each step, not seed 0's: compare away from the edges
+        agree = np.asarray(inner) == lp.confirmed
+        assert agree.mean() >= 0.8, (a, inner, lp.confirmed.tolist())
+    unchecked = [a for a in phi_num.profile_alphas(40) if a not in ok]
+    for a in unchecked:
+        assert not phi_num.local_phi(a, [0.5, 1.0]).confirmed.any()

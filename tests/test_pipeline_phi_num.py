@@ -265,8 +265,9 @@ def test_the_window_holds_only_the_steps_the_check_confirms(pn):
     why; the row's verdict judges the seeds' own windows, not the span between them."""
     flat = np.full(16, 1.0)
     climb = np.where(np.arange(1, 17) >= 13, 1.0, 1.0 + 10 * (13 - np.arange(1, 17)))
-    rec = pd.concat([_record(4.0, 0, flat), _record(4.0, 1, climb), _record(4.0, 2, flat),
-                     _record(2.0, 0, flat)], ignore_index=True)  # fmt: skip
+    k = pn.SCALE_KMAX
+    rec = pd.concat([_record(4.0, 0, flat, k), _record(4.0, 1, climb, k),
+                     _record(4.0, 2, flat, k), _record(2.0, 0, flat, k)], ignore_index=True)
     r = 0.03 ** (np.arange(1, 17) / 16)
     dev = np.where(np.arange(1, 17) <= 8, -0.3, 0.01)
     dev[10] = 0.08  # step 11 fails inside the deep part: stretches 9–10 and 12–16 remain
@@ -300,9 +301,24 @@ def test_the_window_holds_only_the_steps_the_check_confirms(pn):
     runs3 = pn.runs_from_record(rec[rec["alpha"] == 4.0], half)  # seed 1's climb reaches 12
     row = pn.tabulate(runs3, half).iloc[0]
     assert row["n_seeds"] == 3 and row["phi"] == pytest.approx(1.0)
+    # one seed without a window among three: the row says which and why
+    short = check.assign(deviation=np.where(np.isin(np.arange(1, 17), [12, 13, 14]), 0.0, 0.2))
+    row = pn.tabulate(pn.runs_from_record(rec[rec["alpha"] == 4.0], short), short).iloc[0]
+    assert row["n_seeds"] == 2 and row["n_runs"] == 3
+    assert row["verdict"] == (
+        "ok: extrapolated; the 2000-bead copy confirms it within 0.0% over D/D0 0.0465–0.0721; "
+        "2 of 3 seeds have a value (the others: no mean-field window (widest window with rms "
+        "ln P ≤ 0.5, ≥ 3 steps) among the steps the 2000-bead copy confirms within 5% (D/D0 "
+        "0.0721–0.0465))")  # fmt: skip
+    # a refuted step missing from a run (its copy did not converge there) still bars
+    gap = rec[(rec["alpha"] == 4.0) & (rec["seed"] == 0)].copy()
+    gap.loc[gap["step"] == 11, "phi_local_inf"] = np.nan
+    g0 = pn.runs_from_record(gap, check).iloc[0]
+    assert (g0["D_over_D0_lo"], g0["D_over_D0_hi"]) == (r[15], r[11])
     # two windows in separate confirmed stretches: the failed step between them is in none
     v = pn.verdict(4.0, 40, [(r[15], r[11]), (r[9], r[8])], check)
-    assert v.startswith("ok: extrapolated; the 2000-bead copy confirms it within 1.0%")
+    assert v.startswith("ok: extrapolated; the 2000-bead copy confirms it within 1.0% over "
+                        "D/D0 0.03–0.0721, 0.112–0.139")  # fmt: skip
     assert "differs by 8.0%" in pn.verdict(4.0, 40, [(r[15], r[8])], check)
     v = pn.verdict(4.0, 40, [(r[15], r[11])], check, 1, 2, why="no window")
     assert v.endswith("; 1 of 2 seeds have a value (the others: no window)")

@@ -281,6 +281,11 @@ def test_phi_band_marks_flagged_values_and_takes_a_table():
     assert len(hollow) == 1 and list(hollow[0].get_xdata()) == [3.0]
     assert any("flagged" in t.get_text() for t in ax.texts)
     assert len(phi_alpha_figure([], simulated=None).axes[0].collections) == 0
+    # a withheld row is not drawn, and the label says so
+    w = pd.concat([t, t.iloc[:1].assign(alpha=5.0, phi=np.nan, verdict="withheld: x")])
+    ax = phi_alpha_figure([], simulated=w).axes[0]
+    assert all(5.0 not in ln.get_xdata() for ln in ax.get_lines())
+    assert any("withheld: α 5 (k_max 40)" in t.get_text() for t in ax.texts)
 
 
 # --- format_pm --------------------------------------------------------------------------

@@ -210,10 +210,23 @@ def test_the_window_holds_only_allowed_steps():
     fit = fit_phi_window(run, PhiWindow(max_rms_log=0.02), allowed=allowed)
     assert fit.window == (r[0], r[9]) and fit.n_points == 10
     assert fit.phi == pytest.approx(0.9, rel=1e-6)
-    # a barred step that did not converge bars nothing: it is in no window anyway
+    # the row order does not matter
+    perm = np.random.default_rng(0).permutation(r.size)
+    assert mean_field_window(run.iloc[perm], max_rms_log=0.02, allowed=allowed[perm]) \
+        == (r[0], r[9])
+    # a barred step bars the windows across it even where this run did not converge there
     unconverged = run.assign(status=np.where(np.arange(r.size) == 20, "max_iter", "converged"))
     assert mean_field_window(unconverged, max_rms_log=0.02, allowed=np.arange(r.size) != 20) \
-        == (r[0], r[-1])
+        == (r[0], r[19])
+    assert mean_field_window(unconverged, max_rms_log=0.02) == (r[0], r[-1])
+    # a barred row just below a window's edge, where fit_phi's rounding tolerance reaches,
+    # bars the windows across it and is not fitted (here it would pull Φ towards 2)
+    edge = _run_with_local_phi(r[[5]] * (1 - 1e-10), np.array([2.0]))
+    near = pd.concat([run, edge], ignore_index=True)
+    fit = fit_phi_window(near, PhiWindow(max_rms_log=0.02), allowed=np.r_[np.ones(r.size, bool),
+                                                                           False])
+    assert fit.window == (r[5], r[-1]) and fit.n_points == r.size - 5
+    assert fit.phi == pytest.approx(0.9, rel=1e-6)
     few = np.zeros(r.size, bool)
     few[[0, 1, 2, 5, 6, 7]] = True  # no 4 consecutive allowed steps
     assert mean_field_window(run, max_rms_log=0.02, allowed=few) is None

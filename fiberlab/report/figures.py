@@ -48,6 +48,7 @@ def _simulated_curves(simulated):
     from .. import phi_num
 
     t = phi_num.load_table() if isinstance(simulated, str) else pd.DataFrame(simulated)
+    gone = t[t["phi"].isna()].sort_values(["kmax", "alpha"])
     t = t[t["phi"].notna()]
     if "verdict" not in t:
         t = t.assign(verdict="ok")
@@ -61,6 +62,10 @@ def _simulated_curves(simulated):
     r = t.iloc[0]
     unchecked = (~t["verdict"].str.startswith("ok")).any()
     flagged = "; open: flagged (see the table)" if unchecked else ""
+    if len(gone):
+        flagged += "; withheld: " + ", ".join(f"α {a:g} (k_max {int(k)})"
+                                              for a, k in zip(gone["alpha"], gone["kmax"],
+                                                              strict=True))  # fmt: skip
     label = (
         f"Φ_num, fiberlab simulation ({int(r['n_fibers'])} × {int(r['n_beads'])} beads, "
         f"⟨ζ0²⟩^½ {r['zeta_rms_design']:g} σ;\nmean ± s.e. over {int(t['n_seeds'].min())}–"

@@ -305,9 +305,9 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min
     Parameters
     ----------
     allowed : array of bool, optional
-        One per row of ``table``: a window never holds a converged step marked False (the
-        steps a resolution check does not confirm), so it lies in one stretch of allowed
-        steps.
+        One per row of ``table``: a window never reaches across a row marked False (a step
+        a resolution check does not confirm), converged or not, so it lies in one stretch
+        of allowed steps; rows marked False are not fitted either.
 
     Returns
     -------
@@ -318,23 +318,30 @@ def mean_field_window(table: pd.DataFrame, *, max_rms_log=0.1, min_points=4, min
     ok = np.ones(len(table), bool) if allowed is None else np.asarray(allowed, bool)
     if ok.shape != (len(table),):
         raise ValueError(f"allowed has {ok.size} entries for a table of {len(table)} rows")
-    t = _converged(table.assign(_allowed=ok))
-    t = t[t["d"].to_numpy(float) >= min_gap].sort_values("D_over_D0")
+    every = table.assign(_allowed=ok)
+    every = every[every["d"].to_numpy(float) >= min_gap].sort_values("D_over_D0", kind="stable")
+    # a barred row bars the windows across it whether it converged or not: the check that
+    # refuted it speaks of its D/D0, not of this run's relaxation there
+    barred_all = np.cumsum(~every["_allowed"].to_numpy(bool))
+    conv = (every["status"] == "converged").to_numpy()
+    t = every[conv]
     r = t["D_over_D0"].to_numpy(float)
-    barred = np.cumsum(~t["_allowed"].to_numpy(bool))  # barred steps up to and with each
+    barred = barred_all[conv]  # barred rows up to and with each converged one
+    before = np.concatenate([[0], barred_all])[np.flatnonzero(conv)]  # … up to the one before
+    fit_rows = table if allowed is None else table[ok]
     best, span = None, -1.0
     for i in range(r.size):
         for j in range(i + min_points - 1, r.size):
             lo, hi = float(r[i]), float(r[j])
             if lo <= 0:  # d ≤ 0: the excluded-volume regime, not mean field
                 break
-            if barred[j] - (barred[i - 1] if i else 0) > 0:
+            if barred[j] - before[i] > 0:
                 break  # holds a step not allowed, and so does every wider window from i
             width = np.log(hi / lo)
             if width <= span:
                 continue
             try:
-                fit = fit_phi(table, d_over_d0=(lo, hi))
+                fit = fit_phi(fit_rows, d_over_d0=(lo, hi))
             except ValueError:
                 continue
             if fit.n_points >= min_points and fit.rms_log <= max_rms_log:
@@ -364,7 +371,8 @@ def fit_phi_window(table: pd.DataFrame, window: PhiWindow | None = None, *,
         if rng is None:
             among = "" if allowed is None else " among its allowed steps"
             raise ValueError(f"no mean-field window: no {window.describe()} in this run{among}")
-    fit = fit_phi(table, d_over_d0=rng)
+    # a barred row at a window's D/D0 (a duplicate, or one an edge's rounding admits) stays out
+    fit = fit_phi(table if allowed is None else table[np.asarray(allowed, bool)], d_over_d0=rng)
     return replace(fit, criterion=window.describe())
 
 
