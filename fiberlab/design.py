@@ -162,7 +162,7 @@ class PhiModel:
     (:func:`fiberlab.phi_num.local_phi`), instead of one Φ per α fitted in each run's
     mean-field window.  ``local=None`` (the default) takes the local Φ wherever the shipped
     record holds runs at ``kmax_table`` (the closed loop meets ±10 % targets with it, and
-    misses them by 19–66 % with one Φ per α: docs/design.md), else one Φ per α."""
+    misses them by 19–98 % with one Φ per α: docs/design.md), else one Φ per α."""
 
     source: str = "simulation"
     value: float = math.nan

@@ -136,13 +136,19 @@ def curve(kmax: int = 40, *, table: pd.DataFrame | None = None) -> pd.DataFrame:
     return rows.sort_values("alpha").reset_index(drop=True)
 
 
+#: How far beyond an end of the measured α range an α still counts as that end (a design
+#: solved to α = 4 lands at 4 + 2e-6; Φ changes by about 1e-5 over it).
+ALPHA_ROUNDING = 1e-4
+
+
 def phi_num(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) -> Estimate:
     """Φ_num at ``alpha`` (linear between the measured α), with its standard error.
 
     Parameters
     ----------
     alpha : float
-        Roughness exponent, inside the measured range.
+        Roughness exponent, inside the measured range (up to ALPHA_ROUNDING beyond its
+        ends counts as the end).
     kmax : int
         Highest clamped mode of the simulated fibers (20, 30 or 40 in the shipped table).
     table : DataFrame, optional
@@ -160,6 +166,9 @@ def phi_num(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
         raise ValueError(f"Φ_num is withheld at every α for k_max = {kmax} (no mean-field window)")
     a = c["alpha"].to_numpy(float)
     missing = t[(t["kmax"] == int(kmax)) & t["phi"].isna()]["alpha"]
+    # an optimiser's α at an end of the range lands its tolerance beyond it (4 + 2e-6)
+    alpha = float(np.clip(alpha, a[0], a[-1])) if a[0] - ALPHA_ROUNDING <= alpha <= \
+        a[-1] + ALPHA_ROUNDING else alpha
     if not (a[0] <= alpha <= a[-1]):
         past = missing[missing > a[-1]] if alpha > a[-1] else missing[missing < a[0]]
         if len(past):

@@ -23,6 +23,9 @@ def test_interpolates_linearly_with_its_error():
     e = phi_num.phi_num(2.5, kmax=40, table=_table())
     assert e.value == pytest.approx(0.9) and e.stderr == pytest.approx(0.03)
     assert phi_num.phi_num(3.0, kmax=20, table=_table()).value == pytest.approx(1.3)
+    # an optimiser's α a rounding past an end (α = 3 is the last value at k_max 20) is the end
+    assert phi_num.phi_num(3.0 + 3e-7, kmax=20, table=_table()).value == pytest.approx(1.3)
+    assert phi_num.phi_num(2.0 - 3e-7, kmax=20, table=_table()).value == pytest.approx(1.1)
 
 
 @pytest.mark.parametrize(
