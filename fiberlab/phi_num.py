@@ -343,8 +343,12 @@ def _confirmed_spans(p: pd.DataFrame, checks, alpha: float, kmax: int) -> list:
     hit = cache.get(key)
     if hit is not None and hit[0] is checks:
         return hit[1]
+    every = cache.get(("confirmed steps", id(checks)))
+    if every is None or every[0] is not checks:  # one check of the record for every α
+        every = cache[("confirmed steps", id(checks))] = (
+            checks, confirmed_steps(extrapolation_check(p, checks)))
     spans = []
-    steps = confirmed_steps(extrapolation_check(p, checks)).get(alpha, set())
+    steps = every[1].get(alpha, set())
     g = p[(p["alpha"] == alpha) & (p["kmax"] == kmax) & np.isfinite(p["phi_local_inf"])
           & (p["d"] > 0)]  # fmt: skip
     y = np.log(g["d"] / g["zeta_rms"]).groupby(g["step"]).mean()
