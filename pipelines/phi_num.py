@@ -315,8 +315,8 @@ def runs_from_record(record: pd.DataFrame, check: pd.DataFrame | None = None) ->
                     try:  # is it the restriction that leaves no window?
                         fit_phi_window(table, window)
                         row[f"withheld{sfx}"] = _no_confirmed_window(window, table, allowed)
-                    except ValueError:
-                        pass
+                    except ValueError as none:  # no window even with every step allowed
+                        row[f"withheld{sfx}"] = str(none)
                 continue
             row.update({
                 f"phi{sfx}": fit.phi, f"rms_log{sfx}": fit.rms_log,

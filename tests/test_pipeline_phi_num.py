@@ -301,6 +301,11 @@ def test_the_window_holds_only_the_steps_the_check_confirms(pn):
     runs3 = pn.runs_from_record(rec[rec["alpha"] == 4.0], half)  # seed 1's climb reaches 12
     row = pn.tabulate(runs3, half).iloc[0]
     assert row["n_seeds"] == 3 and row["phi"] == pytest.approx(1.0)
+    # a seed with no window even with every step allowed says that, not the restriction
+    wild = _record(4.0, 5, np.exp(np.arange(16.0)), k)
+    w5 = pn.runs_from_record(wild, check).iloc[0]
+    assert w5["withheld"] == ("no mean-field window: no widest window with rms ln P ≤ 0.5, ≥ 3 "
+                              "steps in this run")  # fmt: skip
     # one seed without a window among three: the row says which and why
     short = check.assign(deviation=np.where(np.isin(np.arange(1, 17), [12, 13, 14]), 0.0, 0.2))
     row = pn.tabulate(pn.runs_from_record(rec[rec["alpha"] == 4.0], short), short).iloc[0]
