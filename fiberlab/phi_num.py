@@ -315,14 +315,29 @@ def _split(p: pd.DataFrame) -> dict:
     return hit[1]
 
 
+def _table_alphas(kmax: int) -> list:
+    """The α of the shipped table's rows at ``kmax``, with a value or withheld."""
+    t = _read()
+    return sorted(float(a) for a in t.loc[t["kmax"] == int(kmax), "alpha"])
+
+
 def profile_alphas(kmax: int = 40, *, profiles: pd.DataFrame | None = None) -> list:
-    """The α at which the record has usable local-Φ profiles at ``kmax`` (ascending)."""
+    """The α at which the record has usable local-Φ profiles at ``kmax`` (ascending).
+
+    With the shipped record (``profiles`` None), only those below the first α of the
+    shipped table at ``kmax`` that the record lacks: the local Φ is not interpolated across
+    an α that was simulated but is not in the record (at k_max 30 the record can hold
+    α = 2–3 and 5 while 3.5 and 4 are still the table's older runs)."""
     p = _read_profiles() if profiles is None else profiles
     cache = _split(p)
-    key = ("alphas", int(kmax))
+    key = ("alphas", int(kmax), profiles is None)
     if key not in cache:
-        cache[key] = sorted(float(a) for a in p.loc[p["kmax"] == int(kmax), "alpha"].unique()
-                            if _cached_curves(p, float(a), int(kmax)))  # fmt: skip
+        have = sorted(float(a) for a in p.loc[p["kmax"] == int(kmax), "alpha"].unique()
+                      if _cached_curves(p, float(a), int(kmax)))  # fmt: skip
+        if profiles is None and have:
+            lacking = [a for a in _table_alphas(kmax) if a > have[0] and a not in have]
+            have = [a for a in have if not lacking or a < lacking[0]]
+        cache[key] = have
     return cache[key]
 
 
@@ -413,7 +428,7 @@ def local_phi(alpha: float, d_over_zeta, *, kmax: int = 40,
     p = _read_profiles() if profiles is None else profiles
     if checks is None and profiles is None:
         checks = _read_checks()
-    have = profile_alphas(kmax, profiles=p)
+    have = profile_alphas(kmax, profiles=profiles)
     y = np.log(np.asarray(d_over_zeta, float))
     if not have:
         raise ValueError(f"no local-Φ profile recorded at k_max = {kmax}")

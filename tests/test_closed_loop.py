@@ -245,6 +245,7 @@ def test_a_local_phi_is_compared_step_by_step(monkeypatch):
             for i, y in enumerate(np.geomspace(2.0, 0.02, 14))]  # fmt: skip
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: pd.DataFrame(rows))
     monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
+    monkeypatch.setattr(phi_num, "_table_alphas", lambda kmax: [])  # nor table rows
     s = LoopSettings(n_fibers=20, n_beads=1000, seeds=(0,))
     big, _ = loop_systems(DESIGN, s)
     local = PhiModel(local=True)

@@ -371,6 +371,7 @@ def record(monkeypatch):
     rec = pd.DataFrame(rows)
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
     monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
+    monkeypatch.setattr(phi_num, "_table_alphas", lambda kmax: [])  # nor table rows
     return rec
 
 
@@ -449,6 +450,7 @@ def test_the_default_phi_is_local_only_where_the_record_covers_the_alpha(tmp_pat
     rec = pd.DataFrame(rows)
     monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
     monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)  # no scale test of it
+    monkeypatch.setattr(phi_num, "_table_alphas", lambda kmax: [])  # nor table rows
     p = tmp_path / "target.toml"
     p.write_text(_no_phi(TOML).replace("alpha = [2.0, 5.0]", "alpha = [2.5, 3.5]"))
     assert load_design(p).phi.local

@@ -187,3 +187,23 @@ def test_the_shipped_local_phi_is_confirmed_where_the_shipped_check_holds():
     unchecked = [a for a in phi_num.profile_alphas(40) if a not in ok]
     for a in unchecked:
         assert not phi_num.local_phi(a, [0.5, 1.0]).confirmed.any()
+
+
+def test_the_shipped_local_phi_is_not_interpolated_across_an_alpha_it_lacks(monkeypatch):
+    """The record holds α = 2, 3, 5 at k_max 30 while the table also has α = 4 there: the
+    local Φ stops at 3 until α = 4 is recorded; a record passed in is taken as it is."""
+    rows = [dict(alpha=a, kmax=30, seed=s, step=i, d=y, zeta_rms=1.0, phi_local_inf=1.0)
+            for a in (2.0, 3.0, 5.0) for s in (0, 1) for i, y in enumerate((2.0, 1.0, 0.5))]
+    rec = pd.DataFrame(rows)
+    monkeypatch.setattr(phi_num, "_read_profiles", lambda: rec)
+    monkeypatch.setattr(phi_num, "_read_checks", pd.DataFrame)
+    monkeypatch.setattr(phi_num, "_table_alphas", lambda kmax: [2.0, 2.5, 3.0, 4.0, 5.0]
+                        if kmax == 30 else [])  # fmt: skip
+    assert phi_num.profile_alphas(30) == [2.0]  # 2.5 is in the table, not in the record
+    monkeypatch.setattr(phi_num, "_table_alphas", lambda kmax: [2.0, 3.0, 4.0, 5.0])
+    phi_num._SPLIT.clear()
+    assert phi_num.profile_alphas(30) == [2.0, 3.0]
+    with pytest.raises(ValueError, match="outside the α where local-Φ profiles were recorded"):
+        phi_num.local_phi(4.0, [1.0], kmax=30)
+    assert phi_num.local_phi(2.5, [1.0], kmax=30).phi[0] == pytest.approx(1.0)
+    assert phi_num.profile_alphas(30, profiles=rec) == [2.0, 3.0, 5.0]
