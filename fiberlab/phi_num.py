@@ -349,32 +349,28 @@ def _cached_curves(p: pd.DataFrame, alpha: float, kmax: int) -> list:
 
 
 def _confirmed_spans(p: pd.DataFrame, checks, alpha: float, kmax: int) -> list:
-    """[(lo, hi)] in ln d/ζ where the check at ``alpha`` confirms consecutive steps (or one),
-    cached per record and checks object."""
+    """[(lo, hi)] in ln d/ζ where the check at ``alpha`` confirms consecutive steps (or one);
+    computed for every α of the record at once, cached per record, k_max and checks object."""
     if checks is None or not len(checks):
         return []
     cache = _split(p)
-    key = ("confirmed", alpha, kmax, id(checks))
+    key = ("confirmed", kmax, id(checks))
     hit = cache.get(key)
-    if hit is not None and hit[0] is checks:
-        return hit[1]
-    every = cache.get(("confirmed steps", id(checks)))
-    if every is None or every[0] is not checks:  # one check of the record for every α
-        every = cache[("confirmed steps", id(checks))] = (
-            checks, confirmed_steps(extrapolation_check(p, checks)))
-    spans = []
-    steps = every[1].get(alpha, set())
-    g = p[(p["alpha"] == alpha) & (p["kmax"] == kmax) & np.isfinite(p["phi_local_inf"])
-          & (p["d"] > 0)]  # fmt: skip
-    y = np.log(g["d"] / g["zeta_rms"]).groupby(g["step"]).mean()
-    for st in sorted(steps):
-        if st not in y.index:
-            continue
-        nxt = st + 1 if st + 1 in steps and st + 1 in y.index else st
-        a, b = y[st], y[nxt]
-        spans.append((min(a, b), max(a, b)))
-    cache[key] = (checks, spans)
-    return spans
+    if hit is None or hit[0] is not checks:
+        steps = confirmed_steps(extrapolation_check(p, checks))
+        spans = {}
+        for a, ok in steps.items():
+            g = p[(p["alpha"] == a) & (p["kmax"] == kmax) & np.isfinite(p["phi_local_inf"])
+                  & (p["d"] > 0)]  # fmt: skip
+            y = np.log(g["d"] / g["zeta_rms"]).groupby(g["step"]).mean()
+            spans[a] = []
+            for st in sorted(ok):
+                if st not in y.index:
+                    continue
+                nxt = st + 1 if st + 1 in ok and st + 1 in y.index else st
+                spans[a].append((min(y[st], y[nxt]), max(y[st], y[nxt])))
+        hit = cache[key] = (checks, spans)
+    return hit[1].get(alpha, [])
 
 
 def _in_spans(y: np.ndarray, spans: list) -> np.ndarray:
