@@ -288,6 +288,18 @@ def test_phi_band_marks_flagged_values_and_takes_a_table():
     assert any("withheld: α 5 (k_max 40)" in t.get_text() for t in ax.texts)
 
 
+def test_phi_band_label_stays_off_the_plot_and_inside_the_figure():
+    """The settings label once sat in the axes' top left corner, over the samples' markers."""
+    fig = phi_alpha_figure([{"name": "PP1", "alpha": 2.1, "phi_exp": 2.0}])
+    fig.draw_without_rendering()
+    ax = fig.axes[0]
+    (label,) = [t for t in ax.texts if "Φ_num" in t.get_text()]
+    box, plot = label.get_window_extent(), ax.get_window_extent()
+    assert box.y1 < plot.y0  # under the plot area
+    assert box.y1 < ax.xaxis.label.get_window_extent().y0  # and under the x label
+    assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0
+
+
 # --- format_pm --------------------------------------------------------------------------
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import textwrap
 
 import matplotlib as mpl
 import numpy as np
@@ -68,10 +69,15 @@ def _simulated_curves(simulated):
                                                               strict=True))  # fmt: skip
     label = (
         f"Φ_num, fiberlab simulation ({int(r['n_fibers'])} × {int(r['n_beads'])} beads, "
-        f"⟨ζ0²⟩^½ {r['zeta_rms_design']:g} σ;\nmean ± s.e. over {int(t['n_seeds'].min())}–"
-        f"{int(t['n_seeds'].max())} seeds, mean-field window{flagged};\ndocs/simulations.md)"
+        f"⟨ζ0²⟩^½ {r['zeta_rms_design']:g} σ; mean ± s.e. over {int(t['n_seeds'].min())}–"
+        f"{int(t['n_seeds'].max())} seeds, mean-field window{flagged}; docs/simulations.md)"
     )
-    return curves, label
+    # it sits under the axes, as wide as the figure: lines of at most _LABEL_CHARS
+    return curves, textwrap.fill(label, _LABEL_CHARS, break_on_hyphens=False)
+
+
+#: characters per line of the Φ_num settings label (5.5 pt under a 4.6 in wide figure)
+_LABEL_CHARS = 95
 
 
 def _styled(fn):
@@ -291,8 +297,10 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
             ax.annotate(f"k_max {kmax}", (a[-1], phi[-1]), xytext=(3, 0),
                         textcoords="offset points", va="center", fontsize=6, color="0.3")
         if curves:
-            # labelled where it is drawn: a legend entry would crowd the samples' legend
-            ax.annotate(label, (0.02, 0.98), xycoords="axes fraction", ha="left", va="top",
+            # under the x label, outside the plot area: a legend entry would crowd the
+            # samples' legend, and inside the axes the text covered the samples' markers
+            ax.annotate(label, (0, 0), xycoords=("axes fraction", ax.xaxis.label),
+                        xytext=(0, -3), textcoords="offset points", ha="left", va="top",
                         fontsize=5.5, color="0.3")  # fmt: skip
     for r in rows:
         ax.errorbar(
