@@ -245,7 +245,8 @@ def test_verdicts(pn):
     bad = pn.tabulate(runs, check.assign(deviation=0.08)).iloc[0]
     assert bad["verdict"].startswith("extrapolated, but the 2000-bead copy differs by 8.0%")
     none = pn.tabulate(runs, None).iloc[0]
-    assert "ran at α = no α" in none["verdict"]
+    assert none["verdict"] == ("extrapolated (2 Φ_1000 − Φ_500); unchecked: no 2000-bead copy "
+                               "in the checks")
 
 
 def _record(alpha, seed, phi_inf, kmax=40):
