@@ -300,6 +300,19 @@ def test_phi_band_label_stays_off_the_plot_and_inside_the_figure():
     assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0
 
 
+def test_phi_band_end_labels_do_not_run_into_each_other():
+    """Two k_max curves ending 1 % apart (the shipped k_max 30 and 40 end 5 % apart at α = 4)."""
+    t = pd.DataFrame({"alpha": [2.0, 4.0] * 3, "kmax": [40, 40, 30, 30, 20, 20],
+                      "phi": [2.5, 0.95, 1.1, 0.96, 0.6, 1.3], "phi_stderr": 0.02,
+                      "n_seeds": 4, "n_fibers": 20, "n_beads": 1000, "zeta_rms_design": 3.0,
+                      "verdict": "ok"})  # fmt: skip
+    fig = phi_alpha_figure([], simulated=t)
+    fig.draw_without_rendering()
+    boxes = [x.get_window_extent() for x in fig.axes[0].texts if x.get_text().startswith("k_max")]
+    assert len(boxes) == 3
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
 # --- format_pm --------------------------------------------------------------------------
 
 

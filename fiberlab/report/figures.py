@@ -285,6 +285,7 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
     marker.  None: no band.
     """
     fig, ax = _axes((4.6, 3.4), ax)
+    ends = []
     if simulated is not None:
         curves, label = _simulated_curves(simulated)
         shades = ("0.35", "0.55", "0.7") * len(curves)
@@ -294,8 +295,7 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
             ax.plot(a, phi, "-", color=shade, lw=1)
             ax.plot(a[ok], phi[ok], "s", color=shade, ms=3)
             ax.plot(a[~ok], phi[~ok], "s", mfc="white", mec=shade, ms=3.5)
-            ax.annotate(f"k_max {kmax}", (a[-1], phi[-1]), xytext=(3, 0),
-                        textcoords="offset points", va="center", fontsize=6, color="0.3")
+            ends.append((kmax, a[-1], phi[-1]))
         if curves:
             # under the x label, outside the plot area: a legend entry would crowd the
             # samples' legend, and inside the axes the text covered the samples' markers
@@ -313,8 +313,26 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
             label=plain(r["name"]),
         )
     ax.set(xlabel="α", ylabel="Φ", yscale="log", title="Φ_exp vs roughness exponent")
+    _label_ends(ax, ends)
     _finish(ax, legend=bool(rows))
     return fig
+
+
+def _label_ends(ax, ends, min_gap=0.045):
+    """"k_max …" beside each curve's last point, pushed apart vertically where two ends are
+    closer than ``min_gap`` of the (log) y range: at α = 4 the k_max 30 and 40 ends lie 5 %
+    apart, and their labels ran into each other."""
+    if not ends:
+        return
+    lo, hi = np.log10(ax.get_ylim())
+    gap = min_gap * (hi - lo)
+    ends = sorted(ends, key=lambda e: e[2])
+    y = np.log10([e[2] for e in ends])
+    for i in range(1, len(y)):
+        y[i] = max(y[i], y[i - 1] + gap)
+    for (kmax, a_end, _phi), y_label in zip(ends, y, strict=True):
+        ax.annotate(f"k_max {kmax}", (a_end, 10**y_label), xytext=(3, 0),
+                    textcoords="offset points", va="center", fontsize=6, color="0.3")  # fmt: skip
 
 
 def _sample_figure_makers(res):
