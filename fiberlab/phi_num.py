@@ -167,8 +167,8 @@ def phi_num(alpha: float, *, kmax: int = 40, table: pd.DataFrame | None = None) 
     a = c["alpha"].to_numpy(float)
     missing = t[(t["kmax"] == int(kmax)) & t["phi"].isna()]["alpha"]
     # an optimiser's α at an end of the range lands its tolerance beyond it (4 + 2e-6)
-    alpha = float(np.clip(alpha, a[0], a[-1])) if a[0] - ALPHA_ROUNDING <= alpha <= \
-        a[-1] + ALPHA_ROUNDING else alpha
+    if a[0] - ALPHA_ROUNDING <= alpha <= a[-1] + ALPHA_ROUNDING:
+        alpha = float(np.clip(alpha, a[0], a[-1]))
     if not (a[0] <= alpha <= a[-1]):
         past = missing[missing > a[-1]] if alpha > a[-1] else missing[missing < a[0]]
         if len(past):

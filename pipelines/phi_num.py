@@ -358,12 +358,10 @@ def verdict(alpha, kmax, windows, check: pd.DataFrame | None, n_seeds=0, n_runs=
             inside |= (r >= lo * (1 - 1e-5)) & (r <= hi * (1 + 1e-5))
         c = c[inside]
     if not len(c):
-        if not checked:
-            return ("extrapolated (2 Φ_1000 − Φ_500); unchecked: no 2000-bead copy in the "
-                    "checks" + note)  # fmt: skip
         where = ", ".join(f"{x:g}" for x in checked)
-        return ("extrapolated (2 Φ_1000 − Φ_500); the 2000-bead check of the "
-                f"extrapolation ran at α = {where}, not here" + note)  # fmt: skip
+        why = (f"the 2000-bead check of the extrapolation ran at α = {where}, not here"
+               if checked else "unchecked: no 2000-bead copy in the checks")  # fmt: skip
+        return "extrapolated (2 Φ_1000 − Φ_500); " + why + note
     dev = float(np.max(np.abs(c["deviation"])))
     where = ", ".join(f"{lo:.3g}–{hi:.3g}" for lo, hi in _merged(windows))
     text = (f"ok: extrapolated; the 2000-bead copy confirms it within {dev:.1%} over "
