@@ -14,6 +14,7 @@ from fiberlab.sim.protocol import (
     Protocol,
     StackModel,
     contact_positions,
+    extend_run,
     run_compression,
 )
 from fiberlab.sim.systems import pld_stack, ref_stack
@@ -83,6 +84,56 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path):
     assert resumed["step"].tolist() == list(range(FAST.n_steps + 1))
     assert np.allclose(resumed["P2d"], full["P2d"], rtol=1e-6)
 
+
+def test_a_finished_run_extended_deeper_equals_the_deeper_run(tmp_path):
+    st = pld_stack(3, 128, alpha=3.0, zeta_rms=1.0, kmin=1, kmax=10, kappa=500.0, seed=2)
+    deep = Protocol(D_end_ratio=0.3 ** (9 / 6), n_steps=9, save_snapshots=True)
+    fresh = run_compression(st, deep)
+    run_compression(st, FAST, out_dir=tmp_path / "short")
+    before = {f.name: f.read_bytes() for f in (tmp_path / "short").iterdir()}
+    extend_run(tmp_path / "short", tmp_path / "deep", deep)
+    assert len(pd.read_csv(tmp_path / "deep" / "run.csv")) == FAST.n_steps + 1
+    resumed = run_compression(st, deep, out_dir=tmp_path / "deep")
+    assert resumed["step"].tolist() == list(range(deep.n_steps + 1))
+    assert np.allclose(resumed["D"], fresh["D"], rtol=1e-12)
+    assert np.allclose(resumed["P2d"], fresh["P2d"], rtol=1e-6)
+    fin = np.load(tmp_path / "deep" / "final.npz")
+    assert fin["snapshots"].shape[0] == deep.n_steps + 1
+    # the finished run is only read
+    assert {f.name: f.read_bytes() for f in (tmp_path / "short").iterdir()} == before
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(n_steps=6), "nothing to extend"),
+    (dict(D_end_ratio=0.2, n_steps=9), "not the run's steps"),
+    (dict(n_steps=9, D_end_ratio=0.3 ** 1.5, f_tol_rel=0.01), "more than its depth"),
+])  # fmt: skip
+def test_extend_run_refuses_a_protocol_that_does_not_continue_the_run(tmp_path, change, match):
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    short = Protocol(D_end_ratio=0.3, n_steps=6, save_snapshots=False)
+    run_compression(st, short, out_dir=tmp_path / "short")
+    kw = dict(D_end_ratio=0.3, n_steps=6, save_snapshots=False) | change
+    with pytest.raises(ConfigError, match=match):
+        extend_run(tmp_path / "short", tmp_path / "deep", Protocol(**kw))
+    assert not (tmp_path / "deep").exists()
+
+
+def test_extend_run_refuses_an_unfinished_run_and_a_used_folder(tmp_path):
+    st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)
+    short = Protocol(D_end_ratio=0.3, n_steps=3, save_snapshots=False)
+    deep = Protocol(D_end_ratio=0.3 ** 2, n_steps=6, save_snapshots=False)
+    with pytest.raises(ConfigError, match="no finished run"):
+        extend_run(tmp_path / "none", tmp_path / "deep", deep)
+    run_compression(st, short, out_dir=tmp_path / "short")
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "mine.txt").write_text("keep")
+    with pytest.raises(ConfigError, match="new or empty"):
+        extend_run(tmp_path / "short", tmp_path / "used", deep)
+    assert (tmp_path / "used" / "mine.txt").read_text() == "keep"
+    # keeping snapshots or not is more than the depth
+    with pytest.raises(ConfigError, match="more than its depth"):
+        extend_run(tmp_path / "short", tmp_path / "deep",
+                   Protocol(D_end_ratio=0.3 ** 2, n_steps=6, save_snapshots=True))
 
 def test_iteration_cap_is_reported_not_hung():
     st = ref_stack(3, 120, n_waves=2, d0=2.0, kappa=1000.0)

@@ -50,6 +50,7 @@ __all__ = [
     "contact_positions",
     "compression_gaps",
     "run_compression",
+    "extend_run",
     "load_run",
     "RUN_COLUMNS",
     "OVERLAP_DISTANCE",
@@ -365,6 +366,74 @@ def _same_run(old: dict, meta: dict) -> bool:
         return False
     same_system = old.get("system") == json.loads(json.dumps(meta["system"]))
     return same_system and old_protocol == Protocol.from_dict(meta["protocol"])
+
+
+def extend_run(src_dir, dst_dir, protocol: Protocol) -> Path:
+    """Seed ``dst_dir`` with the finished run in ``src_dir`` as the first steps of a deeper
+    run of ``protocol``, so that continuing it costs only the new steps.
+
+    ``protocol`` must be the finished run's with more steps along the same gaps (its first
+    ``n_steps + 1`` gaps equal the finished run's to 1e-12; every other field equal).
+    ``dst_dir`` then holds what an interrupted run of ``protocol`` leaves after the finished
+    run's last step (``run.csv``, ``state.npz``, ``meta.json``), and
+    :func:`run_compression` resumes it from there, as it resumes any interrupted run (or a
+    sweep does, where ``dst_dir`` is one of its task folders).  ``src_dir`` is only read.
+
+    Parameters
+    ----------
+    src_dir, dst_dir : path
+        A finished run folder; a new or empty folder.
+    protocol : Protocol
+
+    Returns
+    -------
+    Path of ``dst_dir``.
+
+    Raises
+    ------
+    ConfigError
+        ``src_dir`` holds no finished run; ``protocol`` does not continue its steps;
+        ``dst_dir`` is not empty.
+    """
+    src, dst = Path(src_dir), Path(dst_dir)
+    names = ("meta.json", "run.csv", "final.npz")
+    if not all((src / n).is_file() for n in names):
+        raise ConfigError("no finished run to extend (meta.json, run.csv and final.npz "
+                          "needed)", src)  # fmt: skip
+    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
+        raise ConfigError("the folder to extend a run into must be new or empty", dst)
+    old = json.loads((src / "meta.json").read_text())
+    try:
+        old_protocol = Protocol.from_dict(old["protocol"])
+    except (KeyError, TypeError, ValueError):
+        raise ConfigError("meta.json holds no protocol fiberlab can read", src) from None
+    run = pd.read_csv(src / "run.csv")
+    fin = np.load(src / "final.npz")
+    n_old = old_protocol.n_steps
+    if protocol.n_steps <= n_old:
+        raise ConfigError(f"protocol has {protocol.n_steps} steps, the run already "
+                          f"{n_old}: nothing to extend", src)  # fmt: skip
+    same = replace(old_protocol, D_end_ratio=protocol.D_end_ratio, n_steps=protocol.n_steps)
+    if same != protocol:
+        raise ConfigError("protocol differs from the run's in more than its depth "
+                          "(D_end_ratio, n_steps)", src)  # fmt: skip
+    gaps = compression_gaps(float(fin["D0"]), protocol, int(fin["n_fibers"]))[: n_old + 1]
+    if len(run) != n_old + 1 or not np.allclose(gaps, fin["D"], rtol=1e-12, atol=0):
+        raise ConfigError(f"protocol's first {n_old + 1} gaps are not the run's steps "
+                          f"(D_end_ratio = {protocol.D_end_ratio:g} over {protocol.n_steps} "
+                          f"steps does not continue {old_protocol.D_end_ratio:g} over "
+                          f"{n_old})", src)  # fmt: skip
+    state = {"pos": np.asarray(fin["pos_final"], np.float64),
+             "lx": np.float64(fin["Lx_final"]), "next_step": np.int64(len(run))}  # fmt: skip
+    if protocol.save_snapshots:  # the same flag as the finished run's, which kept them
+        state["snapshots"] = fin["snapshots"]
+    # any part of this written alone (an interruption) leaves a folder run_compression still
+    # runs right, resumed or afresh
+    _atomic_write(dst / "run.csv", lambda t: run.to_csv(t, index=False))
+    _atomic_write(dst / "state.npz", _npz_writer(state))
+    meta = {"system": old["system"], "protocol": protocol.to_dict(), "format": 1}
+    _atomic_write(dst / "meta.json", lambda t: Path(t).write_text(json.dumps(meta, indent=1)))
+    return dst
 
 
 def load_run(out_dir):
