@@ -42,6 +42,9 @@ __all__ = [
     "PRODUCTION",
     "HALF_COPY",
     "PROTOCOL",
+    "DEEP_PROTOCOL",
+    "DEEP_ALPHAS",
+    "protocol_for",
     "FIRE",
     "ANALYSIS",
     "load_table",
@@ -76,6 +79,13 @@ PRODUCTION = dict(n_fibers=20, n_beads=1000, zeta_rms=3.0, kmin=1, kappa=2000.0)
 HALF_COPY = dict(n_fibers=20, n_beads=500, zeta_rms=1.5, kmin=1, kappa=2000.0)
 #: Compression protocol: 16 geometric steps from first contact to D/D0 = 0.03.
 PROTOCOL = dict(D_end_ratio=0.03, n_steps=16, save_snapshots=False)
+#: The same geometric steps continued three further, to D/D0 = 0.03^(19/16) = 0.0155 (steps
+#: 0–16 at the same D/D0 as PROTOCOL's), for the α in DEEP_ALPHAS: at α = 5 the double-size
+#: copy confirms the extrapolation only from D/D0 = 0.0465 on, three of PROTOCOL's steps,
+#: fewer than a window needs (docs/simulations.md, "Φ_num(α)").
+DEEP_PROTOCOL = dict(PROTOCOL, D_end_ratio=0.03 ** (19 / 16), n_steps=19)
+#: The α whose runs follow DEEP_PROTOCOL.
+DEEP_ALPHAS = (5.0,)
 #: Minimiser settings beyond the defaults of :class:`fiberlab.sim.minimize.FireParams`.
 FIRE = dict(max_iter=300000)
 #: The window criterion: the widest range of steps where one Φ holds to rms ln P ≤ 0.1.
@@ -92,6 +102,23 @@ CHECK_TOLERANCE = 0.05
 F_TOL_REL = 0.002
 #: The shipped per-step record of the double-size copies, relative to the package.
 CHECKS = "data/phi_num_checks.csv"
+
+
+def protocol_for(alpha: float, *, protocol: dict | None = None, deep: dict | None = None,
+                 deep_alphas=None) -> dict:
+    """The compression protocol of the table's runs at ``alpha`` (a new dict): ``deep``
+    (default DEEP_PROTOCOL) at the α in ``deep_alphas`` (default DEEP_ALPHAS), else
+    ``protocol`` (default PROTOCOL).
+
+    Examples
+    --------
+    >>> protocol_for(2.0)["n_steps"], protocol_for(5.0)["n_steps"]
+    (16, 19)
+    """
+    deep_alphas = DEEP_ALPHAS if deep_alphas is None else deep_alphas
+    if float(alpha) in {float(a) for a in deep_alphas}:
+        return dict(DEEP_PROTOCOL if deep is None else deep)
+    return dict(PROTOCOL if protocol is None else protocol)
 
 
 @functools.lru_cache(maxsize=2)
@@ -593,8 +620,9 @@ def confirmed_steps(check: pd.DataFrame | None = None, *,
     """α → the steps where the double-size copy confirms the extrapolated local Φ within
     ``tolerance`` (``check``: :func:`extrapolation_check`, default the shipped one's).
 
-    Steps, not D/D0: every run of the table follows the same protocol, so a step is the
-    same D/D0 at every k_max and seed.  An α absent from the result has no check.
+    Steps, not D/D0: every run of the table at one α follows the same protocol
+    (:func:`protocol_for`), so a step is the same D/D0 at every k_max and seed.  An α
+    absent from the result has no check.
 
     Examples
     --------

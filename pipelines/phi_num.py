@@ -24,6 +24,11 @@ Stages (all resumable: a rerun reads back the runs already finished in OUT):
   ``extrapolation_check.csv``, ``profiles.png`` and ``phi_alpha.png``.
 * ``table``: the same from the runs already finished, running none.
 * ``tolerance``: α = 5 rerun with a stress-relative force tolerance beside the absolute one.
+* ``deepen``: the runs at DEEP_ALPHAS (α = 5), whose protocol continues the same steps three
+  further (DEEP_PROTOCOL, to D/D0 = 0.0155), seeded with the finished 16-step runs of the same
+  systems in the ``--from`` folders (``fiberlab.sim.protocol.extend_run``): only the new steps
+  run.  Every stage runs the α of DEEP_ALPHAS with DEEP_PROTOCOL, in sweeps named with the
+  suffix ``_deep``.
 
 The records are what outlives the run folders: ``--ship`` merges them into
 ``fiberlab/data/phi_num_profiles.csv`` and ``phi_num_checks.csv`` (a run recorded again
@@ -36,6 +41,7 @@ file.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -61,6 +67,11 @@ PRODUCTION = _settings.PRODUCTION
 SCALE_SMALL = _settings.HALF_COPY
 SCALE_LARGE = _settings.DOUBLE_COPY
 PROTOCOL = _settings.PROTOCOL
+DEEP_PROTOCOL = _settings.DEEP_PROTOCOL
+DEEP_ALPHAS = _settings.DEEP_ALPHAS
+#: the sweeps of the α in DEEP_ALPHAS are those of the others' names with this suffix (a
+#: sweep has one protocol)
+DEEP_SUFFIX = "_deep"
 ANALYSIS = _settings.ANALYSIS
 #: The scale test's tolerance: the double-size copy confirms a step within it (in local Φ)
 SCALE_TOLERANCE = _settings.CHECK_TOLERANCE
@@ -103,6 +114,55 @@ def _run(out: Path, name: str, system: dict, seeds, jobs, protocol=None) -> pd.D
     return s
 
 
+def protocol_for(alpha) -> dict:
+    """:func:`fiberlab.phi_num.protocol_for` of this module's PROTOCOL, DEEP_PROTOCOL and
+    DEEP_ALPHAS."""
+    return _settings.protocol_for(alpha, protocol=PROTOCOL, deep=DEEP_PROTOCOL,
+                                  deep_alphas=DEEP_ALPHAS)  # fmt: skip
+
+
+def _groups(alphas) -> list:
+    """[(sweep-name suffix, α, protocol)] of ``alphas``: those of PROTOCOL, then those of
+    DEEP_PROTOCOL (empty groups left out)."""
+    deep_alphas = {float(a) for a in DEEP_ALPHAS}
+    plain = [a for a in alphas if float(a) not in deep_alphas]
+    deep = [a for a in alphas if float(a) in deep_alphas]
+    return [g for g in (("", plain, PROTOCOL), (DEEP_SUFFIX, deep, DEEP_PROTOCOL)) if g[1]]
+
+
+def _run_alphas(out: Path, name: str, system: dict, alphas, seeds, jobs, **protocol) -> list:
+    """:func:`_run` of ``system`` at each α of ``alphas`` with its protocol
+    (:func:`protocol_for`, updated by ``protocol``): one sweep per protocol, ``name`` and
+    ``name`` + DEEP_SUFFIX."""
+    return [_run(out, name + sfx, dict(system, alpha=group), seeds, jobs,
+                 protocol=dict(proto, **protocol))
+            for sfx, group, proto in _groups(alphas)]  # fmt: skip
+
+
+def _follows(protocol: dict, alpha: float, steps: dict | None = None) -> bool:
+    """Whether a run's ``protocol`` (its meta.json's) has the steps of ``steps`` (default
+    :func:`protocol_for` ``alpha``)."""
+    want = protocol_for(alpha) if steps is None else steps
+    return (protocol.get("n_steps") == want["n_steps"]
+            and math.isclose(protocol.get("D_end_ratio", math.nan), want["D_end_ratio"],
+                             rel_tol=1e-12))  # fmt: skip
+
+
+_REPORTED: set = set()
+
+
+def _other_steps(task: Path, protocol: dict, alpha: float):
+    """Say once per folder that a run is left out of the record for its steps."""
+    if task in _REPORTED:
+        return
+    _REPORTED.add(task)
+    want = protocol_for(alpha)
+    print(f"{task}: not recorded: its {protocol.get('n_steps')} steps to D/D0 = "
+          f"{protocol.get('D_end_ratio', math.nan):.3g} are not those of the table's runs at "
+          f"α = {alpha:g} ({want['n_steps']} to {want['D_end_ratio']:.3g}; "
+          "--stage deepen continues such a run)", file=sys.stderr)  # fmt: skip
+
+
 def _tables(out: Path, name: str, kmax=40, seed=0) -> dict:
     """α → compare table of the finished seed-``seed`` runs at ``kmax`` in ``out/runs/name``."""
     return {
@@ -124,10 +184,12 @@ def scale_test(out: Path, jobs=None, large=False, run=True) -> pd.DataFrame:
     ``large`` (1000, 3 σ) against (2000, 6 σ) (CHECK_SWEEP); ``scale.csv``, ``scale.png``.
     ``run=False`` compares the runs already finished, running none."""
     if run:
-        _run(out, "scale500", dict(SCALE_SMALL, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
-        _run(out, f"kmax{SCALE_KMAX}", dict(PRODUCTION, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
+        _run_alphas(out, "scale500", dict(SCALE_SMALL, kmax=SCALE_KMAX), ALPHAS, [0], jobs)
+        _run_alphas(out, f"kmax{SCALE_KMAX}", dict(PRODUCTION, kmax=SCALE_KMAX), ALPHAS, [0],
+                    jobs)  # fmt: skip
         if large:
-            _run(out, CHECK_SWEEP, dict(SCALE_LARGE, alpha=ALPHAS, kmax=SCALE_KMAX), [0], jobs)
+            _run_alphas(out, CHECK_SWEEP, dict(SCALE_LARGE, kmax=SCALE_KMAX), ALPHAS, [0],
+                        jobs)  # fmt: skip
     table = scale_table(profile_record(out, [SCALE_KMAX]), check_record(out))
     if table.empty:
         raise SystemExit(f"no finished pair of scale-test runs in {out}/runs")
@@ -175,10 +237,18 @@ def extrapolation_check(record: pd.DataFrame, checks: pd.DataFrame | None) -> pd
 
 
 def _runs_by_key(out: Path, name: str) -> dict:
+    """(α, k_max, seed) → (task folder, system) of the finished runs of sweep ``name`` (and
+    ``name`` + DEEP_SUFFIX) that follow their α's protocol (:func:`protocol_for`)."""
     found = {}
-    for task in sorted((out / "runs" / name / "tasks").glob("*")):
-        if (task / "final.npz").exists() and (task / "compare.csv").exists():
-            sysm = json.loads((task / "meta.json").read_text())["system"]
+    for sweep in (name, name + DEEP_SUFFIX):
+        for task in sorted((out / "runs" / sweep / "tasks").glob("*")):
+            if not ((task / "final.npz").exists() and (task / "compare.csv").exists()):
+                continue
+            meta = json.loads((task / "meta.json").read_text())
+            sysm = meta["system"]
+            if not _follows(meta["protocol"], float(sysm["alpha"])):
+                _other_steps(task, meta["protocol"], float(sysm["alpha"]))
+                continue
             found[(float(sysm["alpha"]), int(sysm["kmax"]), int(sysm["seed"]))] = (task, sysm)
     return found
 
@@ -224,7 +294,8 @@ def check_record(out: Path) -> pd.DataFrame:
         if int(system["n_beads"]) != SCALE_LARGE["n_beads"]:
             continue
         proto = meta["protocol"]
-        if any(proto.get(k) != PROTOCOL[k] for k in ("D_end_ratio", "n_steps")):
+        if not _follows(proto, float(system["alpha"])):
+            _other_steps(task, proto, float(system["alpha"]))
             continue  # other steps: not a copy of a production run
         rel = float(proto.get("f_tol_rel") or 0.0)
         key = (float(system["alpha"]), int(system["kmax"]), int(system["seed"]), rel)
@@ -424,8 +495,8 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     (``phi_num.csv``), and writes their records (``profiles.csv``, ``checks.csv``)."""
     if run:
         for kmax in KMAX:
-            _run(out, f"kmax{kmax}", dict(PRODUCTION, alpha=ALPHAS, kmax=kmax), seeds, jobs)
-            _run(out, copy_name(kmax), dict(SCALE_SMALL, alpha=ALPHAS, kmax=kmax), seeds, jobs)
+            _run_alphas(out, f"kmax{kmax}", dict(PRODUCTION, kmax=kmax), ALPHAS, seeds, jobs)
+            _run_alphas(out, copy_name(kmax), dict(SCALE_SMALL, kmax=kmax), ALPHAS, seeds, jobs)
     record, checks = profile_record(out), check_record(out)
     if record.empty:
         raise SystemExit(f"no finished production run in {out}/runs")
@@ -442,6 +513,71 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     (out / "phi_num.md").write_text("\n\n".join(parts.values()) + "\n", encoding="utf-8")
     _figures(out, table, record)
     return table
+
+
+def _finished_runs(sources, protocol) -> dict:
+    """System (as JSON) → folder of every finished run of ``protocol`` (a
+    :class:`~fiberlab.sim.protocol.Protocol`) in the pipeline folders ``sources``."""
+    from fiberlab.sim.protocol import Protocol
+
+    found = {}
+    for src in sources:
+        for task in sorted(Path(src).glob("runs/*/tasks/*")):
+            if not all((task / n).is_file() for n in ("meta.json", "run.csv", "final.npz")):
+                continue
+            meta = json.loads((task / "meta.json").read_text())
+            try:
+                same = Protocol.from_dict(meta["protocol"]) == protocol
+            except (KeyError, TypeError, ValueError):
+                continue
+            if same:
+                found.setdefault(json.dumps(meta["system"], sort_keys=True), task)
+    return found
+
+
+def deepen(out: Path, sources, jobs=None, seeds=SEEDS, kmaxes=None) -> list:
+    """The runs at DEEP_ALPHAS (production runs and their half-size copies at every k_max,
+    and the double-size check) continued from the finished PROTOCOL runs of the same systems
+    in the pipeline folders ``sources``, instead of run afresh: each is seeded with its
+    finished run (:func:`fiberlab.sim.protocol.extend_run`: steps 0–16 are that run's own)
+    and only its deeper steps run.  A run already in ``out`` is kept; one with no finished
+    run in ``sources`` runs from the start.  ``kmaxes`` (default KMAX) limits the k_max (the
+    check runs where it holds SCALE_KMAX).  Returns (sweep, task, source) of the seeded."""
+    from fiberlab import __version__
+    from fiberlab.outputs import SWEEP_MARKER, claim_folder
+    from fiberlab.sim.protocol import _meta, extend_run
+    from fiberlab.sim.sweep import _task_params, load_sweep
+    from fiberlab.sim.systems import make_stack
+
+    kmaxes = KMAX if kmaxes is None else kmaxes
+    plans = [(f"kmax{k}", dict(PRODUCTION, kmax=k), seeds) for k in kmaxes]
+    plans += [(copy_name(k), dict(SCALE_SMALL, kmax=k), seeds) for k in kmaxes]
+    if SCALE_KMAX in kmaxes:
+        plans.append((CHECK_SWEEP, dict(SCALE_LARGE, kmax=SCALE_KMAX), [0]))
+    seeded, index = [], None
+    for name, system, run_seeds in plans:
+        name += DEEP_SUFFIX
+        path = _sweep(out / "sweeps" / f"{name}.toml", name,
+                      dict(system, alpha=list(DEEP_ALPHAS)), run_seeds, protocol=DEEP_PROTOCOL)
+        cfg = load_sweep(path, build_stacks=False)
+        deep = cfg["protocol"]
+        if index is None:
+            shallow = dict(D_end_ratio=PROTOCOL["D_end_ratio"], n_steps=PROTOCOL["n_steps"])
+            index = _finished_runs(sources, dataclasses.replace(deep, **shallow))
+        runs = claim_folder(out / "runs" / name, marker=SWEEP_MARKER, version=__version__)
+        for task in cfg["tasks"]:
+            dst = runs / "tasks" / task["id"]
+            if dst.exists():
+                continue
+            stack = make_stack(task["kind"], **_task_params(task))
+            src = index.get(json.dumps(_meta(stack, deep)["system"], sort_keys=True))
+            if src is not None:
+                extend_run(src, dst, deep)
+                seeded.append((name, task["id"], src))
+                print(f"{name}/{task['id']}: continues {src}", file=sys.stderr)
+        _run(out, name, dict(system, alpha=list(DEEP_ALPHAS)), run_seeds, jobs,
+             protocol=DEEP_PROTOCOL)  # fmt: skip
+    return seeded
 
 
 #: every digit in the records: the window criterion can flip between two equally wide
@@ -695,7 +831,6 @@ def tolerance_check(out: Path, jobs=None, run=True, sizes=(500, 1000, 2000)) -> 
     """α = TOLERANCE_ALPHA at each size with ``f_tol_rel`` = F_TOL_REL against the same runs
     with the absolute tolerance alone: the local Φ of both per step (``tolerance.csv``).
     ``run=False`` compares the runs already finished."""
-    protocol = dict(PROTOCOL, f_tol_rel=F_TOL_REL)
     def old_name(n):  # the absolute-tolerance run of that size
         if n == PRODUCTION["n_beads"]:
             return f"kmax{SCALE_KMAX}"
@@ -705,8 +840,8 @@ def tolerance_check(out: Path, jobs=None, run=True, sizes=(500, 1000, 2000)) -> 
     for n in sizes:
         name = tolerance_name(n)
         if run:
-            _run(out, name, dict(TOLERANCE_SIZES[n], alpha=[TOLERANCE_ALPHA], kmax=SCALE_KMAX),
-                 [0], jobs, protocol=protocol)  # fmt: skip
+            _run_alphas(out, name, dict(TOLERANCE_SIZES[n], kmax=SCALE_KMAX), [TOLERANCE_ALPHA],
+                        [0], jobs, f_tol_rel=F_TOL_REL)  # fmt: skip
         new = _tables(out, name, kmax=SCALE_KMAX).get(TOLERANCE_ALPHA)
         old = _tables(out, old_name(n), kmax=SCALE_KMAX).get(TOLERANCE_ALPHA)
         if new is None or old is None:
@@ -746,9 +881,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="sim-phi-num", type=Path)
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance"],
+    ap.add_argument("--stage", choices=["scale", "production", "table", "all", "tolerance",
+                                        "deepen"],
                     default="all", help="table: compare and tabulate the finished runs, running "
-                    "none; tolerance: the stress-relative f_tol check at α = 5")  # fmt: skip
+                    "none; tolerance: the stress-relative f_tol check at α = 5; deepen: the runs "
+                    "at DEEP_ALPHAS continued from finished shallower runs (--from)")  # fmt: skip
+    ap.add_argument("--from", dest="sources", type=Path, nargs="+", default=[],
+                    help="deepen stage: pipeline folders (--out of earlier runs) holding "
+                    "finished runs of the 16-step protocol to continue")  # fmt: skip
+    ap.add_argument("--kmax", type=int, nargs="+", default=None,
+                    help="deepen stage: only these k_max (default all)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 1000, 2000],
                     help="tolerance stage: which bead counts to run")
     ap.add_argument("--no-run", action="store_true",
@@ -770,6 +912,9 @@ def main(argv=None):
         if args.docs and not t.empty:
             write_docs(args.docs, {"TOLERANCE_TABLE": tolerance_markdown(t)})
             print(f"tolerance table written into {args.docs}")
+    if args.stage == "deepen":
+        seeded = deepen(args.out, args.sources, args.jobs, SEEDS[: args.seeds], args.kmax)
+        print(f"{len(seeded)} runs continued from finished ones")
     kmaxes = set(profile_record(args.out)["kmax"])  # what the folder holds finished
     have = bool(kmaxes)
     if args.stage in ("scale", "all") or (args.stage == "table" and SCALE_KMAX in kmaxes):

@@ -347,6 +347,36 @@ def test_tolerance_check_compares_the_relative_and_absolute_runs(pn, tmp_path, m
     assert (tmp_path / "tolerance.csv").is_file()
 
 
+def test_deeper_alpha_runs_its_own_protocol_and_deepen_continues_finished_runs(
+        large, tmp_path, monkeypatch, capsys):  # fmt: skip
+    """An α of DEEP_ALPHAS runs DEEP_PROTOCOL in its own sweeps; the record takes only runs
+    of their α's protocol; ``deepen`` seeds the deep runs with finished shallow ones and
+    gives what running them afresh gives."""
+    pn = large
+    src, fresh, cont = tmp_path / "src", tmp_path / "fresh", tmp_path / "cont"
+    pn.production(src, jobs=1, seeds=[0])  # α = 3 in PROTOCOL's 8 steps
+    pn._run(src, pn.CHECK_SWEEP, dict(pn.SCALE_LARGE, alpha=[3.0], kmax=8), [0], 1)
+    monkeypatch.setattr(pn, "DEEP_ALPHAS", (3.0,))
+    monkeypatch.setattr(pn, "DEEP_PROTOCOL", dict(pn.PROTOCOL, D_end_ratio=0.1 ** (10 / 8),
+                                                  n_steps=10))  # fmt: skip
+    # the shallow runs are no longer the table's at α = 3: left out, and said so once each
+    assert pn.profile_record(src).empty and pn.check_record(src).empty
+    assert capsys.readouterr().err.count("not recorded") == 3
+    table = pn.production(fresh, jobs=1, seeds=[0])
+    assert {p.name for p in (fresh / "runs").iterdir()} == {"kmax8_deep", "scale500_deep"}
+    rec = pd.read_csv(fresh / "profiles.csv")
+    assert rec["step"].max() == 10 and len(rec) == 11
+    seeded = pn.deepen(cont, [src], jobs=1, seeds=[0])
+    assert sorted(s[0] for s in seeded) == ["kmax8_deep", "scale2000_deep", "scale500_deep"]
+    again = pn.profile_record(cont)
+    # the same up to the minimiser's rounding (the two protocols' steps differ by 1e-16)
+    pd.testing.assert_frame_equal(again, pn.profile_record(fresh), rtol=1e-5, atol=1e-5)
+    assert len(pn.check_record(cont)) == 11
+    # the source is only read; a second deepen keeps what is there
+    assert pn.deepen(cont, [src], jobs=1, seeds=[0]) == []
+    assert len(pd.read_csv(next((src / "runs" / "kmax8" / "tasks").glob("*/run.csv")))) == 9
+    assert len(table) == 1
+
 def test_the_shipped_table_is_what_the_shipped_records_give():
     """fiberlab/data/phi_num.csv re-tabulates from phi_num_profiles.csv and
     phi_num_checks.csv row for row, verdicts included; a row that no record holds yet
