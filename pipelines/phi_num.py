@@ -139,10 +139,10 @@ def _run_alphas(out: Path, name: str, system: dict, alphas, seeds, jobs, **proto
             for sfx, group, proto in _groups(alphas)]  # fmt: skip
 
 
-def _follows(protocol: dict, alpha: float, steps: dict | None = None) -> bool:
-    """Whether a run's ``protocol`` (its meta.json's) has the steps of ``steps`` (default
-    :func:`protocol_for` ``alpha``)."""
-    want = protocol_for(alpha) if steps is None else steps
+def _follows(protocol: dict, alpha: float) -> bool:
+    """Whether a run's ``protocol`` (its meta.json's) has the steps of :func:`protocol_for`
+    ``alpha``."""
+    want = protocol_for(alpha)
     return (protocol.get("n_steps") == want["n_steps"]
             and math.isclose(protocol.get("D_end_ratio", math.nan), want["D_end_ratio"],
                              rel_tol=1e-12))  # fmt: skip
@@ -544,11 +544,16 @@ def deepen(out: Path, sources, jobs=None, seeds=SEEDS, kmaxes=None) -> list:
     run in ``sources`` runs from the start.  ``kmaxes`` (default KMAX) limits the k_max (the
     check runs where it holds SCALE_KMAX).  Returns (sweep, task, source) of the seeded."""
     from fiberlab import __version__
+    from fiberlab.errors import UsageError
     from fiberlab.outputs import SWEEP_MARKER, claim_folder
-    from fiberlab.sim.protocol import _meta, extend_run
-    from fiberlab.sim.sweep import _task_params, load_sweep
+    from fiberlab.sim.protocol import extend_run
+    from fiberlab.sim.sweep import load_sweep
     from fiberlab.sim.systems import make_stack
 
+    for src in sources:  # a mistyped folder would silently mean hours of runs from scratch
+        if not (Path(src) / "runs").is_dir():
+            raise UsageError(f"--from {src}: no runs/ folder of this pipeline there; "
+                             "nothing was run")  # fmt: skip
     kmaxes = KMAX if kmaxes is None else kmaxes
     plans = [(f"kmax{k}", dict(PRODUCTION, kmax=k), seeds) for k in kmaxes]
     plans += [(copy_name(k), dict(SCALE_SMALL, kmax=k), seeds) for k in kmaxes]
@@ -569,12 +574,15 @@ def deepen(out: Path, sources, jobs=None, seeds=SEEDS, kmaxes=None) -> list:
             dst = runs / "tasks" / task["id"]
             if dst.exists():
                 continue
-            stack = make_stack(task["kind"], **_task_params(task))
-            src = index.get(json.dumps(_meta(stack, deep)["system"], sort_keys=True))
-            if src is not None:
-                extend_run(src, dst, deep)
-                seeded.append((name, task["id"], src))
-                print(f"{name}/{task['id']}: continues {src}", file=sys.stderr)
+            stack = make_stack(task["kind"], **task["params"], seed=task["seed"])
+            src = index.get(json.dumps(stack.params, sort_keys=True))
+            if src is None:
+                print(f"{name}/{task['id']}: no finished {PROTOCOL['n_steps']}-step run of it "
+                      "in --from; it runs from the start", file=sys.stderr)  # fmt: skip
+                continue
+            extend_run(src, dst, deep)
+            seeded.append((name, task["id"], src))
+            print(f"{name}/{task['id']}: continues {src}", file=sys.stderr)
         _run(out, name, dict(system, alpha=list(DEEP_ALPHAS)), run_seeds, jobs,
              protocol=DEEP_PROTOCOL)  # fmt: skip
     return seeded

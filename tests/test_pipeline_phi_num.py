@@ -376,6 +376,12 @@ def test_deeper_alpha_runs_its_own_protocol_and_deepen_continues_finished_runs(
     assert pn.deepen(cont, [src], jobs=1, seeds=[0]) == []
     assert len(pd.read_csv(next((src / "runs" / "kmax8" / "tasks").glob("*/run.csv")))) == 9
     assert len(table) == 1
+    # a mistyped --from is one line, before anything runs
+    from fiberlab.errors import UsageError
+
+    with pytest.raises(UsageError, match="no runs/ folder"):
+        pn.deepen(tmp_path / "other", [tmp_path / "typo"], jobs=1, seeds=[0])
+    assert not (tmp_path / "other").exists()
 
 def test_the_shipped_table_is_what_the_shipped_records_give():
     """fiberlab/data/phi_num.csv re-tabulates from phi_num_profiles.csv and
