@@ -236,15 +236,21 @@ def extrapolation_check(record: pd.DataFrame, checks: pd.DataFrame | None) -> pd
     return _settings.extrapolation_check(record, _checks(checks), **_copy_kw())
 
 
+def _finished(folder: Path, pattern: str, compared=True):
+    """(task folder, its meta.json) of each finished run in the task folders ``pattern``
+    under ``folder``, sorted (``compared``: only those with a compare.csv as well)."""
+    for task in sorted(folder.glob(pattern)):
+        if (task / "final.npz").is_file() and (task / "meta.json").is_file() and (
+                not compared or (task / "compare.csv").is_file()):  # fmt: skip
+            yield task, json.loads((task / "meta.json").read_text())
+
+
 def _runs_by_key(out: Path, name: str) -> dict:
     """(α, k_max, seed) → (task folder, system) of the finished runs of sweep ``name`` (and
     ``name`` + DEEP_SUFFIX) that follow their α's protocol (:func:`protocol_for`)."""
     found = {}
     for sweep in (name, name + DEEP_SUFFIX):
-        for task in sorted((out / "runs" / sweep / "tasks").glob("*")):
-            if not ((task / "final.npz").exists() and (task / "compare.csv").exists()):
-                continue
-            meta = json.loads((task / "meta.json").read_text())
+        for task, meta in _finished(out / "runs" / sweep, "tasks/*"):
             sysm = meta["system"]
             if not _follows(meta["protocol"], float(sysm["alpha"])):
                 _other_steps(task, meta["protocol"], float(sysm["alpha"]))
@@ -286,10 +292,7 @@ def check_record(out: Path) -> pd.DataFrame:
     by what the runs are, not by their sweep's name: the tolerance stage's 2000-bead run is
     one of them."""
     tables, seen = [], set()
-    for task in sorted((out / "runs").glob("*/tasks/*")):
-        if not ((task / "final.npz").exists() and (task / "compare.csv").exists()):
-            continue
-        meta = json.loads((task / "meta.json").read_text())
+    for task, meta in _finished(out / "runs", "*/tasks/*"):
         system = meta["system"]
         if int(system["n_beads"]) != SCALE_LARGE["n_beads"]:
             continue
@@ -522,10 +525,7 @@ def _finished_runs(sources, protocol) -> dict:
 
     found = {}
     for src in sources:
-        for task in sorted(Path(src).glob("runs/*/tasks/*")):
-            if not all((task / n).is_file() for n in ("meta.json", "run.csv", "final.npz")):
-                continue
-            meta = json.loads((task / "meta.json").read_text())
+        for task, meta in _finished(Path(src), "runs/*/tasks/*", compared=False):
             try:
                 same = Protocol.from_dict(meta["protocol"]) == protocol
             except (KeyError, TypeError, ValueError):
