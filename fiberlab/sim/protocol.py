@@ -354,7 +354,11 @@ def _npz_writer(arrays):
 
 
 def _meta(stack: Stack, protocol: Protocol) -> dict:
-    return {"system": stack.params, "protocol": protocol.to_dict(), "format": 1}
+    return _meta_of(stack.params, protocol)
+
+
+def _meta_of(system: dict, protocol: Protocol) -> dict:
+    return {"system": system, "protocol": protocol.to_dict(), "format": 1}
 
 
 def _same_run(old: dict, meta: dict) -> bool:
@@ -431,7 +435,7 @@ def extend_run(src_dir, dst_dir, protocol: Protocol) -> Path:
     # runs right, resumed or afresh
     _atomic_write(dst / "run.csv", lambda t: run.to_csv(t, index=False))
     _atomic_write(dst / "state.npz", _npz_writer(state))
-    meta = {"system": old["system"], "protocol": protocol.to_dict(), "format": 1}
+    meta = _meta_of(old["system"], protocol)
     _atomic_write(dst / "meta.json", lambda t: Path(t).write_text(json.dumps(meta, indent=1)))
     return dst
 
