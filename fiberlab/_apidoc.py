@@ -40,7 +40,11 @@ _STAGE_ORDER = [
 
 #: modules without top-level names, listed after them (each with its docstring's first line)
 _MORE_MODULES = [
+    "estimate",
+    "intrinsic",
+    "heavy_cantilever",
     "io",
+    "io.atomic",
     "io.logs",
     "io.tables",
     "io.video",

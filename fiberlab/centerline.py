@@ -8,9 +8,10 @@ Two stages, both pure functions of arrays:
    objects shorter or wider than the settings and illumination steps, and
    *exclude* (with a reason) objects that run along the image border or are a straight edge
    spanning the frame (a wall, a ruler or slide edge, a shadow line), and fibers that touch the
-   border, contain a closed loop, branch (touch or cross another fiber), or are not single-valued
-   along their chord.  Each surviving fiber comes with a seed path: the longest path through its
-   skeleton.
+   border, contain a closed loop or branch (touch or cross another fiber).  A hook or a curl
+   that folds back along its chord is an open curve and is kept (its tangent angle is
+   measured, :mod:`fiberlab.intrinsic`).  Each surviving fiber comes with a seed path: the
+   longest path through its skeleton.
 2. :func:`refine_centerline` — sub-pixel centerline by fitting the raw pixels across the fiber
    along the local normal, one strip of pixels per point: a Gaussian for thin fibers or an
    edge-blurred bar for thick ones, plus a local constant background.  The profile shape (width,
@@ -719,8 +720,8 @@ def _classify(crop, bbox, area, lab, shape, sm, mask, min_length_px, max_width_p
             f"branched skeleton (side branch {branch:.0f} px > {limit:.0f} px): touches or "
             "crosses another fiber or itself",
         )
-    if not _single_valued(path, width):
-        return make("excluded", "not single-valued along its chord (hook or fold-back)")
+    # a hook or a curl that folds back along its chord is an open curve like any other: its
+    # tangent angle is measured (fiberlab.intrinsic), only its chord-frame ζ0(x) is not
     return make("fiber", "")
 
 
@@ -732,20 +733,6 @@ def _fill_holes(mask):
     flood = pad.copy()
     cv2.floodFill(flood, np.zeros((h + 4, w + 4), np.uint8), (0, 0), 2)
     return (flood != 2)[1:-1, 1:-1]
-
-
-def _single_valued(path, width) -> bool:
-    if len(path) < 3:
-        return False
-    chord = path[-1] - path[0]
-    norm = np.hypot(*chord)
-    if norm == 0:
-        return False
-    x = (path - path[0]) @ (chord / norm)
-    step = max(int(round(width)), 2)
-    xs = x[::step]
-    # the staircase of a skeleton can step back by about a pixel; a hook steps back much more
-    return bool(np.all(np.diff(xs) > -1.5) and np.all(np.minimum.accumulate(xs[::-1])[::-1] > -2))
 
 
 def skeleton_longest_path(mask):
@@ -1392,7 +1379,7 @@ _SHORT_REASONS = (
     ("straight edge spanning the frame", "border"),
     ("crosses itself", "loop"),
     ("branched skeleton", "crossing"),
-    ("not single-valued", "hook"),
+    ("not single-valued", "hook"),  # a stretching reference photo must be single-valued
     ("centerline fit failed", "fit failed"),
     ("speck", "speck"),
     ("too short", "short {n}px"),

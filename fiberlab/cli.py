@@ -32,20 +32,26 @@ def _sample_line(r) -> str:
 
     Values are written as the report writes them (:func:`fiberlab.report.format.format_pm`);
     α carries its verdict when that is not "ok", and a withheld α is said (it is not only
-    among the warnings).  A κ copied from sample.toml is not a measurement: not shown.
+    among the warnings), with the intrinsic α when that one is a result; a Φ_exp outside the
+    small-slope model is marked flagged.  A κ copied from sample.toml is not a measurement:
+    not shown.
     """
     from .report.format import format_pm
 
     v = r.values
     parts = [f"{r.name}: {r.status}"]
     if v.get("phi_exp") is not None:
-        parts.append(f"Φ_exp = {format_pm(v['phi_exp'], v.get('phi_exp_stderr'))}")
+        flagged = " (flagged: small-slope model)" if v.get("phi_exp_model_flag") else ""
+        parts.append(f"Φ_exp = {format_pm(v['phi_exp'], v.get('phi_exp_stderr'))}{flagged}")
     verdict = v.get("alpha_verdict")
     if v.get("alpha") is not None:
         alpha = f"α = {format_pm(v['alpha'], v.get('alpha_stderr'))}"
         parts.append(alpha if verdict in (None, "ok") else f"{alpha} ({verdict})")
     elif v.get("alpha_withheld") or verdict not in (None, "ok"):
         parts.append(f"α {verdict if verdict not in (None, 'ok') else 'withheld'}")
+        if v.get("alpha_intrinsic") is not None:  # the tangent-angle spectrum's, when it is one
+            parts.append(f"α intrinsic = "
+                         f"{format_pm(v['alpha_intrinsic'], v.get('alpha_intrinsic_stderr'))}")
     if v.get("kappa_J_m") is not None and v.get("kappa_source") != "config":
         parts.append(f"κ = {format_pm(v['kappa_J_m'], v.get('kappa_stderr_J_m'))} J·m")
     return "  ".join(parts)

@@ -39,7 +39,7 @@ import pandas as pd
 
 from . import phi_num as _table
 from .errors import ConfigError, UsageError
-from .results import Estimate
+from .estimate import Estimate
 
 __all__ = [
     "LoopSettings",

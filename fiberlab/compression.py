@@ -21,6 +21,7 @@ from .replicates import ReplicateSummary
 from .theory import p_ref_2d, self_consistent_eos
 
 __all__ = [
+    "PhiBudget",
     "CompressionLog",
     "CompressionRamps",
     "read_compression_log",
@@ -892,7 +893,7 @@ def _fit_compression(
     )
     weights = 1.0 / np.sqrt(add_rel**2 + sigma["r"] ** 2)
     peers = fit_peer_laws(gap[in_fit], P[in_fit], D0, gap_all_m=gap, weights=weights)
-    from .report.format import format_pm  # notes follow the report's rounding rule
+    from .estimate import format_pm  # notes follow the report's rounding rule
 
     if D0_m is None:
         notes.append(
@@ -961,7 +962,7 @@ def stack_stress(
     >>> pr, ps, _ = stack_stress([6e-3, 4e-3, 2e-3], q_per_m=q, z_m2=z, kappa_J_m=1e-9,
     ...                          D0_m=5e-3, planes=100, rho_per_m=5000)
     >>> [f"{p:.3g}" for p in pr], [f"{p:.3g}" for p in ps]
-    (['0', '0.000486', '0.00146'], ['0', '0.632', '4.09'])
+    (['0', '0.000493', '0.00148'], ['0', '0.632', '4.09'])
     """
     gap = np.atleast_1d(np.asarray(gap_m, float))
     q = np.asarray(q_per_m, float)
@@ -1056,7 +1057,7 @@ def _check_D0(D0_m, gap_in_contact_m, path) -> None:
     """
     if gap_in_contact_m.size == 0 or D0_m > gap_in_contact_m.max():
         return
-    from .report.format import format_value
+    from .estimate import format_value
 
     def mm(x):
         return format_value(x, 1e3, digits=4)
@@ -1251,6 +1252,19 @@ def default_wavelength_m(spectrum: pd.DataFrame) -> float:
     return 2 * np.pi / float((rows if len(rows) else spectrum)["q_per_m"].iloc[0])
 
 
+@dataclass(frozen=True)
+class PhiBudget:
+    """Φ_exp's error budget: each part (``fit``, ``kappa``, ``fiber_count``, ``spectrum``)
+    and their sum in quadrature (:func:`fiberlab.compression.phi_error_budget`)."""
+
+    phi_exp: float
+    stderr: float
+    parts: dict
+    n_resamples: int = 0
+    resample_mean: float = float("nan")
+    warnings: tuple = ()
+
+
 def phi_error_budget(
     fit: CompressionFit,
     refit,
@@ -1290,7 +1304,7 @@ def phi_error_budget(
 
     Returns
     -------
-    fiberlab.results.PhiBudget
+    fiberlab.compression.PhiBudget
 
     Raises
     ------
@@ -1300,7 +1314,6 @@ def phi_error_budget(
         ``fit`` is withheld (:attr:`CompressionFit.withheld`): its reason, there is no Φ_exp
         to give an error of.
     """
-    from .results import PhiBudget
 
     validate.instance("fit", fit, CompressionFit, "fit_compression")
     if fit.withheld is not None:
@@ -1394,9 +1407,8 @@ class CombinedPhi:
     resample_mean: float = float("nan")
 
     def as_budget(self):
-        """The combination as a :class:`fiberlab.results.PhiBudget` (what
+        """The combination as a :class:`fiberlab.compression.PhiBudget` (what
         :class:`fiberlab.results.CompressionResult` reports as the sample's Φ_exp)."""
-        from .results import PhiBudget
 
         return PhiBudget(phi_exp=self.phi_exp, stderr=self.stderr, parts=dict(self.parts),
                          n_resamples=self.n_resamples, resample_mean=self.resample_mean,
@@ -1404,7 +1416,7 @@ class CombinedPhi:
 
     def describe(self) -> str:
         """One line: the combined Φ_exp with its error and how it was made."""
-        from .report.format import format_err, format_pm
+        from .estimate import format_err, format_pm
 
         line = self.replicates.describe("Φ_exp (own errors: the fit's)")
         common = [f"{k} ± {format_err(v)}" for k, v in self.parts.items() if k != "replicates"]
@@ -1452,7 +1464,7 @@ def combine_phi_exp(per_log) -> CombinedPhi:
     Four logs of one stack, the fourth a Φ_exp far from the others:
 
     >>> from fiberlab.compression import combine_phi_exp
-    >>> from fiberlab.results import PhiBudget
+    >>> from fiberlab.compression import PhiBudget
     >>> def log(phi):  # a stand-in for a fit: what combine_phi_exp reads of it
     ...     return CompressionFit(table=None, phi_exp=phi, phi_exp_stderr=0.1, D0_m=0.02,
     ...         D0_stderr_m=1e-4, D0_detected=True, d0_m=1e-3, wavelength_m=0.05,
@@ -1465,7 +1477,6 @@ def combine_phi_exp(per_log) -> CombinedPhi:
     ('log4.csv', '0.30')
     """
     from .replicates import combine_replicates
-    from .results import PhiBudget
 
     entries = list(per_log) if isinstance(per_log, list | tuple) else None
     if not entries:

@@ -144,10 +144,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_slope": Key(
             "float",
             lo=0.01,
-            hi=10.0,
-            default=0.5,
-            doc="largest |ζ0'| of a fiber analysed with the small-slope model (the α bias "
-            "stays ≤ 0.05 up to 0.5, docs/images.md); steeper fibers are excluded by name",
+            hi=100.0,
+            doc="exclude fibers whose largest |ζ0'| is above this, by name (default: none is; "
+            "steep fibers are measured, and the small-slope model is flagged, docs/images.md)",
         ),
         "alpha_min_span": Key(
             "float",
@@ -176,6 +175,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "quantity", "Hz", lo=1e-3, hi=1e8, doc="video frame rate (default: from the container)"
         ),
         "length": _length(1e-5, 100.0, "free length of every cantilever, or a table file → length"),
+        "clamp_angle": Key(
+            "quantity",
+            "rad",
+            positive=False,
+            lo=-math.pi / 2,
+            hi=math.pi / 2,
+            default=0.0,
+            doc='angle of the clamped end above the horizontal: 0 horizontal (default), "90 deg" '
+            'pointing up, "-90 deg" hanging down; the gravity-sag correction of κ uses it '
+            "(docs/mechanics.md)",
+        ),
     },
     "stretching": {
         "columns": Key("columns", doc=_COLUMNS_DOC.format(", ".join(COLUMN_ROLES["stretching"]))),
@@ -186,8 +196,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "choice",
             choices=("matrix", "diagonal"),
             default="matrix",
-            doc="stretching law: exact small-slope (matrix) or the paper's diagonal "
-            "form (κ 0.96–1.45× the matrix value, docs/mechanics.md)",
+            doc="how the law's modes are summed: exact small-slope (matrix) or the paper's "
+            "diagonal form (each clamped mode alone; docs/mechanics.md compares them)",
+        ),
+        "law": Key(
+            "choice",
+            choices=("rod", "paper"),
+            default="rod",
+            doc="stretching law: the extensible rod with a stress-free reference shape (rod) "
+            "or the paper's printed formula with its κ/μ0 term (paper, to reproduce its "
+            "Table 1; docs/mechanics.md measures both against the exact elastica)",
         ),
     },
     "relaxation": {

@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import ConfigError
-from .results import Estimate
+from .estimate import Estimate
 from .text import show_value
 
 __all__ = [
@@ -294,7 +294,7 @@ def design_stress_parts(x, params: dict, *, quality="standard") -> tuple:
     """(ρ P_ref, ρ P_self) in Pa at compressions x = D0/D of the stack ``params`` describes:
     the two parts :func:`design_pressure` adds as P_ref + Φ P_self (one EOS build)."""
     from .compression import stack_stress
-    from .spectra import pld_spectrum
+    from .pld import pld_spectrum
 
     x = np.atleast_1d(np.asarray(x, float))
     if x.size == 0:

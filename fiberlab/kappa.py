@@ -220,7 +220,7 @@ def choose_kappa(
         kappa, source = float(config_kappa_J_m), "config"
     else:
         raise ValueError("no κ available: no oscillation, no stretching, no [fiber] kappa")
-    from .report.format import format_pm  # messages follow the report's rounding rule
+    from .estimate import format_pm  # messages follow the report's rounding rule
 
     msgs = []
     if len(measured) == 2:

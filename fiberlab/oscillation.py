@@ -10,9 +10,12 @@ Chain of pure functions (no files here; readers live in :mod:`fiberlab.io`):
    gives the damped frequency f_d and the decay rate r = 1/τ;
    the undamped frequency is f0 = √(f_d² + (r/2π)²) (physics.md §3) and Q = π f0 τ;
 3. :func:`kappa_from_oscillation` — κ = 3.19344 μ L⁴ f0² with μ the *mass per unit length*,
-   its error (2 × the relative error of f0, plus μ and L errors when given), the gravity
-   parameter γ = μ g L³/κ and the relative sag correction 2 · 0.0093 γ² of κ (reported, not
-   applied; a warning is issued above 0.5 %);
+   its error (2 × the relative error of f0, plus μ and L errors when given) and the gravity
+   parameter γ = μ g L³/κ; where gravity sag moves κ by more than
+   :data:`SAG_CORRECTION_THRESHOLD`, κ is the heavy cantilever's
+   (:func:`fiberlab.heavy_cantilever.invert_frequency`: the sagged elastica and its in-plane
+   oscillation), with the errors propagated through that model, or the recording is withheld
+   with the reason the model cannot be trusted;
 4. :func:`combine_recordings` — the sample's κ from its recordings: a fit that is no result
    (:func:`fiberlab.fitcheck.fit_problems`) is left out and named; with recordings at two or
    more free lengths, :func:`free_length_test` tests κ(L) for the trend of a clamp that is not
@@ -37,12 +40,12 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from . import validate
+from . import heavy_cantilever, validate
 from .errors import StageError
 from .fitcheck import fit_problems
 from .kappa import KappaChoice, KappaEstimate, choose_kappa, combine_kappa  # re-exported
 from .replicates import ReplicateSummary, combine_replicates
-from .theory import CANTILEVER_FACTOR, gravity_parameter, kappa_from_frequency
+from .theory import gravity_parameter, kappa_from_frequency
 
 __all__ = [
     "OscillationFit",
@@ -65,13 +68,25 @@ __all__ = [
     "choose_kappa",
     "plot_oscillation",
     "SAG_COEFFICIENT",
+    "SAG_CORRECTION_THRESHOLD",
     "SAG_WARN_FRACTION",
     "STANDARD_GRAVITY_M_S2",
 ]
 
-#: Relative rise of the first cantilever frequency per γ² (physics.md §3): Δf/f ≈ 0.0093 γ².
-SAG_COEFFICIENT = 0.0093
-#: A warning is issued when the sag correction of κ (2 · 0.0093 γ²) exceeds this fraction.
+#: Relative rise of the first frequency of a horizontal cantilever per γ², Δf/f ≈ 0.009299 γ²
+#: (the small-γ limit of the heavy-cantilever model, measured by benchmarks/heavy_cantilever.py;
+#: physics.md's 0.0093 to two digits), so the plain κ is high by ≈ 2 · 0.009299 γ².
+SAG_COEFFICIENT = heavy_cantilever.SMALL_GAMMA_COEFFICIENT
+#: κ is corrected for gravity sag where the model moves it by more than this fraction (a
+#: horizontal clamp: γ > 0.0733); below it the plain law is kept, and switching there moves κ
+#: by at most 1e-4, a quarter of the smallest κ error of a real recording here (the ruler's
+#: 4.0e-4 from its f0 alone).
+SAG_CORRECTION_THRESHOLD = 1e-4
+#: For a horizontal clamp whose small-γ series (1 + SAG_COEFFICIENT γ²)² − 1 is below this
+#: fraction of the threshold (γ < 0.069), that series is the correction, not a solve of the
+#: model: it differs from the model by < 1e-8 there (6e-9 at γ = 0.07, measured)
+SAG_SERIES_FRACTION = 0.9
+#: A warning is issued when the sag correction of κ exceeds this fraction.
 SAG_WARN_FRACTION = 0.005
 STANDARD_GRAVITY_M_S2 = 9.80665
 
@@ -590,19 +605,37 @@ class CantileverKappa:
     length_m, linear_density_kg_per_m : float
         Free length L and mass per unit length μ used.
     gravity_parameter : float
-        γ = μ g L³/κ.
+        γ = μ g L³/κ of the κ reported.
     sag_correction : float
-        Relative amount 2 · 0.0093 γ² by which gravity sag raises the apparent κ
-        (not subtracted).
+        κ_plain/κ − 1: how much gravity sag raises the plain law's κ, from the heavy-cantilever
+        model (at the plain γ below :data:`SAG_CORRECTION_THRESHOLD`; negative for a clamp
+        pointing up; NaN where the model found no κ).
     sag_warning : bool
-        sag_correction > SAG_WARN_FRACTION.
+        |sag_correction| > SAG_WARN_FRACTION.
     linear_density_stderr_kg_per_m, length_stderr_m : float
         The 1σ errors of μ and L that are in ``kappa_stderr_J_m`` (0: none given);
         :func:`combine_recordings` keeps μ's, common to the recordings of a sample, out of
         the weights.
     withheld : str or None
-        The oscillation fit's :attr:`OscillationFit.withheld`: why this recording gives no κ
-        (None: it does).
+        Why this recording gives no κ (None: it does): the oscillation fit's
+        :attr:`OscillationFit.withheld`, or ``"gravity sag: …"`` with the reason the
+        heavy-cantilever model cannot be trusted (:attr:`sag_refused`).
+    kappa_plain_J_m : float
+        3.19344 μ L⁴ f0², the weightless law.
+    sag_corrected : bool
+        ``kappa_J_m`` is the heavy-cantilever model's (|sag_correction| above the threshold).
+    kappa_f0_factor, kappa_length_factor : float
+        d ln κ / d ln f0 and d ln κ / d ln L of the κ reported (2 and 4 for the plain law;
+        d ln κ / d ln μ is 1 for both): how the f0 and L errors entered ``kappa_stderr_J_m``.
+    sag_model_rel_error : float
+        The model's numerical error of κ (relative; in ``kappa_stderr_J_m``).
+    sag_clamp_sensitivity : float
+        |Δκ/κ| for a clamp set 1° off ``clamp_angle_rad`` (NaN when not corrected); not in
+        ``kappa_stderr_J_m``.
+    clamp_angle_rad : float
+        The clamp angle above the horizontal the model used.
+    sag_refused : str or None
+        Why the model gives no trustworthy κ (then ``withheld`` says so too).
     """
 
     name: str
@@ -619,6 +652,14 @@ class CantileverKappa:
     linear_density_stderr_kg_per_m: float = 0.0
     length_stderr_m: float = 0.0
     withheld: str | None = None
+    kappa_plain_J_m: float = float("nan")
+    sag_corrected: bool = False
+    kappa_f0_factor: float = 2.0
+    kappa_length_factor: float = 4.0
+    sag_model_rel_error: float = 0.0
+    sag_clamp_sensitivity: float = float("nan")
+    clamp_angle_rad: float = 0.0
+    sag_refused: str | None = None
 
     def to_dict(self):
         """Plain dictionary (JSON-ready)."""
@@ -634,8 +675,15 @@ def kappa_from_oscillation(
     length_stderr_m=0.0,
     name="",
     g_m_s2=STANDARD_GRAVITY_M_S2,
+    clamp_angle_rad=0.0,
 ):
-    """κ = 3.19344 μ L⁴ f0² from an oscillation fit, with errors and the gravity check.
+    """κ from an oscillation fit, with errors and gravity sag corrected where it matters.
+
+    The plain law κ = 3.19344 μ L⁴ f0² is the weightless beam's.  The heavy-cantilever model
+    (:mod:`fiberlab.heavy_cantilever`) gives how much sag moves it at the plain γ; where
+    that is more than :data:`SAG_CORRECTION_THRESHOLD`, κ is the model's (f0 inverted with
+    the sagged elastica and its in-plane oscillation) and the f0, μ and L errors propagate
+    through it; below, the plain law is kept.
 
     Parameters
     ----------
@@ -646,18 +694,26 @@ def kappa_from_oscillation(
     length_m : float
         Free (clamped-to-tip) length L (m).
     linear_density_stderr_kg_per_m, length_stderr_m : float
-        1σ errors of μ and L, propagated as (δκ/κ)² = (2 δf0/f0)² + (δμ/μ)² + (4 δL/L)².
+        1σ errors of μ and L, propagated as (δκ/κ)² = (a_f δf0/f0)² + (δμ/μ)² + (a_L δL/L)²
+        with a_f = 2, a_L = 4 for the plain law (the model's factors where corrected:
+        :attr:`CantileverKappa.kappa_f0_factor`, ``kappa_length_factor``), plus the model's
+        numerical error.
     name : str
         Label carried into the result.
     g_m_s2 : float
-        Gravitational acceleration.
+        Gravitational acceleration (0: a weightless cantilever, the plain law).
+    clamp_angle_rad : float
+        Angle of the clamped end above the horizontal: 0 horizontal (the oscillation is
+        the vertical one, in the plane of the sag), π/2 pointing up, −π/2 hanging down.
 
     Returns
     -------
     CantileverKappa
         A ``UserWarning`` is issued when the sag correction exceeds 0.5 % of κ.  A withheld
         fit (:attr:`OscillationFit.withheld`) gives a result with the same ``withheld``
-        reason, which :func:`combine_recordings` leaves out.
+        reason, which :func:`combine_recordings` leaves out; so does a recording the
+        heavy-cantilever model refuses (``withheld = "gravity sag: …"``, the plain κ kept
+        for the record).
 
     Examples
     --------
@@ -671,31 +727,51 @@ def kappa_from_oscillation(
     ...                            linear_density_stderr_kg_per_m=0.1e-6)
     >>> f"κ = {r.kappa_J_m:.3g} ± {r.kappa_stderr_J_m:.2g} J·m"
     'κ = 1.6e-09 ± 3.2e-11 J·m'
-    >>> f"γ = {r.gravity_parameter:.4f}", r.sag_warning
-    ('γ = 0.0038', False)
+    >>> f"γ = {r.gravity_parameter:.4f}", r.sag_corrected, r.sag_warning
+    ('γ = 0.0038', False, False)
+
+    A 60 mm steel-wool cantilever (22 mg/m) at 11.9632 Hz has γ = 0.36: sag raised the plain
+    κ by 0.24 %, which is corrected:
+
+    >>> import dataclasses
+    >>> slow = dataclasses.replace(fit, f0_Hz=11.963169, f0_stderr_Hz=1e-4)
+    >>> r = kappa_from_oscillation(slow, linear_density_kg_per_m=2.2e-5, length_m=0.06)
+    >>> f"κ = {r.kappa_J_m:.5g} J·m (plain {r.kappa_plain_J_m:.5g})", r.sag_corrected
+    ('κ = 1.3e-07 J·m (plain 1.3031e-07)', True)
     """
     validate.instance("fit", fit, OscillationFit, "fit_damped_sinusoid")
     mu = validate.positive("linear_density_kg_per_m", linear_density_kg_per_m)
     L = validate.positive("length_m", length_m)
-    validate.non_negative("linear_density_stderr_kg_per_m", linear_density_stderr_kg_per_m)
-    validate.non_negative("length_stderr_m", length_stderr_m)
-    validate.non_negative("g_m_s2", g_m_s2)
-    kappa = float(kappa_from_frequency(fit.f0_Hz, linear_density=mu, length=L))
+    s_mu = validate.non_negative("linear_density_stderr_kg_per_m", linear_density_stderr_kg_per_m)
+    s_L = validate.non_negative("length_stderr_m", length_stderr_m)
+    g = validate.non_negative("g_m_s2", g_m_s2)
+    angle = validate.finite("clamp_angle_rad", clamp_angle_rad)
+    if abs(angle) > np.pi / 2 + 1e-12:
+        raise ValueError(f"clamp_angle_rad must lie within ±π/2 (±90° from the horizontal), "
+                         f"got {clamp_angle_rad!r}")  # fmt: skip
+    kappa_plain = float(kappa_from_frequency(fit.f0_Hz, linear_density=mu, length=L))
+    sag = _sag(fit, mu, L, g, angle, kappa_plain)
+    kappa = sag.kappa_J_m if sag.corrected else kappa_plain
     rel = np.sqrt(
-        (2.0 * fit.f0_stderr_Hz / fit.f0_Hz) ** 2
-        + (float(linear_density_stderr_kg_per_m) / mu) ** 2
-        + (4.0 * float(length_stderr_m) / L) ** 2
+        (sag.f0_factor * fit.f0_stderr_Hz / fit.f0_Hz) ** 2
+        + (s_mu / mu) ** 2
+        + (sag.length_factor * s_L / L) ** 2
+        + sag.model_rel_error**2
     )
-    gam = float(gravity_parameter(kappa=kappa, linear_density=mu, length=L, g=g_m_s2))
-    sag = 2.0 * SAG_COEFFICIENT * gam**2
-    warn = sag > SAG_WARN_FRACTION
-    if warn:
+    gam = float(gravity_parameter(kappa=kappa, linear_density=mu, length=L, g=g)) if g > 0 else 0.0
+    warn = bool(abs(sag.correction) > SAG_WARN_FRACTION)
+    if warn and sag.corrected:
+        from .estimate import format_pm
+
         warnings.warn(
-            f"{name or 'oscillation'}: gravity parameter γ = {gam:.2f}; sag raises κ by "
-            f"≈ {100 * sag:.1f} % (not corrected) — use a shorter free length",
+            f"{name or 'oscillation'}: gravity parameter γ = {gam:.3g} (clamp at "
+            f"{np.degrees(angle):.0f}° to the horizontal): sag raised the plain κ by "
+            f"{100 * sag.correction:.3g} %; corrected with the heavy-cantilever model to "
+            f"κ = {format_pm(kappa, kappa * rel)} J·m (plain {kappa_plain:.4g})",
             UserWarning,
             stacklevel=2,
         )
+    withheld = fit.withheld or (f"gravity sag: {sag.refused}" if sag.refused else None)
     return CantileverKappa(
         name=str(name),
         kappa_J_m=kappa,
@@ -706,11 +782,69 @@ def kappa_from_oscillation(
         length_m=L,
         linear_density_kg_per_m=mu,
         gravity_parameter=gam,
-        sag_correction=float(sag),
-        sag_warning=bool(warn),
-        linear_density_stderr_kg_per_m=float(linear_density_stderr_kg_per_m),
-        length_stderr_m=float(length_stderr_m),
-        withheld=fit.withheld,
+        sag_correction=float(sag.correction),
+        sag_warning=warn,
+        linear_density_stderr_kg_per_m=s_mu,
+        length_stderr_m=s_L,
+        withheld=withheld,
+        kappa_plain_J_m=kappa_plain,
+        sag_corrected=sag.corrected,
+        kappa_f0_factor=float(sag.f0_factor),
+        kappa_length_factor=float(sag.length_factor),
+        sag_model_rel_error=float(sag.model_rel_error),
+        sag_clamp_sensitivity=float(sag.clamp_sensitivity),
+        clamp_angle_rad=float(angle),
+        sag_refused=sag.refused,
+    )
+
+
+@dataclass(frozen=True)
+class _Sag:
+    """What gravity sag does to one recording's κ (see :func:`_sag`)."""
+
+    correction: float = 0.0
+    corrected: bool = False
+    kappa_J_m: float = float("nan")
+    f0_factor: float = 2.0
+    length_factor: float = 4.0
+    model_rel_error: float = 0.0
+    clamp_sensitivity: float = float("nan")
+    refused: str | None = None
+
+
+def _sag(fit, mu, L, g, angle, kappa_plain) -> _Sag:
+    """The heavy-cantilever correction of one recording: none for a weightless cantilever or
+    a withheld fit; the model's estimate at the plain γ below the threshold; else the
+    inversion (or the model's reason for refusing it)."""
+    if g == 0.0 or fit.withheld is not None:
+        return _Sag()
+    gamma_plain = mu * g * L**3 / kappa_plain
+    series = (1.0 + SAG_COEFFICIENT * gamma_plain**2) ** 2 - 1.0
+    if angle == 0.0 and series <= SAG_SERIES_FRACTION * SAG_CORRECTION_THRESHOLD:
+        # the model's own small-γ series (off by < 1e-8 there): one solve saved per recording,
+        # which calibration runs over thousands of recordings feel
+        return _Sag(correction=float(series))
+    try:
+        # κ_plain/κ − 1 = (Ω(γ)/β₁²)² − 1, at γ_plain to first order in the correction
+        estimate = heavy_cantilever.frequency_factor(gamma_plain, clamp_angle_rad=angle).ratio - 1
+    except heavy_cantilever.ModelRefused:
+        estimate = float("inf")  # unstable at γ_plain (a clamp pointing up): invert
+    if abs(estimate) <= SAG_CORRECTION_THRESHOLD:
+        return _Sag(correction=float(estimate))
+    inv = heavy_cantilever.invert_frequency(
+        fit.f0_Hz, linear_density_kg_per_m=mu, length_m=L, g_m_s2=g, clamp_angle_rad=angle
+    )
+    if inv.refused is not None:
+        found = inv.kappa_J_m != inv.kappa_plain_J_m
+        return _Sag(correction=inv.correction if found else float("nan"), refused=inv.refused)
+    return _Sag(
+        correction=inv.correction,
+        corrected=True,
+        kappa_J_m=inv.kappa_J_m,
+        f0_factor=inv.d_ln_kappa_d_ln_f0,
+        length_factor=inv.d_ln_kappa_d_ln_length,
+        model_rel_error=inv.model_rel_error,
+        clamp_sensitivity=inv.clamp_sensitivity,
     )
 
 
@@ -753,7 +887,9 @@ def _distinct_lengths(rows) -> list:
 def _independent_stderr(r) -> float:
     """κ's error of one recording without μ's part (f0 and L are the recording's own; μ is
     the sample's, common to its recordings, and added once to the combination)."""
-    rel = np.hypot(2.0 * r.f0_stderr_Hz / r.f0_Hz, 4.0 * r.length_stderr_m / r.length_m)
+    # the factors are 2 and 4 for the plain law, the heavy-cantilever model's where it set κ
+    rel = np.hypot(r.kappa_f0_factor * r.f0_stderr_Hz / r.f0_Hz,
+                   r.kappa_length_factor * r.length_stderr_m / r.length_m)  # fmt: skip
     return r.kappa_J_m * float(rel)
 
 
@@ -829,7 +965,7 @@ class FreeLengthTest:
     def describe(self) -> str:
         """One line: the κ at each length and whether they agree (values by the report's
         rounding rule)."""
-        from .report.format import format_pm
+        from .estimate import format_pm
 
         per = ", ".join(f"{format_pm(k, e)} J·m at {format_pm(L * 1e3)} mm" for L, k, e in
                         zip(self.lengths_m, self.kappa_by_length_J_m,
@@ -917,14 +1053,21 @@ def free_length_test(results, *, level=FREE_LENGTH_LEVEL) -> FreeLengthTest:
         raise ValueError("every recording needs a finite, positive f0 error (f0_stderr_Hz)")
     L = np.array([r.length_m for r in rows])
     sL = np.array([r.length_stderr_m for r in rows])
-    mu = np.array([r.linear_density_kg_per_m for r in rows])
-    y = (CANTILEVER_FACTOR * mu) ** -0.25 / np.sqrt(f)
+    # y = κ^(−1/4) L of each recording: (3.19344 μ)^(−1/4) f0^(−1/2) for the plain law, and
+    # with its sag corrected where the heavy-cantilever model set κ (the sag is no offset)
+    kappa = np.array([r.kappa_J_m for r in rows])
+    y = kappa**-0.25 * L
+    f_factor = np.array([r.kappa_f0_factor for r in rows])  # d ln κ / d ln f0: 2 when plain
     X = np.column_stack([L, np.ones_like(L)])
-    slope = float(np.median(y / L))  # b ≈ y/L to weigh the length errors, refined once
-    for _ in range(2):
-        var = (0.5 * y * rel_f) ** 2 + (slope * sL) ** 2
-        coef, cov, chi2 = _weighted_line(X, y, var)
-        slope = float(coef[0])
+    # A length error moves y as b σ_L, b = κ^(−1/4) ≈ y/L (within δ/L).  The slope that
+    # weighs them is that ratio, not the fitted line's: recordings at nearly one length
+    # determine the line's slope poorly, and a fitted slope that came out low shrank the
+    # length errors in the weights.  A rigid clamp at 20.0/20.2/20.4 ± 0.2 mm (f0 ± 0.1 %)
+    # was taken for an offset in 33 of 400 samples with the fitted slope, 17 with y/L (the
+    # level is 5 %; tests/test_free_length.py); at 120/160/200 mm in 5.0 and 5.2 %.
+    slope = float(np.median(y / L))
+    var = (0.25 * f_factor * y * rel_f) ** 2 + (slope * sL) ** 2
+    coef, cov, chi2 = _weighted_line(X, y, var)
     dof = y.size - 2
     scattered = dof > 0 and chi2 > stats.chi2.ppf(0.95, dof)
     cov_test = cov
@@ -1109,7 +1252,7 @@ def combine_recordings(results, *, level=FREE_LENGTH_LEVEL) -> OscillationKappa:
     elif test is not None:
         notes.append(test.describe())
     if method != "clamp offset":
-        from .report.format import format_pm
+        from .estimate import format_pm
 
         if rep.n > 1:
             notes.append(rep.describe("κ", "J·m"))
@@ -1158,7 +1301,7 @@ def plot_oscillation(
     """
     from matplotlib.figure import Figure
 
-    from .report.format import format_pm
+    from .estimate import format_pm
 
     t = np.asarray(t_s, float)
     y = np.asarray(y, float)

@@ -13,6 +13,15 @@ withheld, and :func:`phi_num` says so.
 Φ_num depends on the highest mode kept (for α ≤ 3 P_self is set by the short modes), so every
 value is quoted with its k_max.
 
+The table is fiberlab's own measurement: the paper gives no Φ_num values (its Φ vs α figure
+has no data in its source; its text says only "of order unit" for α ∼ 2), and a Φ_num depends
+on conventions it does not fix.  Every row names its own (``gap_convention``, ``window`` and
+``criterion``, ``resolution``) and carries the values in the others (``phi_fixed``: the fixed
+window D/D0 0.1–0.4; ``phi_raw_gap…``: P_self at the raw wall gap per layer d + σ_c; the
+``…_1000`` columns: without the extrapolation), written by
+``python -m fiberlab.phi_num conventions --ship`` (:func:`conventions`, :func:`main`;
+docs/simulations.md, "Φ_num's conventions").
+
 The record ``fiberlab/data/phi_num_profiles.csv`` keeps every step of the table's runs (their
 local Φ along the compression, extrapolated as the table is); the table is tabulated from it
 (``python pipelines/phi_num.py --stage table --ship``), and :func:`local_phi` averages it into a
@@ -35,7 +44,7 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 
-from .results import Estimate
+from .estimate import Estimate
 
 __all__ = [
     "TABLE",
@@ -63,6 +72,18 @@ __all__ = [
     "scale_test",
     "extrapolation_check",
     "confirmed_steps",
+    "SIGMA_C",
+    "GAP_CONVENTION",
+    "WINDOW",
+    "FIXED_WINDOW",
+    "RESOLUTION",
+    "VALUE_COLUMNS",
+    "CONVENTION_COLUMNS",
+    "raw_gap_p_self",
+    "convention_runs",
+    "conventions",
+    "with_conventions",
+    "conventions_markdown",
 ]
 
 #: the shipped table, relative to the package
@@ -636,3 +657,284 @@ def confirmed_steps(check: pd.DataFrame | None = None, *,
     good = check[np.abs(check["deviation"]) <= tolerance]
     return {float(a): set(good.loc[good["alpha"] == a, "step"].astype(int))
             for a in sorted(set(check["alpha"]))}  # fmt: skip
+
+
+# ------------------------------------------------------------------ Φ_num's conventions, measured
+
+#: The thickness one fiber layer adds at zero force, σ_c = 2^(1/6) σ (the WCA range,
+#: ``fiberlab.sim.forces.CONTACT_DIAMETER``): the wall gap per layer is d + σ_c.
+SIGMA_C = 2.0 ** (1.0 / 6.0)
+#: The gap the table's Φ_num is fitted on (``fiberlab.sim.protocol``).
+GAP_CONVENTION = "thin-fiber gap per layer d: the wall gap per layer less σ_c = 1.122 σ (WCA range)"
+#: The table's window, in short (its ``criterion`` column gives it in full).
+WINDOW = "deep: the mean-field criterion among the steps the 2000-bead copy confirms"
+#: The fixed window of the ``*_fixed`` columns (D/D0, both ends inclusive).
+FIXED_WINDOW = (0.1, 0.4)
+#: How the bead resolution enters every value of the table.
+RESOLUTION = "extrapolated to infinite bead resolution, 2 Φ(1000 beads) − Φ(500 beads) per step"
+#: The Φ values of :func:`convention_runs` beside the table's ``phi`` (a seed mean ± s.e.
+#: each in :func:`conventions`, whose ``phi_fixed`` also counts its seeds).
+VALUE_COLUMNS = ["phi_fixed", "phi_raw_gap", "phi_raw_gap_fixed", "phi_1000", "phi_fixed_1000",
+                 "phi_raw_gap_1000", "phi_raw_gap_fixed_1000"]  # fmt: skip
+#: The columns :func:`with_conventions` adds to the table.
+CONVENTION_COLUMNS = [
+    "gap_convention", "window", "resolution", "fixed_window",
+    "phi_fixed", "phi_fixed_stderr", "n_seeds_fixed", "fixed_window_confirmed",
+    "phi_raw_gap", "phi_raw_gap_stderr", "phi_raw_gap_fixed", "phi_raw_gap_fixed_stderr",
+    "phi_fixed_1000", "phi_fixed_1000_stderr", "phi_raw_gap_1000", "phi_raw_gap_1000_stderr",
+    "phi_raw_gap_fixed_1000", "phi_raw_gap_fixed_1000_stderr",
+]  # fmt: skip
+
+
+#: The record's columns the conventions are computed from.
+_RUN_COLUMNS = ("alpha", "kmax", "seed", "step", "D_over_D0", "d", "zeta_rms", "P2d", "P_ref",
+                "P_self", "status", "phi_local_inf")  # fmt: skip
+
+
+def _need(frame, columns, what: str):
+    """ValueError naming what ``frame`` (a DataFrame, ``what``) lacks of ``columns``."""
+    if not isinstance(frame, pd.DataFrame):
+        raise ValueError(f"{what} must be a DataFrame, got {type(frame).__name__}")
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{what} lacks the column(s) {', '.join(missing)}")
+    if frame.empty:
+        raise ValueError(f"{what} has no rows")
+
+
+def _extrapolated_run(t: pd.DataFrame) -> pd.DataFrame:
+    """One run of the record as the table fits it: P2d = P_ref + Φ_∞ P_self, the steps
+    without an extrapolated Φ kept but unconverged (so that they bar a window across them,
+    as in ``pipelines/phi_num.py``'s ``runs_from_record``)."""
+    has = np.isfinite(t["phi_local_inf"]).to_numpy()
+    return t.assign(P2d=t["P_ref"] + t["phi_local_inf"] * t["P_self"],
+                    status=np.where(has, t["status"], "no extrapolation"))  # fmt: skip
+
+
+def raw_gap_p_self(run: pd.DataFrame, *, system: dict | None = None) -> np.ndarray:
+    """P_self (ε/σ²) of one recorded run at the raw wall gap per layer, d + σ_c, with first
+    contact at d0 + σ_c: the convention the table does not use, for comparison.
+
+    The run's stack is rebuilt from ``system`` (default PRODUCTION) with the run's α, k_max
+    and seed, and P_self is computed from its realised spectrum as the record's was; P_ref
+    needs no such change, since 192 κ d0 (D0 − D)/(D0 λ⁴) = 192 κ (D0 − D)/(𝒩 λ⁴) is the
+    same in either gap.
+
+    Raises
+    ------
+    ValueError
+        When the rebuilt stack is not the record's (its realised ⟨ζ0²⟩^½ differs).
+    """
+    from .sim.systems import pld_stack, realised_spectrum
+    from .theory import p_self_2d
+
+    _need(run, _RUN_COLUMNS, "run")
+    if len(run.groupby(["alpha", "kmax", "seed"])) != 1:
+        raise ValueError("run holds more than one (α, k_max, seed): pass one run's steps")
+    system = PRODUCTION if system is None else system
+    first = run.iloc[0]
+    stack = pld_stack(alpha=float(first["alpha"]), kmax=int(first["kmax"]),
+                      seed=int(first["seed"]), **system)  # fmt: skip
+    q, z, _ = realised_spectrum(stack)
+    if not np.isclose(np.sqrt(z.sum()), first["zeta_rms"], rtol=1e-9, atol=0):
+        raise ValueError(f"α = {first['alpha']:g}, k_max {first['kmax']}, seed {first['seed']}: "
+                         f"the rebuilt stack has ⟨ζ0²⟩^½ {np.sqrt(z.sum()):.6g} σ, the record "
+                         f"{first['zeta_rms']:.6g} σ (other settings than {system})")
+    d = run["d"].to_numpy(float)
+    d0 = float(d[np.argmax(run["D_over_D0"].to_numpy(float))])  # step 0: first contact
+    ok = (d > 0) & (d <= d0 * (1 + 1e-12)) & np.isfinite(run["P_self"].to_numpy(float))
+    out = np.full(d.shape, np.nan)
+    if ok.any():
+        out[ok] = p_self_2d(np.minimum(d[ok], d0) + SIGMA_C, q=q, z=z, kappa=stack.kappa,
+                            d0=d0 + SIGMA_C)  # fmt: skip
+    return out
+
+
+def _fit_or_nan(table, d_over_d0):
+    from .sim.analysis import fit_phi
+
+    try:
+        return fit_phi(table, d_over_d0=d_over_d0).phi
+    except ValueError:  # fewer than 2 steps in the window
+        return np.nan
+
+
+def _in_window(table: pd.DataFrame, window) -> np.ndarray:
+    r = table["D_over_D0"].to_numpy(float)
+    return ((r >= window[0] * (1 - 1e-9)) & (r <= window[1] * (1 + 1e-9))
+            & (table["status"] == "converged").to_numpy())  # fmt: skip
+
+
+def convention_runs(profiles: pd.DataFrame | None = None, checks: pd.DataFrame | None = None,
+                    *, raw_gap: bool = True, system: dict | None = None,
+                    analysis: dict | None = None) -> pd.DataFrame:
+    """Φ of every recorded run in each convention: one row per (α, k_max, seed).
+
+    ``phi`` is the table's: fitted on the run extrapolated to infinite bead resolution, on
+    the thin-fiber gap, in the mean-field window (ANALYSIS) among the steps the 2000-bead
+    copy confirms (:func:`confirmed_steps`; ``window_lo``, ``window_hi``: its D/D0, NaN
+    where the run has none).  ``phi_fixed`` fits every step in FIXED_WINDOW instead,
+    confirmed or not (``fixed_confirmed``: how many of its ``fixed_steps`` the copy
+    confirms).  The ``_1000`` columns are the same fits on the 1000-bead run alone (its
+    mean-field window with every step allowed, as the table's ``phi_1000``).  With
+    ``raw_gap``, the ``phi_raw_gap…`` columns refit the same windows with P_self at the raw
+    wall gap (:func:`raw_gap_p_self`; it rebuilds each stack, about 2 s a run).
+
+    ``profiles`` and ``checks`` default to the shipped records, ``system`` (the stacks'
+    settings) to PRODUCTION and ``analysis`` (the window criterion) to ANALYSIS.
+    """
+    from .sim.analysis import mean_field_window
+
+    p, c = _records(profiles, checks)
+    _need(p, _RUN_COLUMNS, "profiles")
+    confirmed = confirmed_steps(extrapolation_check(p, c)) if len(c) else {}
+    rule = ANALYSIS if analysis is None else analysis
+    criterion = dict(max_rms_log=rule["max_rms_log"], min_points=rule["min_points"],
+                     min_gap=rule["min_gap"])  # fmt: skip
+    rows = []
+    for (a, k, s), t in p.groupby(["alpha", "kmax", "seed"]):
+        t = t.sort_values("step").reset_index(drop=True)
+        steps = confirmed.get(float(a))
+        allowed = None if steps is None else t["step"].isin(steps).to_numpy()
+        raw_ps = raw_gap_p_self(t, system=system) if raw_gap else None
+        row = {"alpha": float(a), "kmax": int(k), "seed": int(s)}
+        fixed = _in_window(t, FIXED_WINDOW)
+        row.update(fixed_steps=int(fixed.sum()),
+                   fixed_confirmed=int((fixed & (True if allowed is None else allowed)).sum()))
+        # (suffix, the run as fitted, the steps its window may hold)
+        for sfx, run, ok in (("", _extrapolated_run(t), allowed), ("_1000", t, None)):
+            window = mean_field_window(run, allowed=ok, **criterion)
+            row[f"phi{sfx}"] = np.nan if window is None else _fit_or_nan(
+                run if ok is None else run[ok], window)
+            row[f"window_lo{sfx}"], row[f"window_hi{sfx}"] = window or (np.nan, np.nan)
+            row[f"phi_fixed{sfx}"] = _fit_or_nan(run, FIXED_WINDOW)
+            if raw_gap:
+                raw = run.assign(P_self=raw_ps)
+                row[f"phi_raw_gap{sfx}"] = np.nan if window is None else _fit_or_nan(
+                    raw if ok is None else raw[ok], window)
+                row[f"phi_raw_gap_fixed{sfx}"] = _fit_or_nan(raw, FIXED_WINDOW)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _mean_se(x: pd.Series):
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return np.nan, np.nan, 0
+    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan, n
+
+
+def conventions(profiles: pd.DataFrame | None = None, checks: pd.DataFrame | None = None,
+                *, raw_gap: bool = True, system: dict | None = None,
+                analysis: dict | None = None) -> pd.DataFrame:
+    """The table's conventions and what Φ_num is in the others: one row per (α, k_max) of
+    the record, the columns CONVENTION_COLUMNS (seed mean ± s.e. of :func:`convention_runs`)
+    beside ``alpha``, ``kmax``, ``phi`` and ``n_seeds`` (the table's own value, recomputed).
+
+    Examples
+    --------
+    >>> c = conventions(raw_gap=False)
+    >>> r = c[(c["alpha"] == 3.0) & (c["kmax"] == 40)].iloc[0]
+    >>> int(r["n_seeds"]), int(r["n_seeds_fixed"]), r["fixed_window"]
+    (2, 4, 'D/D0 0.1–0.4')
+    """
+    runs = convention_runs(profiles, checks, raw_gap=raw_gap, system=system, analysis=analysis)
+    rows = []
+    for (a, k), g in runs.groupby(["alpha", "kmax"]):
+        phi, _, n = _mean_se(g["phi"])
+        phi_1000, _, _ = _mean_se(g["phi_1000"])
+        fixed, fixed_se, n_fixed = _mean_se(g["phi_fixed"])
+        row = {"alpha": float(a), "kmax": int(k), "phi": phi, "n_seeds": n, "phi_1000": phi_1000,
+               "gap_convention": GAP_CONVENTION, "window": WINDOW, "resolution": RESOLUTION,
+               "fixed_window": f"D/D0 {FIXED_WINDOW[0]:g}–{FIXED_WINDOW[1]:g}",
+               "phi_fixed": fixed, "phi_fixed_stderr": fixed_se, "n_seeds_fixed": n_fixed,
+               "fixed_window_confirmed": f"{int(g['fixed_confirmed'].min())} of "
+                                         f"{int(g['fixed_steps'].max())} steps"}  # fmt: skip
+        for col in VALUE_COLUMNS:
+            if col in ("phi_fixed", "phi_1000"):
+                continue
+            m, se, _ = _mean_se(g[col]) if col in g else (np.nan, np.nan, 0)
+            row.update({col: m, f"{col}_stderr": se})
+        rows.append(row)
+    return pd.DataFrame(rows).sort_values(["kmax", "alpha"]).reset_index(drop=True)
+
+
+def with_conventions(table: pd.DataFrame, profiles: pd.DataFrame | None = None,
+                     checks: pd.DataFrame | None = None, *, system: dict | None = None,
+                     analysis: dict | None = None, conv: pd.DataFrame | None = None
+                     ) -> pd.DataFrame:  # fmt: skip
+    """``table`` (one row per α, k_max) with the columns CONVENTION_COLUMNS of
+    :func:`conventions` (``conv``, computed from the records when None), replaced where it
+    had them; a row the record does not hold keeps the text columns and NaN values.  What
+    ``pipelines/phi_num.py`` calls on the table it ships."""
+    _need(table, ("alpha", "kmax"), "table")
+    if conv is None:
+        conv = conventions(profiles, checks, system=system, analysis=analysis)
+    _need(conv, ("alpha", "kmax", *CONVENTION_COLUMNS), "conv")
+    base = table.drop(columns=[c for c in CONVENTION_COLUMNS if c in table])
+    out = base.merge(conv[["alpha", "kmax", *CONVENTION_COLUMNS]], on=["alpha", "kmax"],
+                     how="left")  # fmt: skip
+    for col, text in (("gap_convention", GAP_CONVENTION), ("window", WINDOW),
+                      ("resolution", RESOLUTION),
+                      ("fixed_window", f"D/D0 {FIXED_WINDOW[0]:g}–{FIXED_WINDOW[1]:g}")):
+        out[col] = out[col].fillna(text)
+    return out
+
+
+#: The columns of :func:`conventions_markdown`: (column, window, gap, resolution).
+MARKDOWN_COLUMNS = [
+    ("phi", "deep", "thin-fiber", "∞"),
+    ("phi_fixed", "0.1–0.4", "thin-fiber", "∞"),
+    ("phi_1000", "deep", "thin-fiber", "1000"),
+    ("phi_fixed_1000", "0.1–0.4", "thin-fiber", "1000"),
+    ("phi_raw_gap", "deep", "raw", "∞"),
+    ("phi_raw_gap_fixed", "0.1–0.4", "raw", "∞"),
+    ("phi_raw_gap_1000", "deep", "raw", "1000"),
+    ("phi_raw_gap_fixed_1000", "0.1–0.4", "raw", "1000"),
+]
+
+
+def conventions_markdown(conv: pd.DataFrame) -> str:
+    """The comparison of conventions as a markdown table (seed means; the first column is
+    the shipped table's Φ_num), one row per (k_max, α) of :func:`conventions`."""
+    _need(conv, ("alpha", "kmax", "n_seeds", "n_seeds_fixed",
+                 *(c for c, *_ in MARKDOWN_COLUMNS)), "conv")  # fmt: skip
+    head = ["k_max", "α"] + [f"{w}, {g}, {r}" for _c, w, g, r in MARKDOWN_COLUMNS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in conv.sort_values(["kmax", "alpha"], ascending=[False, True]).itertuples():
+        cells = []
+        for col, *_ in MARKDOWN_COLUMNS:
+            v = getattr(r, col)
+            cells.append("—" if not np.isfinite(v) else f"{v:.2f}")
+        seeds = f" ({r.n_seeds} of {r.n_seeds_fixed} seeds)" if r.n_seeds < r.n_seeds_fixed else ""
+        cells[0] += seeds
+        lines.append(f"| {r.kmax} | {r.alpha:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    """``python -m fiberlab.phi_num conventions [--ship]``: the comparison of conventions
+    from the shipped records (about 3 minutes of one core: every stack is rebuilt for the
+    raw gap), printed as markdown; ``--ship`` writes the CONVENTION_COLUMNS into the
+    shipped table (``fiberlab/data/phi_num.csv``, the table's other columns unchanged)."""
+    import argparse
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(prog="python -m fiberlab.phi_num",
+                                 description="Φ_num in the conventions the paper does not fix")
+    ap.add_argument("what", choices=["conventions"])
+    ap.add_argument("--ship", action="store_true",
+                    help="write the convention columns into fiberlab/data/phi_num.csv")
+    args = ap.parse_args(argv)
+    conv = conventions()
+    print(conventions_markdown(conv))
+    if args.ship:
+        path = Path(__file__).resolve().parent / TABLE
+        out = with_conventions(load_table(), conv=conv)
+        out.to_csv(path, index=False, float_format="%.6g")  # the pipeline's TABLE_FORMAT
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -367,8 +367,9 @@ class Inventory:
 
 def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict):
     from .centerline import extract_centerlines, short_reason
-    from .shapes import fiber_modes, fit_spectrum, modes_table, select_theory_modes, zeta_rms_m
-    from .spectra import AlphaCriteria
+    from .intrinsic import small_slope_check
+    from .shapes import fit_spectrum, modes_table, select_theory_modes, zeta_rms_m
+    from .spectra import AlphaCriteria, withheld_fit
 
     folder = inv.folder
     images = inv.files("shapes", IMAGE_EXT)
@@ -383,7 +384,7 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
     polarity = cfg.get("shapes", "polarity")
     max_modes = cfg.get("shapes", "max_modes")
     max_slope = cfg.get("shapes", "max_slope")
-    fibers, overlays, exclusions, steep = [], {}, [], []
+    fibers, intrinsic, overlays, exclusions, steep = [], [], {}, [], []
     stems = Counter(p.stem for p in images)  # fiber_01.jpg and fiber_01.png are two photos
     for path in images:
         label = path.stem if stems[path.stem] == 1 else path.name
@@ -408,27 +409,31 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
             continue
         kept, left_out = [], []
         for i, cl in enumerate(lines):
-            try:
-                fm = fiber_modes(cl.points_px, cl.sigma_px, pixel, ends=cfg.get("shapes", "ends"))
-            except (ValueError, FiberlabError) as exc:
-                exclusions.append({"image": path.name, "reason": f"fiber {i}: {exc}"})
-                left_out.append((cl, "not single-valued" if "folds" in str(exc) else "failed"))
+            chord, arc, why = _fiber_descriptors(cl, pixel, cfg.get("shapes", "ends"))
+            if arc is None:  # neither descriptor: the fiber is not measured
+                exclusions.append({"image": path.name, "reason": f"fiber {i}: {why}"})
+                left_out.append((cl, "failed"))
                 continue
-            if fm.max_slope > max_slope:
-                steep.append(fm.max_slope)
-                left_out.append((cl, f"slope {fm.max_slope:.2g} > {max_slope:g}"))
+            if chord is not None and max_slope is not None and chord.max_slope > max_slope:
+                steep.append(chord.max_slope)
+                left_out.append((cl, f"slope {chord.max_slope:.2g} > {max_slope:g}"))
                 exclusions.append(
                     {
                         "image": path.name,
-                        "reason": f"fiber {i}: largest slope |ζ0'| = {fm.max_slope:.2g} is "
-                        f"above the small-slope bound {max_slope:g} ([shapes] max_slope): "
-                        "its chord-frame spectrum would be biased",
+                        "reason": f"fiber {i}: largest slope |ζ0'| = {chord.max_slope:.2g} is "
+                        f"above [shapes] max_slope = {max_slope:g} (excluded as set)",
                     }
                 )
                 continue
-            if max_modes is not None and fm.k.size > max_modes:
-                fm = fm.truncated(max_modes)
-            fibers.append((path.name, i, fm))
+            if why:  # folds back: in the intrinsic spectrum only
+                exclusions.append({"image": path.name, "reason": f"fiber {i}: {why}"})
+            if max_modes is not None:
+                chord = chord.truncated(max_modes) if chord is not None and \
+                    chord.k.size > max_modes else chord  # fmt: skip
+                arc = arc.truncated(max_modes) if arc.k.size > max_modes else arc
+            if chord is not None:
+                fibers.append((path.name, i, chord))
+            intrinsic.append((path.name, i, arc))
             res.centerlines[f"{label}_{i}"] = np.asarray(cl.points_px)
             kept.append(cl)
         overlays[path.name] = _overlay_png(img, kept, det, left_out)
@@ -439,44 +444,60 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
     # what was measured is kept (QC pictures, centerlines, modes) even when the fit fails
     res.overlays.update(overlays)
     res.exclusions.extend(exclusions)
-    if not fibers:
+    if not intrinsic:
         if steep:
             raise StageError(
-                f"no fiber is within the small-slope model: {len(steep)} fiber(s) reach "
-                f"|ζ0'| up to {max(steep):.2g}, above the bound {max_slope:g} "
-                "([shapes] max_slope; a large-slope analysis is not implemented)",
+                f"every fiber is steeper than [shapes] max_slope = {max_slope:g}: "
+                f"{len(steep)} fiber(s) reach |ζ0'| up to {max(steep):.2g} (remove the key "
+                "to measure them)",
                 folder / "shapes",
             )
         raise StageError("no fiber could be measured in any photo", folder / "shapes")
-    table = modes_table(fibers)
-    res.tables["modes"] = table[
-        ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved", "ends"]
-    ].copy()
     criteria = AlphaCriteria(
         min_span=cfg.get("shapes", "alpha_min_span"),
         min_bins=cfg.get("shapes", "alpha_min_bins"),
         max_stderr=cfg.get("shapes", "alpha_max_stderr"),
     )
-    fit = fit_spectrum(
-        table,
-        n_boot=q["n_boot"],
-        rng=0,
-        subtract_floor=cfg.get("shapes", "subtract_floor"),
-        criteria=criteria,
-    )
+
+    def spectrum_fit(table):
+        return fit_spectrum(table, n_boot=q["n_boot"], rng=0,
+                            subtract_floor=cfg.get("shapes", "subtract_floor"),
+                            criteria=criteria)  # fmt: skip
+
+    arc_table = modes_table(intrinsic)
+    arc_fit = spectrum_fit(arc_table)
+    res.tables["spectrum_intrinsic"] = arc_fit.spectrum
+    columns = ["image", "fiber", "k", "q_per_m", "amplitude_m", "resolved", "ends"]
+    if fibers:
+        table = modes_table(fibers)
+        fit = spectrum_fit(table)
+        check = small_slope_check([fm for _, _, fm in fibers])
+    else:  # every fiber folds back: no chord-frame profile, no P_self
+        table = arc_table.iloc[:0]
+        fit = withheld_fit(arc_fit.spectrum.iloc[:0],
+                           f"no fiber is single-valued along its chord ({len(intrinsic)} "
+                           "fold back): the chord-frame ζ0(x) and P_self need one; the "
+                           "intrinsic spectrum is measured")  # fmt: skip
+        check = None
+    res.tables["modes"] = table[columns].copy()
     res.tables["spectrum"] = fit.spectrum
     n_free = sum(fm.ends == "free" for _, _, fm in fibers)
-    theory, note = select_theory_modes(table)
+    theory, note = select_theory_modes(table) if fibers else (None, fit.withheld)
     out = ShapesResult(
         fit=fit,
         modes=table,
         n_fibers=len(fibers),
         n_free_ends=n_free,
-        max_slope=float(max(fm.max_slope for _, _, fm in fibers)),
-        k_max_resolved=int(max(fm.k_max_resolved for _, _, fm in fibers)),
-        zeta_rms_m=fit.zeta_rms_m if n_free == 0 else zeta_rms_m(table),
+        max_slope=float(max(fm.max_slope for _, _, fm in fibers)) if fibers else float("nan"),
+        k_max_resolved=int(max(fm.k_max_resolved for _, _, fm in fibers)) if fibers else -1,
+        zeta_rms_m=(fit.zeta_rms_m if n_free == 0 else zeta_rms_m(table)) if fibers else
+        float("nan"),
         theory_modes=theory,
         theory_note=note,
+        intrinsic_fit=arc_fit,
+        intrinsic_modes=arc_table,
+        n_fibers_intrinsic=len(intrinsic),
+        slope_check=check,
     )
     ends = cfg.get("shapes", "ends")
     res.notes.append(
@@ -488,9 +509,35 @@ def _stage_shapes(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: dict)
             f"α withheld: {out.withheld} (the spectrum is still written and plotted)"
         )
     res.warnings.extend(fit.warnings)
+    if not arc_fit.ok:
+        res.notes.append(f"shapes: intrinsic α withheld: {arc_fit.withheld}")
+    if check is not None and check.flag:
+        res.warnings.append(f"shapes: {check.flag}")
     if theory is not None and note:
         res.notes.append(f"compression: {note}")
     return out
+
+
+def _fiber_descriptors(cl, pixel_m, ends):
+    """(chord-frame modes or None, intrinsic modes or None, why one is missing) of a
+    centerline: a fiber that folds back along its chord has only the intrinsic one."""
+    from .intrinsic import intrinsic_modes
+    from .shapes import fiber_modes
+
+    chord = arc = None
+    why = ""
+    try:
+        chord = fiber_modes(cl.points_px, cl.sigma_px, pixel_m, ends=ends)
+    except (ValueError, FiberlabError) as exc:
+        why = (f"{exc}" if "folds" not in str(exc) else
+               "folds back along its chord: no chord-frame ζ0(x), in the intrinsic spectrum "
+               "only")  # fmt: skip
+    try:
+        arc = intrinsic_modes(cl.points_px, cl.sigma_px, pixel_m, ends=ends)
+    except (ValueError, FiberlabError) as exc:
+        if chord is None:
+            why = f"{why}; intrinsic: {exc}" if why else str(exc)
+    return chord, arc, why
 
 
 def _why_none(det, left_out: list[str]) -> str:
@@ -599,6 +646,7 @@ def _stage_oscillation(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: 
                         length_m=length,
                         linear_density_stderr_kg_per_m=mu.stderr_kg_per_m,
                         name=name,
+                        clamp_angle_rad=cfg.get("oscillation", "clamp_angle"),
                     ))  # fmt: skip
                     f, psd = spectral_density(trace["t"], trace["y"])
                     traces[name] = {**trace, "fit": fit, "f": f, "psd": psd}
@@ -659,7 +707,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
         res.skipped["stretching"] = "no logs in stretching/"
         return None
     pixel = cfg.pixel_size_m("stretching") or cfg.pixel_size_m("shapes")
-    method = cfg.get("stretching", "method")
+    method, law = cfg.get("stretching", "method"), cfg.get("stretching", "law")
     fits, shapes = [], []
     for path in logs:
         try:
@@ -683,7 +731,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
                           "photo")  # fmt: skip
                 break
             try:
-                fit, shape_xy = _stretching_fit(log, photo, name, cfg, q, method, pixel)
+                fit, shape_xy = _stretching_fit(log, photo, name, cfg, q, (method, law), pixel)
                 fits.append(fit)
                 shapes.append(shape_xy)
             except FiberlabError as exc:
@@ -701,7 +749,7 @@ def _stage_stretching(res: SampleResult, cfg: SampleConfig, inv: Inventory, q: d
     return StretchingResult(tuple(fits), summary, tuple(shapes))
 
 
-def _stretching_fit(log, photo, name, cfg, q, method, pixel):
+def _stretching_fit(log, photo, name, cfg, q, form, pixel):
     """One fibre's stretching fit: its reference shape from its photo, then the law fitted to
     its log.  (fit, (x_m, ζ_m) of the reference shape)."""
     from .centerline import extract_centerlines
@@ -714,12 +762,16 @@ def _stretching_fit(log, photo, name, cfg, q, method, pixel):
     if len(lines) != 1:
         raise InputError(f"expected one fiber in the reference photo, found {len(lines)}", photo)
     pts = np.asarray(lines[0].points_px)
-    fm = fiber_modes(pts, lines[0].sigma_px, pixel, ends="clamped")  # held by clamps
+    try:
+        fm = fiber_modes(pts, lines[0].sigma_px, pixel, ends="clamped")  # held by clamps
+    except ValueError as exc:  # a hook: the stretching law needs a chord-frame shape
+        raise InputError(f"reference shape: {exc}", photo) from None
     if fm.k_max_resolved < 0:
         raise InputError("no mode of the reference shape is above its noise floor", photo)
     shape = ReferenceShape.from_modes(fm)
     length = log.length_m(first_length_m=fm.length_m)
-    fit = fit_stretching(length, log.force_N, shape=shape, method=method, name=name)
+    method, law = form  # [stretching] method and law
+    fit = fit_stretching(length, log.force_N, shape=shape, method=method, law=law, name=name)
     return fit, (fm.x_m, fm.zeta_m)
 
 
@@ -919,6 +971,7 @@ def _stage_compression(res, cfg, inv, q, shapes, kappa, weighing=None):
             int(r["log"].lines.min()), int(r["log"].lines.max())))
             for r, (lab, f, b) in zip(reps, per_log, strict=True)),  # fmt: skip
         combined=combined,
+        model_flag=shapes.small_slope_flag if shapes is not None and budget is not None else None,
     )
 
 

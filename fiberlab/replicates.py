@@ -81,7 +81,7 @@ class ReplicateSummary:
     def describe(self, what: str, unit: str = "") -> str:
         """One line: how ``what`` was combined from its replicates (value ± error rounded by
         the report's rule)."""
-        from .report.format import format_pm
+        from .estimate import format_pm
 
         u = f" {unit}" if unit else ""
         shown = format_pm(self.value, self.stderr)

@@ -23,6 +23,9 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from .compression import PhiBudget
+from .estimate import Estimate, format_pm
+
 __all__ = [
     "Estimate",
     "LinearDensity",
@@ -45,25 +48,9 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """A value with its standard error (NaN when unknown)."""
-
-    value: float
-    stderr: float = float("nan")
-
-    def __iter__(self):  # value, stderr = estimate
-        return iter((self.value, self.stderr))
-
-    def __str__(self):
-        return pm(self.value, self.stderr)
-
-
 def pm(value, stderr=None) -> str:
-    """``value ± stderr`` by the report's rounding rule (:func:`fiberlab.report.format.format_pm`;
-    the value alone, 3 significant digits, without a usable error)."""
-    from .report.format import format_pm
-
+    """``value ± stderr`` by the rounding rule (:func:`fiberlab.estimate.format_pm`; the value
+    alone, 3 significant digits, without a usable error)."""
     return format_pm(value, stderr)
 
 
@@ -130,10 +117,28 @@ class ShapesResult(_Inspectable):
     zeta_rms_m: float
     theory_modes: pd.DataFrame | None = field(default=None, repr=False)
     theory_note: str = ""
+    #: the intrinsic (tangent-angle) spectrum's α fit (fiberlab.intrinsic), over every traced
+    #: fiber, those that fold back along their chord included; None when not measured
+    intrinsic_fit: object = None
+    intrinsic_modes: pd.DataFrame | None = field(default=None, repr=False)
+    n_fibers_intrinsic: int = 0
+    #: whether the small-slope theory holds for the chord-frame fibers (intrinsic.SlopeCheck)
+    slope_check: object = None
 
     @property
     def ok(self) -> bool:
         return bool(self.fit.ok)
+
+    @property
+    def alpha_intrinsic(self) -> Estimate | None:
+        """Intrinsic α ± its bootstrap error, or None when withheld or not measured."""
+        f = self.intrinsic_fit
+        return Estimate(f.alpha, f.alpha_stderr) if f is not None and f.ok else None
+
+    @property
+    def small_slope_flag(self) -> str | None:
+        """Why the small-slope theory is outside its range for these fibers (None: inside)."""
+        return None if self.slope_check is None else self.slope_check.flag
 
     @property
     def alpha(self) -> Estimate | None:
@@ -172,13 +177,28 @@ class ShapesResult(_Inspectable):
             ("largest slope |ζ0'|", pm(self.max_slope)),
             ("highest resolved mode k", str(self.k_max_resolved)),
             ("spectrum bins", str(len(self.spectrum))),
+            ("α intrinsic (tangent angle)", self.intrinsic_summary()),
+            ("small-slope model", self.small_slope_flag or "within its range"),
         ]
+
+    def intrinsic_summary(self) -> str:
+        """The intrinsic α as the report writes it: value (fibers), or why it is withheld."""
+        f = self.intrinsic_fit
+        if f is None:
+            return "–"
+        if not f.ok:
+            return f"withheld: {f.withheld}"
+        return f"{self.alpha_intrinsic} ({self.n_fibers_intrinsic} fibers)"
 
     def record(self) -> dict:
         """``alpha``, ``alpha_stderr`` (null when withheld), ``alpha_verdict``,
         ``alpha_fit_range_per_m``, ``alpha_rms_log_residual``, ``alpha_chi2_reduced``,
         ``zeta_rms_m``, ``n_fibers``, ``n_fibers_free_ends``, ``max_slope``,
-        ``k_max_resolved``, and ``alpha_withheld`` (the reason) when withheld."""
+        ``k_max_resolved``, and ``alpha_withheld`` (the reason) when withheld; the
+        intrinsic spectrum's ``alpha_intrinsic``, ``alpha_intrinsic_stderr``,
+        ``alpha_intrinsic_verdict``, ``alpha_intrinsic_fit_range_per_m``,
+        ``n_fibers_intrinsic`` (``alpha_intrinsic_withheld``); and the small-slope check's
+        ``small_slope_*`` keys (:meth:`fiberlab.intrinsic.SlopeCheck.record`)."""
         f = self.fit
         out = {
             "alpha": f.alpha if self.ok else None,
@@ -195,6 +215,17 @@ class ShapesResult(_Inspectable):
         }
         if not self.ok:
             out["alpha_withheld"] = self.withheld
+        g = self.intrinsic_fit
+        if g is not None:
+            out["alpha_intrinsic"] = g.alpha if g.ok else None
+            out["alpha_intrinsic_stderr"] = g.alpha_stderr if g.ok else None
+            out["alpha_intrinsic_verdict"] = g.verdict
+            out["alpha_intrinsic_fit_range_per_m"] = [g.q_min_per_m, g.q_max_per_m]
+            out["n_fibers_intrinsic"] = self.n_fibers_intrinsic
+            if not g.ok:
+                out["alpha_intrinsic_withheld"] = g.withheld
+        if self.slope_check is not None:
+            out.update(self.slope_check.record())
         return out
 
 
@@ -254,8 +285,19 @@ class OscillationResult(_Inspectable):
         ``kappa_oscillation_method`` and, with recordings at several free lengths,
         ``clamp_offset_m``, ``clamp_offset_stderr_m``, ``free_length_p_value`` and
         ``free_length_trend``; ``oscillation_withheld`` (recording → why its fit is no
-        result)."""
-        out = {"f0_Hz": [r.f0_Hz for r in self.recordings]}
+        result); per recording, in the same order, the gravity sag: ``gravity_parameter``
+        (γ = μgL³/κ of the κ reported), ``sag_correction`` (κ_plain/κ − 1),
+        ``sag_corrected`` (whether the heavy-cantilever model set κ),
+        ``kappa_plain_J_m`` (the weightless formula's κ) and ``clamp_angle_rad``."""
+        rec = self.recordings
+        out = {
+            "f0_Hz": [r.f0_Hz for r in rec],
+            "gravity_parameter": [r.gravity_parameter for r in rec],
+            "sag_correction": [r.sag_correction for r in rec],
+            "sag_corrected": [bool(r.sag_corrected) for r in rec],
+            "kappa_plain_J_m": [r.kappa_plain_J_m for r in rec],
+            "clamp_angle_rad": [r.clamp_angle_rad for r in rec],
+        }
         c = self.combined
         if c is None:
             return out
@@ -321,9 +363,14 @@ class StretchingResult(_Inspectable):
 
     def record(self) -> dict:
         """``mu0_N``, ``mu0_stderr_N``, ``stretching_method`` (how the fibres were
-        combined) and ``stretching_withheld`` (fibre → why its fit is no result)."""
+        combined), ``stretching_law`` (the law fitted: ``rod`` or ``paper``,
+        :data:`fiberlab.theory.STRETCHING_LAWS`) and ``stretching_withheld`` (fibre → why
+        its fit is no result)."""
         mu0, s = self.mu0, self.summary
         out = {"mu0_N": mu0.value, "mu0_stderr_N": mu0.stderr, "stretching_method": s.method}
+        laws = sorted({f.law for f in self.fits})
+        if laws:
+            out["stretching_law"] = laws[0] if len(laws) == 1 else laws
         if s.withheld:
             out["stretching_withheld"] = {name: why for name, why in s.withheld}
         return out
@@ -383,19 +430,6 @@ class KappaResult(_Inspectable):
             ("source", self.source),
             *(("message", m) for m in self.messages),
         ]
-
-
-@dataclass(frozen=True)
-class PhiBudget:
-    """Φ_exp's error budget: each part (``fit``, ``kappa``, ``fiber_count``, ``spectrum``)
-    and their sum in quadrature (:func:`fiberlab.compression.phi_error_budget`)."""
-
-    phi_exp: float
-    stderr: float
-    parts: dict
-    n_resamples: int = 0
-    resample_mean: float = float("nan")
-    warnings: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -463,6 +497,9 @@ class CompressionResult(_Inspectable):
     replicates: tuple = ()  # CompressionReplicate
     #: how several logs' Φ_exp were combined (fiberlab.compression.CombinedPhi); None: one log
     combined: object | None = None
+    #: why P_self/Φ_exp are outside their model's range for this sample's fibers (the shapes'
+    #: small-slope check, fiberlab.intrinsic.SlopeCheck.flag); None: inside
+    model_flag: str | None = None
 
     @property
     def geometry(self):
@@ -489,7 +526,8 @@ class CompressionResult(_Inspectable):
         its distance in σ, ``excluded``: log → why); with the theory ``phi_exp``,
         ``phi_exp_stderr``, ``phi_exp_stderr_parts``, ``wavelength_m``,
         ``p_self_k_max_per_m``, ``p_self_n_modes``, ``compression_aic``,
-        ``compression_rms_log_residual``; ``compression_cycles`` with cycle = "all";
+        ``compression_rms_log_residual``, ``phi_exp_model_flag`` (only when the fibers are
+        outside the small-slope model); ``compression_cycles`` with cycle = "all";
         ``fiber_count_stderr``/``rho_stderr_per_m`` when N came from the stack mass."""
         f, g = self.fit, self.fit.geometry
         out = {
@@ -535,6 +573,8 @@ class CompressionResult(_Inspectable):
                     "compression_rms_log_residual": f.rms_log_residual,
                 }
             )
+            if self.model_flag:
+                out["phi_exp_model_flag"] = self.model_flag
         if self.cycles:
             out["compression_cycles"] = [c.record() for c in self.cycles]
         if self.fiber_count_stderr:

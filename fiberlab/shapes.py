@@ -482,8 +482,8 @@ def fiber_modes(
         sig = sig[::-1]
     if np.any(np.diff(x) <= 0):
         raise ValueError(
-            "it folds back along its chord (not single-valued in x): far outside the "
-            "small-slope model, so it is not analysed"
+            "it folds back along its chord (not single-valued in x): it has no chord-frame "
+            "profile ζ0(x) (fiberlab.intrinsic measures its tangent angle instead)"
         )
     L_px = L / pixel_size_m
     if n_modes is None:
@@ -519,7 +519,7 @@ def fiber_modes(
     th, th_err = coef[:2], err[:2]
     z_score = float(np.max(np.abs(th) / th_err))
     if ends == "auto":
-        from .report.format import format_pm  # the report's rounding rule
+        from .estimate import format_pm  # the report's rounding rule
 
         free = z_score > ends_sigma
         reason = (
@@ -657,11 +657,41 @@ def _bin_means(table, qb, column):
     return out
 
 
+#: Bins over which the spectrum's scatter is averaged before it is compared with the noise
+#: floor and the end leakage (:func:`auto_range`).
+RANGE_SMOOTHING_BINS = 5
+
+
+def _smoothed(q, z, window=RANGE_SMOOTHING_BINS):
+    """z with its bin-to-bin scatter averaged out: the power law fitted to all bins times a
+    running mean (over ``window`` bins) of z / that law.
+
+    A bin mean of n fibers scatters by √(2/n) (35 % for 16 fibers); judged bin by bin, one
+    bin below the floor or the leakage by chance cut the clean run there: of 20 populations
+    of 32 clamped fibers with 0.6 px centerline noise, 12 had α withheld for a range too
+    short, 5 with the smoothed spectrum (docs/benchmarks.md, coverage; issue 29 item 7).
+    Relative to a power law the ratio varies slowly, so a running mean of it is not biased
+    by the spectrum's steep fall where the bins are far apart in ln q.
+    """
+    ok = (z > 0) & np.isfinite(z)
+    if ok.sum() < 3:
+        return z
+    lq = np.log(q[ok])
+    slope, icpt = np.polyfit(lq, np.log(z[ok]), 1)
+    law = np.exp(icpt + slope * lq)
+    out = z.astype(float).copy()
+    out[ok] = law * ndimage.uniform_filter1d(z[ok] / law, size=min(window, int(ok.sum())),
+                                             mode="nearest")  # fmt: skip
+    return out
+
+
 def _clean_run(spectrum, noise_m2, leakage_m2, floor_factor, leakage_factor, min_fibers):
     """(first bin, number of bins) of the longest clean run (see :func:`auto_range`)."""
     z = spectrum["z_m2"].to_numpy(float)
     n = spectrum["n_fibers"].to_numpy(int)
-    good = (z > floor_factor * noise_m2) & (z > leakage_factor * leakage_m2) & (n >= min_fibers)
+    zs = _smoothed(spectrum["q_per_m"].to_numpy(float), z)
+    good = (zs > floor_factor * noise_m2) & (zs > leakage_factor * leakage_m2)
+    good &= n >= min_fibers
     good[: int(np.argmax(z))] = False
     run = np.flatnonzero(_longest_run(good))
     return (int(run[0]), int(run.size)) if run.size else (0, 0)
@@ -671,6 +701,10 @@ def auto_range(spectrum, noise_m2, leakage_m2, *, floor_factor=10.0, leakage_fac
                min_fibers=2):  # fmt: skip
     """Fit range (q_lo, q_hi): the longest run of bins, from the spectral maximum on, where
     z > ``floor_factor`` × noise, z > ``leakage_factor`` × leakage and ≥ ``min_fibers`` fibers.
+
+    z is judged with its bin-to-bin scatter averaged over :data:`RANGE_SMOOTHING_BINS` bins
+    (a running mean about a power law): a bin mean of a few tens of fibers scatters by tens
+    of percent, and judged bin by bin a single bin below a threshold by chance cut the run.
 
     The one automatic-range rule of the α fit (:func:`fit_spectrum` applies it, and withholds
     α instead of raising when there is no such range).
@@ -819,7 +853,9 @@ def fit_spectrum(
 
     Examples
     --------
-    Thirty synthetic 800 px fibers (5 µm pixels) with α = 3 and 0.05 px centerline noise:
+    Thirty synthetic 800 px fibers (5 µm pixels) with α = 3 and 0.05 px centerline noise, their
+    truth drawn beyond the 165 modes measured (a truth cut off inside the band would end the
+    spectrum in a cliff, which no real fiber has):
 
     >>> import numpy as np
     >>> from fiberlab import fiber_modes, fit_spectrum, modes_table
@@ -827,7 +863,7 @@ def fit_spectrum(
     >>> rng = np.random.default_rng(0)
     >>> fibers = []
     >>> for i in range(30):
-    ...     a_px = pld_amplitudes_px(800.0, 3.0, 8.0, n_modes=80, rng=rng)
+    ...     a_px = pld_amplitudes_px(800.0, 3.0, 8.0, n_modes=170, rng=rng)
     ...     x, zeta = chord_shape_px(a_px, 800.0, step_px=1.0)
     ...     points = np.column_stack([x, zeta + rng.normal(0.0, 0.05, x.size)])
     ...     fm = fiber_modes(points, np.full(x.size, 0.05), 5e-6, ends="clamped")

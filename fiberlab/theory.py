@@ -8,8 +8,9 @@ Models (see docs/theory.md and the paper):
   from a measured spectrum ⟨ζ²_{0,q}⟩;
 * :func:`p_tot` — ρ (P_ref + Φ_exp P_self);
 * :func:`kappa_from_frequency` / :func:`frequency_from_kappa` — cantilever oscillation;
-* :func:`stretching_law` / :func:`stretching_law_modes` — Kabla–Mahadevan extension of a
-  wavy fiber under tension (clamped modes; any set of independent modes).
+* :func:`stretching_law` / :func:`stretching_law_modes` — extension of a wavy fiber under
+  tension (the extensible rod, or the paper's printed Kabla–Mahadevan form; clamped modes or
+  any set of independent modes).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ __all__ = [
     "gravity_parameter",
     "stretching_law",
     "stretching_law_modes",
+    "STRETCHING_LAWS",
 ]
 
 # ----------------------------------------------------------------------------- ordered stack
@@ -379,9 +381,9 @@ class SelfConsistentEOS:
     >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=19)
     >>> eos = self_consistent_eos(q, z, kappa=1e-9, d0=2e-4, quality="fast")
     >>> eos.n_modes, f"B0 = {eos.B0:.4g} N/m²"
-    (20, 'B0 = 0.1851 N/m²')
+    (20, 'B0 = 0.1863 N/m²')
     >>> f"P(0.1 mm) = {eos.pressure(1e-4):.4g} N/m, B(0.1 mm) = {eos.modulus(1e-4):.4g} N/m²"
-    'P(0.1 mm) = 4.401e-05 N/m, B(0.1 mm) = 1.258 N/m²'
+    'P(0.1 mm) = 4.422e-05 N/m, B(0.1 mm) = 1.262 N/m²'
     """
 
     d0: float
@@ -519,9 +521,9 @@ def self_consistent_eos(q, z, *, kappa, d0, quality="standard", d_min=None) -> S
     >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=99)
     >>> eos = self_consistent_eos(q, z, kappa=1e-9, d0=2e-4)
     >>> eos.n_modes, f"B0 = {eos.B0:.4g} N/m²"
-    (100, 'B0 = 0.2324 N/m²')
+    (100, 'B0 = 0.234 N/m²')
     >>> [f"{p:.4g}" for p in eos.pressure([2e-4, 1e-4, 5e-5])]  # N/m
-    ['0', '5.923e-05', '0.0004525']
+    ['0', '5.947e-05', '0.0004528']
 
     Near d0 the stress is linear, P ≈ B0 (d0 − d):
 
@@ -608,7 +610,7 @@ def p_self_2d(d, *, q, z, kappa, d0, quality="standard", return_modulus=False):
     >>> q, z = pld_spectrum(0.02, 50e-6, 3.0, kmax=99)
     >>> P, B = p_self_2d([1e-4, 5e-5], q=q, z=z, kappa=1e-9, d0=2e-4, return_modulus=True)
     >>> [f"{p:.4g}" for p in P], bool(B[1] > B[0] > 0)
-    (['5.923e-05', '0.0004525'], True)
+    (['5.947e-05', '0.0004528'], True)
     """
     d_arr = validate.float_array("d", d)
     d_min = float(np.min(d_arr)) if d_arr.size and np.min(d_arr) > 0 else None
@@ -710,8 +712,9 @@ def frequency_from_kappa(kappa, *, linear_density, length):
 def gravity_parameter(*, kappa, linear_density, length, g=9.80665):
     """Gravity parameter γ = μ g L³/κ of a horizontal cantilever (dimensionless).
 
-    The first frequency rises by about 0.0093 γ² relative (sag correction); a warning is due
-    when γ > 0.5.
+    For a horizontal clamp the first frequency rises by 0.009299 γ² relative at small γ
+    (measured, :mod:`fiberlab.heavy_cantilever`, which solves the sagged rod at any γ and
+    corrects κ above its threshold).
     """
     kappa = validate.positive("kappa", kappa)
     mu = validate.positive("linear_density", linear_density)
@@ -721,17 +724,30 @@ def gravity_parameter(*, kappa, linear_density, length, g=9.80665):
 
 # ----------------------------------------------------------------------------- stretching
 
+#: The forms of the stretching law: the prefactor c′ of its last term (κ/μ0) Σ w/(f̂/κ + q²)
+#: and whether the modes relax under the effective tension f̂ = f (1 + f/μ0) or under f.
+#: "rod" is the extensible Kirchhoff rod with a stress-free reference shape (docs/mechanics.md:
+#: nothing is stressed at f = 0, so there is no κ/μ0 term); "paper" is the formula the paper
+#: prints (its ¼ and κ/2μ0 in cosine amplitudes are ½ and c′ = 1 in orthonormal ones), kept
+#: to reproduce the paper's Table 1.
+STRETCHING_LAWS = {
+    "rod": {"c_prime": 0.0, "effective_tension": True},
+    "paper": {"c_prime": 1.0, "effective_tension": False},
+}
 
-def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
-    """Extension L/L0 of a wavy fiber under tension f (Kabla & Mahadevan, diagonal form).
 
-    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ q⁶ a²/(f/κ + q²)² + (κ/(2μ0)) Σ q⁶ a²/(f/κ + q²)
+def stretching_law(force, *, kappa, mu0, q, a, c=0.5, law="rod"):
+    """Extension L/L0 of a wavy fiber under tension f (diagonal form: each clamped mode alone).
 
-    with L the end-to-end distance and L0 the rest contour length.  With the orthonormal
-    clamped amplitudes a_k of :func:`fiberlab.modes.project`, c = 1/2 (the paper's 1/4
-    is for cosine amplitudes).  The diagonal form neglects the coupling of clamped modes by
-    the tension term (≈ 15 % on κ in the floppy regime); see fiberlab.stretching for the
-    matrix form.
+    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ q⁶ a²/(f̂/κ + q²)² + c′ (κ/μ0) Σ q⁶ a²/(f̂/κ + q²)
+
+    with L the end-to-end distance, L0 the rest contour length and, for ``law="rod"`` (the
+    default, the extensible rod with a stress-free reference), c′ = 0 and f̂ = f (1 + f/μ0);
+    for ``law="paper"`` (the formula printed by Kabla & Mahadevan), c′ = 1 and f̂ = f
+    (:data:`STRETCHING_LAWS`).  With the orthonormal clamped amplitudes a_k of
+    :func:`fiberlab.modes.project`, c = 1/2 (the paper's 1/4 is for cosine amplitudes).
+    The diagonal form neglects the coupling of clamped modes by the tension term (≈ 15 % on
+    κ in the floppy regime); see fiberlab.stretching for the matrix form.
 
     Parameters
     ----------
@@ -747,6 +763,8 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
         Mode amplitudes (m) of the reference shape.
     c : float
         Prefactor of the geometric term (1/2 for orthonormal amplitudes).
+    law : {"rod", "paper"}
+        The form of the law (:data:`STRETCHING_LAWS`).
 
     Returns
     -------
@@ -763,7 +781,7 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
     >>> a = np.array([50e-6, 20e-6, 10e-6])
     >>> ext = stretching_law([0.0, 1e-4, 1e-2], kappa=1e-9, mu0=1.0, q=q, a=a)
     >>> [f"{e - 1:.3g}" for e in ext]  # L/L0 − 1
-    ['-0.000247', '-1.65e-05', '0.01']
+    ['-0.000247', '-1.66e-05', '0.01']
     """
     q = validate.float_array("q", q).ravel()
     a = validate.float_array("a", a).ravel()
@@ -771,20 +789,22 @@ def stretching_law(force, *, kappa, mu0, q, a, c=0.5):
         raise ValueError("q and a must be non-empty and of equal length")
     if np.any(q <= 0):
         raise ValueError("q must be positive")
-    # force, κ and μ0 are checked there, once
-    return stretching_law_modes(force, kappa=kappa, mu0=mu0, q2=q**2, w=q**6 * a**2, c=c)
+    # force, κ, μ0 and the law are checked there, once
+    return stretching_law_modes(force, kappa=kappa, mu0=mu0, q2=q**2, w=q**6 * a**2, c=c,
+                                law=law)  # fmt: skip
 
 
-def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5):
+def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5, law="rod", derivative=False):
     """The law of :func:`stretching_law` over any set of independent modes.
 
-    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ w/(f/κ + q²)² + (κ/(2μ0)) Σ w/(f/κ + q²)
+    L/L0 = 1 + f/μ0 − c (1 + 2f/μ0) Σ w/(f̂/κ + q²)² + c′ (κ/μ0) Σ w/(f̂/κ + q²)
 
-    Each mode enters only through its squared wavenumber q² and its weight w: w = q⁶ a² for
-    the clamped modes (the diagonal form, :func:`stretching_law`), or the effective
-    wavenumbers and weights of the tension eigenmodes (the exact small-slope form,
-    :func:`fiberlab.stretching.stretching_curve` with ``method="matrix"``).  This is the
-    one implementation of the law; both forms call it.
+    (c′ and f̂ of ``law``: :data:`STRETCHING_LAWS`).  Each mode enters only through its
+    squared wavenumber q² and its weight w: w = q⁶ a² for the clamped modes (the diagonal
+    form, :func:`stretching_law`), or the effective wavenumbers and weights of the tension
+    eigenmodes (the exact small-slope form, :func:`fiberlab.stretching.stretching_curve`
+    with ``method="matrix"``).  This is the one implementation of the law; both forms call
+    it.
 
     Parameters
     ----------
@@ -800,10 +820,16 @@ def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5):
         Mode weights (m⁻⁴): q⁶ a² for clamped amplitudes a (m); same length as q2.
     c : float
         Prefactor of the geometric term (1/2 for orthonormal amplitudes).
+    law : {"rod", "paper"}
+        The form of the law (:data:`STRETCHING_LAWS`).
+    derivative : {0, 1, 2}
+        Also return d(L/L0)/df (1/N) (1 or True) and d²(L/L0)/df² (1/N², 2), for fits whose
+        forces carry errors.
 
     Returns
     -------
-    ndarray, L/L0 at each force (the shape of ``force``).
+    ndarray, L/L0 at each force (the shape of ``force``); with ``derivative``, the tuple
+    (L/L0, d(L/L0)/df[, d²(L/L0)/df²]).
     """
     f = validate.float_array("force", force)
     if np.any(f < 0):
@@ -811,13 +837,66 @@ def stretching_law_modes(force, *, kappa, mu0, q2, w, c=0.5):
     kappa = validate.positive("kappa", kappa)
     mu0 = validate.positive("mu0", mu0)
     c = validate.finite("c", c)
+    form = STRETCHING_LAWS[validate.choice("law", law, tuple(STRETCHING_LAWS))]
     q2 = validate.float_array("q2", q2).ravel()
     w = validate.float_array("w", w).ravel()
     if q2.size == 0 or q2.shape != w.shape:
         raise ValueError("q2 and w must be non-empty and of equal length")
     if np.any(q2 <= 0):
         raise ValueError("q2 must be positive")
-    t = f[..., None] / kappa + q2
-    s2 = (w / t**2).sum(-1)
-    s1 = (w / t).sum(-1)
-    return 1.0 + f / mu0 - c * (1.0 + 2.0 * f / mu0) * s2 + kappa / (2.0 * mu0) * s1
+    if derivative not in (0, 1, 2):  # True and False are 1 and 0
+        raise ValueError(f"derivative must be 0, 1 or 2, got {derivative!r}")
+    return _law_core(f, kappa, mu0, q2, w, c, form["c_prime"], form["effective_tension"],
+                     int(derivative))  # fmt: skip
+
+
+def _law_core(f, kappa, mu0, q2, w, c, c1, effective_tension, derivatives):
+    """The law and its first ``derivatives`` (0, 1 or 2) in f, arguments already checked
+    (fits call it directly, many thousand times)."""
+    f = np.asarray(f, dtype=float)
+    out = np.empty((3, f.size))
+    _law_many(f.ravel(), float(kappa), float(mu0), np.ascontiguousarray(q2, dtype=float),
+              np.ascontiguousarray(w, dtype=float), float(c), float(c1),
+              bool(effective_tension), out)  # fmt: skip
+    parts = tuple(o.reshape(f.shape) for o in out[: derivatives + 1])
+    return parts[0] if derivatives == 0 else parts
+
+
+@numba.njit(cache=True)
+def _law_point(f, kappa, mu0, q2, w, c, c1, effective_tension):
+    """L/L0 and its first two derivatives in f at one force (the one implementation)."""
+    if effective_tension:
+        # the modes relax under the tension that enters the bending balance: f (1 + f/μ0),
+        # the strain's own f²/μ0 share of the tangent tension included
+        f_hat, d1, d2 = f * (1.0 + f / mu0), 1.0 + 2.0 * f / mu0, 2.0 / mu0
+    else:
+        f_hat, d1, d2 = f, 1.0, 0.0
+    s1 = s2 = s3 = s4 = 0.0
+    for j in range(q2.size):
+        t = f_hat / kappa + q2[j]
+        x = w[j] / t
+        s1 += x
+        x /= t
+        s2 += x
+        x /= t
+        s3 += x
+        x /= t
+        s4 += x
+    stretch = 1.0 + 2.0 * f / mu0
+    ratio = 1.0 + f / mu0 - c * stretch * s2 + c1 * kappa / mu0 * s1
+    a = d1 / kappa
+    b = d2 / kappa
+    s2_1 = -2.0 * s3 * a
+    s1_1 = -s2 * a
+    slope = 1.0 / mu0 - 2.0 * c / mu0 * s2 - c * stretch * s2_1 + c1 * kappa / mu0 * s1_1
+    s2_2 = 6.0 * s4 * a * a - 2.0 * s3 * b
+    s1_2 = 2.0 * s3 * a * a - s2 * b
+    curvature = -4.0 * c / mu0 * s2_1 - c * stretch * s2_2 + c1 * kappa / mu0 * s1_2
+    return ratio, slope, curvature
+
+
+@numba.njit(cache=True)
+def _law_many(f, kappa, mu0, q2, w, c, c1, effective_tension, out):
+    for i in range(f.size):
+        out[0, i], out[1, i], out[2, i] = _law_point(f[i], kappa, mu0, q2, w, c, c1,
+                                                     effective_tension)  # fmt: skip

@@ -511,6 +511,9 @@ def production(out: Path, jobs=None, seeds=SEEDS, run=True) -> pd.DataFrame:
     if len(check):
         check.to_csv(out / "extrapolation_check.csv", index=False, float_format="%.6g")
     table = tabulate(runs, check)
+    # the conventions the paper does not fix, and the values in the others (issue 31)
+    table = _settings.with_conventions(table, record, checks, system=PRODUCTION,
+                                       analysis=ANALYSIS)  # fmt: skip
     _write_csv(table, out / "phi_num.csv", TABLE_FORMAT)
     parts = docs_parts(table, record, checks)
     (out / "phi_num.md").write_text("\n\n".join(parts.values()) + "\n", encoding="utf-8")
@@ -670,6 +673,8 @@ def ship(out: Path) -> pd.DataFrame:
                          "no shipped record")  # fmt: skip
     check = extrapolation_check(record, checks)
     table = tabulate(runs_from_record(record, check), check)
+    table = _settings.with_conventions(table, record, checks, system=PRODUCTION,
+                                       analysis=ANALYSIS)  # fmt: skip
     old = _read_csv(SHIPPED)
     if old is not None and len(old):
         o = old.set_index(["alpha", "kmax"])

@@ -117,7 +117,7 @@ def test_crossing_and_touching_fibers_are_excluded():
     assert any("branched" in c.reason for c in det.excluded)
 
 
-def test_hook_and_loop_are_excluded():
+def test_a_hook_is_traced_and_a_loop_excluded():
     img = np.full((500, 1200), 200, np.uint8)
     t = np.linspace(0, 1, 800)
     # a J: straight run, then a tight turn back (not single-valued along the chord)
@@ -134,11 +134,18 @@ def test_hook_and_loop_are_excluded():
     img = cv2.GaussianBlur(img, (0, 0), 1.0).astype(float) / 255
     img += np.random.default_rng(0).normal(0, 0.01, img.shape)
     cls, det = cl.extract_centerlines(img)
-    assert cls == []
     reasons = " | ".join(c.reason for c in det.excluded)
-    assert len(det.excluded) == 2, reasons
-    assert "single-valued" in reasons
+    assert len(det.excluded) == 1, reasons
     assert "loop" in reasons or "branched" in reasons
+    # the hook is an open curve: traced end to end, on the drawn line (its tangent angle is
+    # measured; only its chord-frame profile does not exist)
+    (hooked,) = cls
+    ends = hooked.points_px[[0, -1]]
+    assert sorted(np.round(ends[:, 0], -1)) == [100.0, 600.0]
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(hook).query(hooked.points_px)
+    assert np.median(dist) < 0.3 and dist.max() < 2.0
 
 
 def test_no_fiber_only_specks():
@@ -443,9 +450,10 @@ def test_real_curved_hairs_traced_or_excluded_with_reasons():
 
     img, _ = read_image(REAL / "004_demo_curv.tiff")
     cls, det = cl.extract_centerlines(img)
-    assert len(cls) == 8
+    # the hair that folds back (a hook) is an open curve: traced (before: 8, excluded as hook)
+    assert len(cls) == 9
     short = sorted(cl.short_reason(c.reason) for c in det.excluded)
-    assert short == ["border", "crossing", "hook"]
+    assert short == ["border", "crossing"]
     rejected = [c for c in det.candidates if c.status == "rejected"]
     # the hair cut by the bottom border is too short to be a fiber, not a speck
     assert any(c.reason.startswith("too short") and c.area_px > 1000 for c in rejected)

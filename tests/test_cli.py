@@ -229,9 +229,11 @@ def test_demo_outputs_are_complete_and_self_contained(demo_run):
 #: (α absolute, κ and Φ_exp relative). The same check at --quality standard, with D0, μ0, f0
 #: and the relaxation laws, is tests/test_golden.py::test_demo_recovers_its_truth.
 FAST_TRUTH_TOLERANCE = {
-    "PP1": {"alpha": 0.073, "kappa_J_m": 0.023, "phi_exp": 0.06},  # -0.0485, +1.50 %, -3.97 %
+    # PP1 κ: −2.31 % since the rod law (was +1.50 %); DEN α: −0.0442 since the smoothed fit range
+    # (was +0.0142; its stated error is 0.12); the others pass at their earlier values
+    "PP1": {"alpha": 0.073, "kappa_J_m": 0.035, "phi_exp": 0.06},  # -0.0485, -2.31 %, -3.97 %
     "SW1": {"alpha": 0.061, "kappa_J_m": 0.00011, "phi_exp": 0.031},  # -0.0405, +0.0073 %, -2.01 %
-    "DEN (DEN)": {"alpha": 0.022, "kappa_J_m": 0.0, "phi_exp": 0.017},  # +0.0142, 0, -1.10 %
+    "DEN (DEN)": {"alpha": 0.067, "kappa_J_m": 0.0, "phi_exp": 0.017},  # -0.0442, 0, -1.10 %
 }
 
 

@@ -33,6 +33,9 @@ MODULES = [
     "fiberlab.errors",
     "fiberlab.fitcheck",
     "fiberlab.replicates",
+    "fiberlab.heavy_cantilever",
+    "fiberlab.intrinsic",
+    "fiberlab.estimate",
 ]
 
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

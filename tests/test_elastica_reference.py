@@ -14,7 +14,7 @@ from fiberlab.stretching import (
     fit_stretching,
     stretching_curve,
 )
-from fiberlab.synth.elastica import DiscreteElastica
+from fiberlab.synth.elastica import DiscreteElastica, elastica_stretching_log
 from fiberlab.synth.recordings import random_reference_shape
 
 KAPPA = 3e-12  # J·m, a PP fiber of the paper's Table 1
@@ -182,3 +182,20 @@ def test_matrix_fit_beats_diagonal_fit_on_elastica_data():
     }
     assert err["matrix"] < 0.05
     assert err["diagonal"] > 2 * err["matrix"]
+
+
+def test_elastica_stretching_log_reads_the_solver_with_noise_clipped_at_zero():
+    shape = random_reference_shape(chord_m=CHORD, n_modes=10, rms_slope=0.05, seed=4)
+    f = np.array([0.0, 1e-7, 1e-5, 1e-3, 1e-2])
+    log = elastica_stretching_log(shape.a_m, CHORD, kappa_J_m=KAPPA, mu0_N=MU0, force_N=f,
+                                  force_noise_N=1e-3, length_noise_m=1e-6, seed=1)  # fmt: skip
+    el = DiscreteElastica(shape.a_m, CHORD, kappa_J_m=KAPPA, mu0_N=MU0, n_segments=300)
+    np.testing.assert_array_equal(log["length_true_m"], el.solve(f)["length_m"])
+    np.testing.assert_array_equal(log["force_true_N"], f)
+    assert log.attrs["contour_length_m"] == el.contour_length
+    # a load cell reads a slack fiber's noise as 0 N, never below
+    assert np.all(log["force_N"] >= 0) and np.any(log["force_N"] == 0)
+    assert np.all(np.abs(log["length_m"] - log["length_true_m"]) < 6e-6)
+    with pytest.raises(ValueError, match="force_noise_N"):
+        elastica_stretching_log(shape.a_m, CHORD, kappa_J_m=KAPPA, mu0_N=MU0, force_N=f,
+                                force_noise_N=-1.0)  # fmt: skip

@@ -141,14 +141,20 @@ def test_real_hair_scans_end_with_a_verdict_or_the_slope(tmp_path, capsys):
         lo, hi = straight["alpha_fit_range_per_m"]
         assert hi / lo >= 3 and straight["alpha_stderr"] < 0.5
     assert straight["n_fibers"] == 8 and straight["n_fibers_free_ends"] == 8
-    # curved snippets: far outside the small-slope model, and the message says so by number
-    assert curved["status"] == "failed"
-    msg = " ".join(curved["errors"].values())
-    assert "small-slope" in msg and "above the bound 0.5" in msg and "|ζ0'| up to" in msg
+    # curved snippets: measured (issue 32).  Every open hair is traced, the one that folds
+    # back along its chord in the intrinsic spectrum only; the small-slope model is flagged
+    # by number, and each α is a result or withheld with its precise reason
+    assert curved["status"] != "failed", curved.get("errors")
+    assert curved["n_fibers_intrinsic"] == 9 and curved["n_fibers"] == 7
+    for key in ("alpha", "alpha_intrinsic"):
+        assert curved[key] is not None or curved[f"{key}_withheld"]
+    assert curved["small_slope_flag"].startswith("outside the small-slope model")
+    assert "rms slope" in curved["small_slope_flag"]
     assert (tmp_path / "out" / "CURVED" / "qc" / "004_demo_curv.png").is_file()
+    assert (tmp_path / "out" / "CURVED" / "spectrum_intrinsic.csv").is_file()
 
 
-def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
+def test_steep_fibers_are_measured_flagged_or_excluded_by_name_as_set(tmp_path, capsys):
     from fiberlab.synth.images import synth_image
 
     shapes_dir = tmp_path / "exp" / "S" / "shapes"
@@ -156,17 +162,26 @@ def test_steep_fibers_are_excluded_by_name_and_the_rest_kept(tmp_path, capsys):
     for name, slope in (("gentle.png", 0.05), ("steep.png", 0.3)):
         synth_image(shape=(500, 1400), n_fibers=2, length_px=1100, width_px=5, seed=3,
                     pixel_size_m=2e-5, slope_rms=slope).save(shapes_dir / name)  # fmt: skip
-    (tmp_path / "exp" / "S" / "sample.toml").write_text('[shapes]\npixel_size = "0.02 mm"\n')
+    toml = tmp_path / "exp" / "S" / "sample.toml"
+    toml.write_text('[shapes]\npixel_size = "0.02 mm"\n')
+    # by default every fiber is measured, the steep ones included, and the model flagged
+    code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
+    s = doc["samples"]["S"]
+    assert s["n_fibers"] == 4 and s["max_slope"] > 0.5
+    assert s["small_slope_n_steep"] >= 1 and s["small_slope_energy_ratio"] < 1.0
+    # [shapes] max_slope excludes the steep ones, each by name
+    toml.write_text('[shapes]\npixel_size = "0.02 mm"\nmax_slope = 0.5\n')
+    shutil.rmtree(tmp_path / "out")
     code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
     s = doc["samples"]["S"]
     assert s["n_fibers"] == 2 and s["max_slope"] <= 0.5  # the gentle photo's two fibers
     html = (tmp_path / "out" / "report.html").read_text()
-    assert html.count("above the small-slope bound 0.5") == 2  # each steep fiber, by name
+    assert html.count("above [shapes] max_slope = 0.5 (excluded as set)") == 2
     # all steep: the sample fails with the slopes and the bound in one line
     (shapes_dir / "gentle.png").unlink()
     shutil.rmtree(tmp_path / "out")
     code, text, doc = run_to_results(tmp_path, capsys, tmp_path / "exp")
-    assert code == 1 and "no fiber is within the small-slope model: 2 fiber(s)" in text
+    assert code == 1 and "every fiber is steeper than [shapes] max_slope = 0.5: 2 fiber(s)" in text
 
 
 def test_free_ended_fibers_do_not_feed_p_self(tmp_path, capsys):

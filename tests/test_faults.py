@@ -709,7 +709,7 @@ def test_a_report_folder_is_replaced_only_while_it_is_all_fiberlabs(tmp_path, ex
 
 
 def test_an_interrupted_swap_keeps_the_previous_report(tmp_path, exp, capsys, monkeypatch):
-    from fiberlab import outputs
+    from fiberlab.io import atomic
 
     shutil.rmtree(exp / "BAD")
     out = tmp_path / "out"
@@ -722,8 +722,8 @@ def test_an_interrupted_swap_keeps_the_previous_report(tmp_path, exp, capsys, mo
         if ".old-" in str(b):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(outputs, "_exchange", lambda a, b: False)  # not Linux's renameat2
-    monkeypatch.setattr(outputs.os, "replace", interrupted)
+    monkeypatch.setattr(atomic, "_exchange", lambda a, b: False)  # not Linux's renameat2
+    monkeypatch.setattr(atomic.os, "replace", interrupted)
     rc, _, se = run_fiberlab(capsys, exp, "--out", out, "--no-pdf")
     monkeypatch.undo()
     assert rc == 130 and "interrupted" in se

@@ -260,3 +260,20 @@ if __name__ == "__main__":
     for M, r0, r1, a0, a1, dk, d, chi2 in tip_mass_table():
         print(f"| {M * 1e3:g} | {r0:.3f}–{r1:.3f} | {a0:+.3f} … {a1:+.3f} | {dk:+.4f} | "
               f"{d * 1e3:.1f} | {chi2:.3g} |")
+
+
+def test_length_errors_weigh_recordings_at_nearly_one_length():
+    # δ = 0, recordings at 20.0, 20.2 and 20.4 mm whose lengths are read ± 0.2 mm: the line
+    # fitted through them has a poorly known slope, and the length errors were weighed with
+    # it (a low slope shrank them): 33 of these 400 samples were false alarms at the 5 % level,
+    # 17 with b ≈ y/L
+    rng = np.random.default_rng(3)
+    lengths, sL, rel = (0.020, 0.0202, 0.0204), 2e-4, 1e-3
+    hits = 0
+    for _ in range(400):
+        recs = []
+        for L in lengths:
+            f0 = float(frequency_from_kappa(KAPPA, linear_density=MU, length=L + sL * rng.normal()))
+            recs.append(_exact(L, f0 * (1 + rel * rng.normal()), rel, length_stderr_m=sL))
+        hits += free_length_test(recs).significant
+    assert hits <= 30, hits  # 7.5 % (with b ≈ y/L)

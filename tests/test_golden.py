@@ -148,11 +148,11 @@ def test_numbers_match_the_golden_file(demo_doc, golden):
 #: everything else relative; f0 the worst of the recordings.
 TRUTH_TOLERANCE = {
     "PP1": {
-        "alpha": 0.055,  # -0.0361
-        "kappa_J_m": 0.023,  # +1.52 % (stretching)
-        "phi_exp": 0.059,  # -3.89 %
-        "D0_m": 0.005,  # -0.330 %
-        "mu0_N": 0.0031,  # +0.205 %
+        "alpha": 0.02,  # -0.0129
+        "kappa_J_m": 0.035,  # -2.31 % (stretching, the rod law: fibres 7.11 ± 0.55, 7.40 ± 0.67)
+        "phi_exp": 0.017,  # +1.09 %
+        "D0_m": 0.012,  # +0.778 %
+        "mu0_N": 0.0015,  # +0.0952 %
         "fiber_count": 0.0067,  # +0.445 % (from the weighing)
         "relaxation.p_inf": 0.00034,  # -0.0226 %
         "relaxation.tau": 0.0053,  # +0.351 %
@@ -160,15 +160,15 @@ TRUTH_TOLERANCE = {
     },
     "SW1": {
         "alpha": 0.066,  # -0.0435
-        "kappa_J_m": 0.00011,  # +0.0073 % (oscillation)
+        "kappa_J_m": 0.00013,  # +0.0089 % (oscillation, the sag corrected)
         "phi_exp": 0.029,  # -1.93 %
         "D0_m": 0.00012,  # +0.0079 %
-        "f0_Hz": 0.000095,  # +0.0063 % (cantilever_50mm.csv; the others 4.0e-5, 3.8e-6)
+        "f0_Hz": 0.000095,  # +0.0060 % (the largest of the three recordings)
         "relaxation.a": 0.0015,  # -0.098 %
         "relaxation.tau": 0.013,  # -0.844 %
     },
     "DEN": {
-        "alpha": 0.067,  # -0.0442
+        "alpha": 0.067,  # -0.0327
         "kappa_J_m": 0.0,  # 0 (κ from sample.toml, passed through)
         "phi_exp": 0.016,  # -1.07 %
         "D0_m": 0.013,  # -0.810 %

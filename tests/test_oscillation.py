@@ -277,7 +277,10 @@ def _fit(**kw):
 def test_kappa_known_answer_and_error_propagation():
     fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_stderr_Hz=0.02)
     mu, L = 1e-6, 0.05
-    k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L, name="a.csv")
+    # weightless (g = 0): the plain law exactly (with gravity γ = 0.154 here, which the
+    # heavy-cantilever model corrects by 4.4e-4: test_heavy_cantilever_correction)
+    k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L, name="a.csv",
+                               g_m_s2=0.0)  # fmt: skip
     assert k.kappa_J_m == pytest.approx(3.19344 * mu * L**4 * 400.0, rel=2e-6)
     assert k.kappa_stderr_J_m / k.kappa_J_m == pytest.approx(2e-3, rel=1e-9)
     k2 = kappa_from_oscillation(
@@ -286,6 +289,7 @@ def test_kappa_known_answer_and_error_propagation():
         length_m=L,
         linear_density_stderr_kg_per_m=0.01 * mu,
         length_stderr_m=0.01 * L,
+        g_m_s2=0.0,
     )
     assert k2.kappa_stderr_J_m / k2.kappa_J_m == pytest.approx(np.sqrt(2e-3**2 + 1e-4 + 16e-4))
     assert k.name == "a.csv"
@@ -293,18 +297,89 @@ def test_kappa_known_answer_and_error_propagation():
 
 def test_gravity_parameter_and_sag_warning():
     fit = dataclasses.replace(_fit(), f0_Hz=20.0, f0_stderr_Hz=0.01)
-    mu, L = 6.1e-5, 0.02  # SW2-like: 610 µg/cm, 20 mm
+    mu, L = 6.1e-5, 0.02  # SW2-like: 610 µg/cm, 20 mm: γ = 0.38
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
+        warnings.simplefilter("error")  # corrected by 0.27 %: below the 0.5 % warning
         short = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L)
     assert short.gravity_parameter == pytest.approx(mu * 9.80665 * L**3 / short.kappa_J_m)
-    assert short.sag_correction == pytest.approx(2 * 0.0093 * short.gravity_parameter**2)
-    assert not short.sag_warning
-    # a long cantilever that rings slowly sags: γ ≈ 0.9, correction ≈ 1.5 %
+    assert short.sag_corrected and not short.sag_warning
+    assert short.kappa_plain_J_m == pytest.approx(3.19344 * mu * L**4 * 400.0, rel=2e-6)
+    # the model's correction is the small-γ expansion 2 · 0.009299 γ² to O(γ⁴)
+    assert short.sag_correction == pytest.approx(2 * 0.009299 * short.gravity_parameter**2,
+                                                 rel=2e-2)  # fmt: skip
+    assert short.kappa_J_m == pytest.approx(short.kappa_plain_J_m / (1 + short.sag_correction))
+    # a longer one, γ = 1.0: corrected by 1.8 %, with a warning that says so
+    with pytest.warns(UserWarning, match=r"γ = 0.998 \(clamp at 0° to the horizontal\): sag "
+                                         r"raised the plain κ by 1.8\d %; corrected"):
+        mid = kappa_from_oscillation(dataclasses.replace(fit, f0_Hz=8.85),
+                                     linear_density_kg_per_m=mu, length_m=0.04)  # fmt: skip
+    assert mid.sag_warning and mid.withheld is None
+    # a long cantilever that rings slower than a hanging chain of its length (plain γ = 13.7):
+    # no κ gives its f0, and it is withheld with that reason, not given the plain κ
     slow = dataclasses.replace(fit, f0_Hz=1.5)
-    with pytest.warns(UserWarning, match="sag"):
-        long_ = kappa_from_oscillation(slow, linear_density_kg_per_m=mu, length_m=0.1)
-    assert long_.sag_warning and long_.sag_correction > 0.005
+    long_ = kappa_from_oscillation(slow, linear_density_kg_per_m=mu, length_m=0.1)
+    assert long_.withheld.startswith("gravity sag: no κ gives this frequency")
+    assert long_.sag_refused and not long_.sag_corrected and np.isnan(long_.sag_correction)
+
+
+def test_heavy_cantilever_correction():
+    """κ of a heavy horizontal cantilever (γ = 1, 5, 20), its f0 made by the independent chain
+    of fiberlab.heavy_cantilever, comes back within 1e-4 (the issue asks 1 %), with the f0
+    and L errors propagated through the model (d ln κ/d ln f0 = 2e, d ln κ/d ln L = 3 + e)."""
+    from fiberlab.heavy_cantilever import chain_frequency_factor
+
+    mu, kappa = 2.2e-5, 1.3e-7
+    for gamma in (1.0, 5.0, 20.0):
+        L = (gamma * kappa / (mu * 9.80665)) ** (1 / 3)
+        f0 = chain_frequency_factor(gamma)[0] / (2 * np.pi) * np.sqrt(kappa / (mu * L**4))
+        fit = dataclasses.replace(_fit(), f0_Hz=f0, f0_stderr_Hz=1e-3 * f0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L,
+                                       length_stderr_m=1e-3 * L)  # fmt: skip
+        assert k.sag_corrected and k.withheld is None
+        assert k.kappa_J_m == pytest.approx(kappa, rel=1e-4)
+        assert k.gravity_parameter == pytest.approx(gamma, rel=1e-4)
+        assert k.kappa_f0_factor > 2 and k.kappa_length_factor > 4
+        rel = np.hypot(k.kappa_f0_factor * 1e-3, k.kappa_length_factor * 1e-3)
+        assert k.kappa_stderr_J_m / k.kappa_J_m == pytest.approx(rel, rel=1e-6)
+
+
+def test_sag_below_the_threshold_keeps_the_plain_law_and_switches_continuously():
+    from fiberlab.oscillation import SAG_CORRECTION_THRESHOLD
+
+    mu, L = 2.2e-5, 0.03
+    fit = _fit()
+    lo_hi = []
+    # γ_plain just below and just above the switch at a correction of 1e-4 (γ ≈ 0.0733)
+    for gamma in (0.0725, 0.0745):
+        f0 = np.sqrt(9.80665 / (3.19344 * L * gamma))
+        k = kappa_from_oscillation(dataclasses.replace(fit, f0_Hz=f0), linear_density_kg_per_m=mu,
+                                   length_m=L)  # fmt: skip
+        lo_hi.append(k)
+    below, above = lo_hi
+    assert not below.sag_corrected and below.kappa_J_m == below.kappa_plain_J_m
+    assert 0 < below.sag_correction <= SAG_CORRECTION_THRESHOLD
+    assert above.sag_corrected and above.sag_correction > SAG_CORRECTION_THRESHOLD
+    # the jump at the switch is the correction there, ≤ 1.05e-4 of κ
+    assert above.kappa_plain_J_m / above.kappa_J_m - 1 < 1.05 * SAG_CORRECTION_THRESHOLD
+
+
+def test_clamp_angle_reaches_the_model():
+    """Clamped pointing up, the weight lowers f0: the plain κ is too low and is raised."""
+    mu, kappa, gamma = 2.2e-5, 1.3e-7, 5.0
+    L = (gamma * kappa / (mu * 9.80665)) ** (1 / 3)
+    from fiberlab.heavy_cantilever import frequency_Hz
+
+    f0 = frequency_Hz(kappa, linear_density_kg_per_m=mu, length_m=L, clamp_angle_rad=np.pi / 2)
+    fit = dataclasses.replace(_fit(), f0_Hz=f0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L,
+                                   clamp_angle_rad=np.pi / 2)  # fmt: skip
+    assert k.kappa_J_m == pytest.approx(kappa, rel=1e-6) and k.sag_correction < -0.5
+    with pytest.raises(ValueError, match="clamp_angle_rad must lie within"):
+        kappa_from_oscillation(fit, linear_density_kg_per_m=mu, length_m=L, clamp_angle_rad=2.0)
 
 
 def test_combine_kappa_weighted_mean_and_spread():

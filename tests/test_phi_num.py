@@ -207,3 +207,93 @@ def test_the_shipped_local_phi_is_not_interpolated_across_an_alpha_it_lacks(monk
         phi_num.local_phi(4.0, [1.0], kmax=30)
     assert phi_num.local_phi(2.5, [1.0], kmax=30).phi[0] == pytest.approx(1.0)
     assert phi_num.profile_alphas(30, profiles=rec) == [2.0, 3.0, 5.0]
+
+
+# --- the conventions Φ_num depends on (issue 31) ----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def thin_conventions():
+    """fiberlab.phi_num.conventions of the shipped records, the raw-gap columns left out."""
+    return phi_num.conventions(raw_gap=False)
+
+
+def test_the_shipped_table_says_its_conventions_and_carries_the_others(thin_conventions):
+    """Every row names its gap, window and resolution, and its fixed-window values (thin-fiber
+    gap, extrapolated and 1000 beads alone) are what the shipped records give; the records
+    give the shipped Φ_num itself to its six digits."""
+    t = load_table()
+    assert set(phi_num.CONVENTION_COLUMNS) <= set(t.columns)
+    assert (t["gap_convention"] == phi_num.GAP_CONVENTION).all()
+    assert (t["window"] == phi_num.WINDOW).all() and (t["resolution"] == phi_num.RESOLUTION).all()
+    assert (t["fixed_window"] == "D/D0 0.1–0.4").all()
+    m = t.merge(thin_conventions, on=["alpha", "kmax"], suffixes=("", "_again"))
+    assert len(m) == len(t) == 18
+    for c in ("phi", "phi_1000", "phi_fixed", "phi_fixed_stderr", "phi_fixed_1000"):
+        np.testing.assert_allclose(m[c], m[f"{c}_again"], rtol=1e-5, err_msg=c)
+    assert (m["n_seeds"] == m["n_seeds_again"]).all()
+    assert (m["n_seeds_fixed"] == m["n_runs"]).all()  # every seed has the fixed window
+    assert (m["fixed_window_confirmed"] == m["fixed_window_confirmed_again"]).all()
+    # the fixed window at k_max 40 rises with α (the deep one does not): 0.52 … 1.13
+    fixed = curve(40)["phi_fixed"].to_numpy()
+    assert np.all(np.diff(fixed[1:]) > 0) and fixed[0] < fixed[-1] / 2
+
+
+def test_raw_gap_p_self_rebuilds_the_recorded_stacks(monkeypatch):
+    """With σ_c set to 0 the rebuilt stack's P_self is the record's (so the rebuild is the
+    recorded stack); with σ_c = 2^(1/6) it is smaller at every compressed step; another
+    stack than the record's is refused."""
+    p = phi_num.load_profiles()
+    run = p[(p["alpha"] == 3.0) & (p["kmax"] == 40) & (p["seed"] == 1)].sort_values("step")
+    raw = phi_num.raw_gap_p_self(run)
+    thin = run["P_self"].to_numpy(float)
+    squeezed = thin > 0
+    assert squeezed.sum() >= 15 and np.all(raw[squeezed] < thin[squeezed])
+    assert phi_num.SIGMA_C == pytest.approx(2 ** (1 / 6), rel=1e-15)
+    from fiberlab.sim.forces import CONTACT_DIAMETER
+
+    assert phi_num.SIGMA_C == pytest.approx(CONTACT_DIAMETER, rel=1e-12)
+    monkeypatch.setattr(phi_num, "SIGMA_C", 0.0)
+    same = phi_num.raw_gap_p_self(run)
+    monkeypatch.undo()
+    np.testing.assert_allclose(same[squeezed], thin[squeezed], rtol=1e-9)
+    with pytest.raises(ValueError, match="seed 1: the rebuilt stack"):
+        phi_num.raw_gap_p_self(run, system=dict(phi_num.PRODUCTION, zeta_rms=1.5))
+
+
+def test_the_shipped_raw_gap_columns_are_what_the_records_give():
+    """One row (α = 3, k_max 40: four stacks rebuilt) of the raw-gap columns, recomputed."""
+    p = phi_num.load_profiles()
+    sub = p[(p["alpha"] == 3.0) & (p["kmax"] == 40)]
+    got = phi_num.conventions(sub).iloc[0]
+    row = load_table().set_index(["alpha", "kmax"]).loc[(3.0, 40)]
+    for c in ("phi_raw_gap", "phi_raw_gap_fixed", "phi_raw_gap_1000", "phi_raw_gap_fixed_1000",
+              "phi_raw_gap_fixed_stderr"):  # fmt: skip
+        assert got[c] == pytest.approx(row[c], rel=1e-5), c
+    # the raw wall gap multiplies Φ: 2.7 (deep) and 2.1 (fixed) against 0.61 and 0.57
+    assert got["phi_raw_gap"] > 3 * row["phi"] and got["phi_raw_gap_fixed"] > 3 * row["phi_fixed"]
+
+
+def test_conventions_markdown_has_a_row_per_alpha_and_kmax(thin_conventions):
+    conv = thin_conventions
+    text = phi_num.conventions_markdown(conv).splitlines()
+    assert len(text) == 2 + len(conv)
+    assert text[0].startswith("| k_max | α | deep, thin-fiber, ∞ | 0.1–0.4, thin-fiber, ∞")
+    (at3,) = [ln for ln in text if ln.startswith("| 40 | 3 |")]
+    assert "(2 of 4 seeds)" in at3 and "| — |" in at3  # raw-gap columns not computed here
+
+
+def test_the_convention_functions_refuse_bad_arguments_in_one_line():
+    p = phi_num.load_profiles()
+    with pytest.raises(ValueError, match="run lacks the column"):
+        phi_num.raw_gap_p_self(p.drop(columns="P_self"))
+    with pytest.raises(ValueError, match="more than one"):
+        phi_num.raw_gap_p_self(p[p["kmax"] == 40].head(40))
+    with pytest.raises(ValueError, match="run must be a DataFrame"):
+        phi_num.raw_gap_p_self([1, 2])
+    with pytest.raises(ValueError, match="profiles has no rows"):
+        phi_num.conventions(p.iloc[:0])
+    with pytest.raises(ValueError, match="table lacks the column"):
+        phi_num.with_conventions(pd.DataFrame({"alpha": [2.0]}), conv=pd.DataFrame())
+    with pytest.raises(ValueError, match="conv lacks the column"):
+        phi_num.conventions_markdown(pd.DataFrame({"alpha": [2.0]}))

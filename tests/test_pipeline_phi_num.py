@@ -61,13 +61,25 @@ def test_scale_test_production_and_table(pn, tmp_path):
     from fiberlab import phi_num
 
     shipped = pd.read_csv(tmp_path / "phi_num.csv")
-    assert set(phi_num.load_table().columns) <= set(shipped.columns)
+    # (the convention columns come from fiberlab.phi_num.with_conventions, below)
+    assert set(phi_num.load_table().columns) - set(phi_num.CONVENTION_COLUMNS) <= set(
+        shipped.columns)
     # tabulating without running reads the same runs back
     again = pn.production(tmp_path, run=False)
     pd.testing.assert_frame_equal(table, again)
     # the written record alone gives the same table: what outlives the run folders suffices
     rec = pd.read_csv(tmp_path / "profiles.csv")
-    pd.testing.assert_frame_equal(pn.tabulate(pn.runs_from_record(rec)), table)
+    tab = pn.tabulate(pn.runs_from_record(rec))
+    pd.testing.assert_frame_equal(tab, table[tab.columns])
+    # the conventions from the same record, with this pipeline's stacks and criterion: the
+    # deep window's Φ is the table's, and every convention column is there
+    kw = dict(system=pn.PRODUCTION, analysis=pn.ANALYSIS)
+    conv = phi_num.conventions(rec, pd.DataFrame(), **kw)
+    np.testing.assert_allclose(conv["phi"], tab["phi"], rtol=1e-12)
+    full = phi_num.with_conventions(tab, rec, pd.DataFrame(), conv=conv)
+    assert set(phi_num.CONVENTION_COLUMNS) <= set(full.columns)
+    assert np.isfinite(full["phi_fixed"]).all() and np.isfinite(full["phi_raw_gap_fixed"]).all()
+    assert (full["phi_raw_gap_fixed"] > full["phi_fixed"]).all()  # a wider gap, a smaller P_self
     # the per-step record holds every step of both runs, and local_phi reads it
     assert list(rec.columns) == pn.PROFILE_COLUMNS
     assert set(rec["seed"]) == {0, 1} and (rec.groupby("seed").size() == 9).all()

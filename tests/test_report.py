@@ -326,6 +326,54 @@ def test_each_kmax_line_has_its_own_legend_entry_in_its_style():
         assert any(ln.get_linestyle() == style for ln in drawn), kmax
 
 
+
+def _unresolved_table(fixed):
+    """Three α at k_max 40, the middle one from 2 of its 4 seeds (a dip), with the fixed-
+    window values ``fixed``."""
+    return pd.DataFrame({"alpha": [2.5, 3.0, 3.5], "kmax": 40, "phi": [1.1, 0.6, 0.9],
+                         "phi_stderr": 0.02, "n_seeds": [4, 2, 4], "n_runs": 4,
+                         "n_fibers": 20, "n_beads": 1000, "zeta_rms_design": 3.0,
+                         "verdict": "ok", "phi_fixed": fixed,
+                         "gap_convention": "thin-fiber gap per layer d = wall gap/𝒩 − σ_c",
+                         "criterion": "widest window with rms ln P ≤ 0.1, ≥ 4 steps",
+                         "resolution": "extrapolated to infinite bead resolution"})  # fmt: skip
+
+
+def test_an_unresolved_phi_num_is_drawn_as_such_with_its_reason():
+    """The α = 3 dip of the shipped table (2 of 4 seeds) was joined to its neighbours like
+    any measured value: the lines to an unresolved point are now faint, the legend says
+    which seeds have a window and, where the fixed window shows no dip, says that too; a
+    sample whose Φ_exp / Φ_num is interpolated from it says so."""
+    from fiberlab.report.figures import _SIM_FAINT, _SIM_LINE
+
+    t = _unresolved_table([0.49, 0.57, 0.72])
+    fig = phi_alpha_figure([{"name": "x", "alpha": 2.8, "phi_exp": 5.0, "phi_exp_stderr": 1.0},
+                            {"name": "y", "alpha": 4.0, "phi_exp": 3.0}], simulated=t)
+    ax = fig.axes[0]
+    joined = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    faint = [ln for ln in joined if ln.get_color() == _SIM_FAINT]
+    assert len(faint) == 1 and list(faint[0].get_xdata()) == [2.5, 3.0, 3.5]
+    assert not [ln for ln in joined if ln.get_color() == _SIM_LINE]  # no resolved segment
+    texts = _legend_texts(ax)
+    (why,) = [x for x in texts if x.startswith("ringed")]
+    assert "α 3: 2 of 4 at k_max 40" in why and "no dip at α 3" in why
+    assert any("drawn: thin-fiber gap, deep mean-field window" in x and "∞ beads" in x
+               for x in texts)  # fmt: skip
+    (x_entry,) = [x for x in texts if x.startswith("x:")]
+    assert "Φ_num uses the unresolved α 3" in x_entry
+    (y_entry,) = [x for x in texts if x.startswith("y:")]
+    assert "unresolved" not in y_entry  # outside the range: no ratio
+    # a fixed window that dips too: no such claim
+    ax = phi_alpha_figure([], simulated=_unresolved_table([0.49, 0.40, 0.72])).axes[0]
+    (why,) = [x for x in _legend_texts(ax) if x.startswith("ringed")]
+    assert "no dip" not in why
+    # every seed with a value: one dark line, nothing faint
+    ax = phi_alpha_figure([], simulated=_unresolved_table([0.49, 0.57, 0.72]).assign(
+        n_seeds=4)).axes[0]
+    joined = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    assert [ln.get_color() for ln in joined] == [_SIM_LINE]
+    assert not [x for x in _legend_texts(ax) if x.startswith("ringed")]
+
 # --- format_pm --------------------------------------------------------------------------
 
 

@@ -189,7 +189,8 @@ def test_phi_alpha_figure_is_legible_and_says_what_phi_num_is(report):
     texts = [t.get_text() for t in ax.get_legend().get_texts()]
     joined = " ".join(texts)
     for words in ("2D bead-spring", "thin-fiber gap", "mean-field window", "k_max 40",
-                  "range over k_max 20–40"):  # fmt: skip
+                  "range over k_max 20–40", "drawn: thin-fiber gap, deep mean-field window",
+                  "∞ beads", "The paper gives no Φ_num"):  # fmt: skip
         assert words in joined, words
     # the band: drawn, opaque enough to see, and spanning every k_max's mean ± s.e. at α = 3
     from fiberlab.phi_num import load_table
@@ -206,11 +207,14 @@ def test_phi_alpha_figure_is_legible_and_says_what_phi_num_is(report):
     # where fewer seeds than run have a value (α = 3 at k_max 40: 2 of 4 when written), the
     # legend says it is unresolved, and which
     few = t[(t["n_seeds"] > 0) & (t["n_seeds"] < t["n_runs"]) & t["phi"].notna()]
-    unresolved = [x for x in texts if "unresolved" in x]
+    unresolved = [x for x in texts if x.startswith("ringed") and "unresolved" in x]
     assert len(unresolved) == (1 if len(few) else 0)
     for r in few.itertuples():
         assert f"{r.n_seeds} of {r.n_runs} at" in unresolved[0]
         assert f"α {r.alpha:g}" in unresolved[0]
+    # and why: the shipped fixed window (every seed) has no dip at α = 3 (0.49, 0.57, 0.72)
+    if len(few):
+        assert "fixed window D/D0 0.1–0.4" in unresolved[0] and "no dip at α 3" in unresolved[0]
 
 
 def test_the_caption_says_how_to_read_a_sample_far_from_the_band(demo, report):

@@ -240,3 +240,39 @@ def test_measure_image_errors_name_the_file(tmp_path):
     modes, cls, det = shapes.measure_image(ok.save(tmp_path / "ok.png"), PIX)
     assert len(modes) == 1 and modes[0].length_m == pytest.approx(800 * PIX, rel=2e-3)
     assert isinstance(shapes.modes_table([("ok", 0, modes[0])]), pd.DataFrame)
+
+
+def _spectrum_with_floor(n_bins=60, n_fibers=32, floor_m2=1e-14):
+    """A q⁻³ bin-mean spectrum over two decades measured above a flat noise floor (its bin
+    means include the floor), and the bin where it falls below 10 × the floor."""
+    q = np.geomspace(300.0, 3e4, n_bins)
+    z = 1e-2 * q**-3.0 + floor_m2
+    spec = pd.DataFrame({"q_per_m": q, "z_m2": z, "n_fibers": n_fibers})
+    floor = np.full(n_bins, floor_m2)
+    return spec, floor, int(np.flatnonzero(z <= 10 * floor_m2)[0])
+
+
+def test_one_low_bin_does_not_cut_the_fit_range():
+    # a bin mean of 32 fibers scatters by 25 %: one bin far below its neighbours by chance
+    # cut the clean run there when the rule judged each bin alone (issue 29 item 7)
+    spec, floor, cross = _spectrum_with_floor()
+    dip = spec.copy()
+    dip.loc[cross // 2, "z_m2"] = 5 * floor[0]  # below 10 × floor, its neighbours far above
+    q = spec["q_per_m"].to_numpy()
+    lo, hi = shapes.auto_range(dip, floor, np.zeros(len(q)))
+    assert lo == q[0]
+    assert q[cross - 3] <= hi <= q[cross]
+    # the rule still stops where the spectrum itself reaches the floor
+    assert shapes.auto_range(spec, floor, np.zeros(len(q))) == (lo, hi)
+
+
+def test_a_run_of_low_bins_still_cuts_the_fit_range():
+    # smoothing over RANGE_SMOOTHING_BINS bins averages scatter, not a real gap in the signal
+    spec, floor, cross = _spectrum_with_floor()
+    gap = spec.copy()
+    at = cross // 2
+    gap.loc[at - 2 : at + 2, "z_m2"] = 2 * floor[0]
+    q = spec["q_per_m"].to_numpy()
+    lo, hi = shapes.auto_range(gap, floor, np.zeros(len(q)))
+    assert (lo, hi) != (q[0], shapes.auto_range(spec, floor, np.zeros(len(q)))[1])
+    assert hi < q[at] or lo > q[at]

@@ -26,14 +26,23 @@ def test_pld_sums_to_mean_square():
     assert z.sum() == pytest.approx(2e-4**2, rel=1e-9)
 
 
-def test_pld_is_a_power_law_in_q():
+def test_pld_is_a_power_law_in_its_mode_label_on_the_exact_roots():
+    """The default q are the clamped roots β_k/L (what shapes are projected on and the
+    simulated stacks are built on); z is a power law in the label (k + 3/2)π/L, which
+    exact_q=False returns, and the same z either way."""
     q, z = pld_spectrum(0.02, 1e-4, 3.3, 0, 99)
-    slope = np.diff(np.log(z)) / np.diff(np.log(q))
+    np.testing.assert_allclose(q * 0.02, clamped_roots(100), rtol=1e-15)
+    qa, za = pld_spectrum(0.02, 1e-4, 3.3, 0, 99, exact_q=False)
+    np.testing.assert_allclose(qa * 0.02, (np.arange(100) + 1.5) * np.pi)
+    np.testing.assert_array_equal(za, z)
+    slope = np.diff(np.log(z)) / np.diff(np.log(qa))
     np.testing.assert_allclose(slope, -3.3, rtol=1e-12)
-    np.testing.assert_allclose(q * 0.02, (np.arange(100) + 1.5) * np.pi)
-    qe, ze = pld_spectrum(0.02, 1e-4, 3.3, 0, 99, exact_q=True)
-    np.testing.assert_allclose(qe * 0.02, clamped_roots(100))
-    np.testing.assert_array_equal(ze, z)
+    # on the roots the law bends only where they leave their asymptote: the first pair of
+    # modes (β_0 = 4.730 against 1.5π = 4.712), 0.76 % in the log slope, then 3e-4, 1.3e-5
+    exact = np.diff(np.log(z)) / np.diff(np.log(q))
+    dev = np.abs(exact / -3.3 - 1)
+    assert 7e-3 < dev[0] < 8e-3 and 2e-4 < dev[1] < 4e-4 and dev[2] < 2e-5
+    assert dev[4:].max() < 1e-7
 
 
 @pytest.mark.parametrize("alpha", [1.0, 0.5, np.nan])

@@ -5,6 +5,8 @@ The comparison with an independent exact-geometry elastica is in test_elastica_r
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -17,7 +19,6 @@ from fiberlab.replicates import combine_replicates
 from fiberlab.stretching import (
     ReferenceShape,
     fit_stretching,
-    plot_reference_shape,
     plot_stretching,
     stretching_curve,
     stretching_table,
@@ -70,18 +71,30 @@ def test_diagonal_curve_is_the_published_law():
 
 
 def test_matrix_curve_at_zero_force_is_the_exact_projected_deficit():
-    # at f = 0 (and μ0 → ∞) the shape is unchanged and L/L0 = 1 − (1/2ℓ)∫ζ0'² dx,
-    # computed here from the shape itself on a fine grid
+    # at f = 0 (and μ0 → ∞) the shape is unchanged: in the chord frame (the paper's form)
+    # L/L0 = 1 − (1/2ℓ)∫ζ0'² dx, in the rod's arc frame L/L0 = 1 − (1/2L0)∫θ0² ds, both
+    # computed here from the shape itself on a fine grid; the exact value is ℓ/L0
     shape = random_reference_shape(seed=2, n_modes=15)
     ell = shape.chord_m
-    s = np.linspace(0, 1, 200001)
-    slope = shape.a_m @ clamped_modes(s, 15, derivative=1) / ell
-    deficit = 0.5 * np.trapezoid(slope**2, s)
-    r = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="matrix")
-    assert 1 - r[0] == pytest.approx(deficit, rel=1e-8)
+    x = np.linspace(0, 1, 200001)
+    slope = shape.a_m @ clamped_modes(x, 15, derivative=1) / ell
+    deficit_chord = 0.5 * np.trapezoid(slope**2, x)
+    ds = np.sqrt(1 + slope**2)  # ds/dx
+    L0 = ell * np.trapezoid(ds, x)
+    deficit_arc = 0.5 * ell * np.trapezoid(np.arctan(slope) ** 2 * ds, x) / L0
+    exact = 1 - ell / L0
+    r = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="matrix",
+                         frame="chord")  # fmt: skip
+    assert 1 - r[0] == pytest.approx(deficit_chord, rel=1e-8)
+    ra = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="matrix")
+    # (to 1e-3 only: Z0 = ∫θ0 ds ends at ∫θ0 ds ≠ 0, O(slope³), which the clamped modes
+    # approach slowly; 35 modes here, 5e-4 off)
+    assert 1 - ra[0] == pytest.approx(deficit_arc, rel=1e-3)
+    # the arc frame is the closer to the exact geometry (both differ from it at O(slope⁴))
+    assert abs(1 - ra[0] - exact) < 0.5 * abs(1 - r[0] - exact)
     # the diagonal law gets it wrong (½Σq²a²)
     rd = stretching_curve(0.0, kappa_J_m=KAPPA, mu0_N=1e15, shape=shape, method="diagonal")
-    assert abs((1 - rd[0]) / deficit - 1) > 0.05
+    assert abs((1 - rd[0]) / deficit_chord - 1) > 0.05
 
 
 def test_matrix_law_converges_in_extra_modes():
@@ -239,8 +252,11 @@ def test_matrix_and_diagonal_fits_differ_on_the_same_data():
     # the size of the difference is what benchmarks/mechanics.py reports
     shape = random_reference_shape(seed=13)
     log = stretching_log(shape=shape, kappa_J_m=KAPPA, mu0_N=MU0)
-    km = fit_stretching(log.length_m, log.force_N, shape=shape).kappa_J_m
-    kd = fit_stretching(log.length_m, log.force_N, shape=shape, method="diagonal").kappa_J_m
+    # forces taken as exact: with the force noise estimated, the diagonal law's misfit in the
+    # floppy regime is partly taken for force noise (kd/km 1.02 here instead of 0.53)
+    km = fit_stretching(log.length_m, log.force_N, shape=shape, force_noise="none").kappa_J_m
+    kd = fit_stretching(log.length_m, log.force_N, shape=shape, method="diagonal",
+                        force_noise="none").kappa_J_m  # fmt: skip
     assert km == pytest.approx(KAPPA, rel=1e-6)
     assert abs(kd / km - 1) > 0.05
 
@@ -302,11 +318,16 @@ def _fiber(seed_shape, length_noise_m, seed, name):
 
 def test_a_fiber_the_law_fits_poorly_counts_less():
     # the issue's sample: one fiber fitted well, one poorly (reduced χ² 1500x larger) and
-    # 1.46x the truth; a plain mean gave 1.23x, the fibers' own errors say which to believe
+    # 1.46x the truth; a plain mean gave 1.23x, the fibers' own errors say which to believe.
+    # The fit with errors in both variables no longer goes wrong on the poor log (κ within
+    # its error), so the old fit's 1.46x, with the issue's relative error (3.96 ± 1.57: 40 %),
+    # is put on that fit to test how the summary weighs it
     good = _fiber(30, 2e-7, 6, "good.csv")
     poor = _fiber(31, 8e-6, 6, "poor.csv")
     assert poor.redchi > 1000 * good.redchi
-    assert poor.kappa_J_m / KAPPA > 1.3 and poor.kappa_stderr_J_m > 30 * good.kappa_stderr_J_m
+    assert abs(poor.kappa_J_m - KAPPA) < 2 * poor.kappa_stderr_J_m
+    assert poor.kappa_stderr_J_m > 30 * good.kappa_stderr_J_m
+    poor = dataclasses.replace(poor, kappa_J_m=1.46 * KAPPA, kappa_stderr_J_m=0.58 * KAPPA)
     s = summarize_stretching([good, poor])
     assert s.kappa_mean_J_m / KAPPA > 1.2  # the plain mean, kept as Table 1's
     assert abs(s.kappa_J_m / KAPPA - 1) < 0.02
@@ -359,6 +380,8 @@ def test_plot_stretching_returns_a_figure():
 
 
 def test_plot_reference_shape_and_profile():
+    from fiberlab.report.figures import plot_reference_shape
+
     shape = random_reference_shape(seed=30, n_modes=10)
     x = np.linspace(0, shape.chord_m, 50)
     z = shape.profile(x)

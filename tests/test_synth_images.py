@@ -100,3 +100,25 @@ def test_cramer_rao_scaling():
     # thin Gaussian-like fiber: about 1.5/SNR or better
     snr = 0.5 * 0.75 / (np.sqrt(0.75 * 2e4 + 100) / 2e4)
     assert 0.5 / snr < si.cramer_rao_px(2.0, 1.0) < 1.6 / snr
+
+
+def test_free_snippets_have_chord_ends_and_end_slopes_of_their_own():
+    # ends="free": the middle third of a fiber three times as long, in its own chord frame:
+    # ζ = 0 at both ends (the chord) but end slopes of the size of its slopes, unlike Σ a_k Φ_k
+    rng = np.random.default_rng(2)
+    slopes = []
+    for _ in range(20):
+        parent = si.pld_amplitudes_px(1800.0, 3.0, 20.0, 120, rng)
+        x, zeta = si.snippet_shape_px(parent, 1800.0)
+        assert zeta[0] == 0.0 and zeta[-1] == 0.0
+        assert x[0] == 0.0 and 595.0 < x[-1] < 620.0  # the chord of a third of the parent
+        assert np.allclose(np.diff(x), np.diff(x)[0]) and np.diff(x)[0] <= 0.5
+        rms = np.sqrt(np.mean(np.gradient(zeta, x) ** 2))
+        slopes.append(abs((zeta[2] - zeta[0]) / (x[2] - x[0])) / rms)
+    assert np.median(slopes) > 0.3  # a clamped shape's is 0
+    img = si.synth_image(seed=4, ends="free", **SMALL)
+    assert img.fibers[0].amplitudes_m.size > 0 and 595.0 < img.fibers[0].length_m / 5e-6 < 620.0
+    with pytest.raises(ValueError, match="ends"):
+        si.synth_image(seed=4, ends="loose", **SMALL)
+    with pytest.raises(ValueError, match="clamped"):
+        si.synth_image(seed=4, ends="free", amplitudes_px=np.ones(3), **SMALL)

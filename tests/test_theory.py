@@ -240,8 +240,12 @@ def test_stretching_law_limits():
     a = np.array([1e-4, 4e-5, 1e-5])
     kappa, mu0 = 1e-9, 2.0
     f0 = stretching_law(0.0, kappa=kappa, mu0=mu0, q=q, a=a)
-    expected = 1 - 0.5 * np.sum(q**2 * a**2) + kappa / (2 * mu0) * np.sum(q**4 * a**2)
-    assert f0 == pytest.approx(expected, rel=1e-14)
+    # the rod (default): nothing is stressed at f = 0, the geometric deficit alone (c′ = 0)
+    assert f0 == pytest.approx(1 - 0.5 * np.sum(q**2 * a**2), rel=1e-14)
+    # the paper's printed form adds (κ/μ0) Σ q⁴ a² (c′ = 1 in orthonormal amplitudes)
+    paper = stretching_law(0.0, kappa=kappa, mu0=mu0, q=q, a=a, law="paper")
+    expected = 1 - 0.5 * np.sum(q**2 * a**2) + kappa / mu0 * np.sum(q**4 * a**2)
+    assert paper == pytest.approx(expected, rel=1e-14)
     # all waviness pulled out at large force: L/L0 → 1 + f/μ0
     big = 1e3
     assert stretching_law(big, kappa=kappa, mu0=mu0, q=q, a=a) == pytest.approx(
@@ -260,9 +264,11 @@ def test_stretching_law_is_its_mode_form_with_clamped_weights():
     law = stretching_law(f, kappa=1e-9, mu0=2.0, q=q, a=a)
     modes = stretching_law_modes(f, kappa=1e-9, mu0=2.0, q2=q**2, w=q**6 * a**2)
     assert np.array_equal(law, modes)
-    # one mode, f = 0: 1 − c w/q⁴ + κ w/(2 μ0 q²)
+    # one mode, f = 0: 1 − c w/q⁴ (rod), + c′ κ w/(μ0 q²) with c′ = 1 (paper)
     one = stretching_law_modes(0.0, kappa=1.0, mu0=4.0, q2=[2.0], w=[8.0], c=0.25)
-    assert one == pytest.approx(1 - 0.25 * 8 / 4 + 8 / (2 * 4 * 2), rel=1e-15)
+    assert one == pytest.approx(1 - 0.25 * 8 / 4, rel=1e-15)
+    one = stretching_law_modes(0.0, kappa=1.0, mu0=4.0, q2=[2.0], w=[8.0], c=0.25, law="paper")
+    assert one == pytest.approx(1 - 0.25 * 8 / 4 + 8 / (4 * 2), rel=1e-15)
     for kw, msg in [
         (dict(q2=[0.0], w=[1.0]), "q2 must be positive"),
         (dict(q2=[1.0, 2.0], w=[1.0]), "equal length"),

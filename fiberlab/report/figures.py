@@ -35,6 +35,7 @@ __all__ = [
     "phi_num_reference",
     "phi_ratio",
     "FigureSpec",
+    "plot_reference_shape",
     "SHIPPED",
 ]
 
@@ -49,10 +50,11 @@ _DPI = 110
 #: (:mod:`fiberlab.phi_num`, written by ``python pipelines/phi_num.py --ship``).
 SHIPPED = "shipped"
 
-#: What a Φ_num of the shipped table is, where the table does not say it in a column of its
-#: own (``gap_convention``): the gap convention of its runs (docs/simulations.md, "Thin-fiber
-#: gap").
+#: What a Φ_num of a table is, where the table does not say it in a column of its own
+#: (``gap_convention``, ``resolution``; the shipped one has both, fiberlab.phi_num): the gap
+#: convention and bead resolution of its runs (docs/simulations.md, "Φ_num's conventions").
 GAP_CONVENTION = "thin-fiber gap: the wall gap less one bead diameter σ_c per fiber layer"
+RESOLUTION = "resolution not stated"
 
 #: The colours a sample may get (matplotlib's tab10 without its grey, which is Φ_num's) and
 #: its marker shapes: :func:`sample_style` picks one of each from the sample's name alone.
@@ -139,9 +141,12 @@ def _simulated_curves(simulated):
 
 def phi_num_conventions(simulated=SHIPPED) -> dict:
     """What a Φ_num of the table depends on, in words: ``gap`` (the gap convention),
-    ``window`` (how its fit window was chosen), ``settings`` (the runs), ``kmax`` (the
-    k_max it has, highest first), ``withheld`` (α, k_max without a value) and ``few_seeds``
-    ((α, k_max, seeds with a value, seeds run) where fewer seeds than run have a value)."""
+    ``window`` (how its fit window was chosen), ``resolution`` (the bead resolution),
+    ``settings`` (the runs), ``kmax`` (the k_max it has, highest first), ``withheld``
+    (α, k_max without a value), ``few_seeds`` ((α, k_max, seeds with a value, seeds run)
+    where fewer seeds than run have a value) and ``no_fixed_dip`` (the α of ``few_seeds``
+    where the table's fixed-window value, ``phi_fixed`` from every seed, lies between its
+    neighbours' at every k_max: the dip is the window criterion's)."""
     t = _phi_table(simulated)
     curves, settings = _simulated_curves(t)
 
@@ -161,11 +166,52 @@ def phi_num_conventions(simulated=SHIPPED) -> dict:
     return {
         "gap": one("gap_convention", GAP_CONVENTION),
         "window": one("criterion", "mean-field window"),
+        "resolution": one("resolution", RESOLUTION),
+        "no_fixed_dip": _no_fixed_dip(t, few),
         "settings": settings,
         "kmax": [c.kmax for c in curves],
         "withheld": [(float(a), int(k)) for a, k in zip(gone["alpha"], gone["kmax"], strict=True)],
         "few_seeds": few,
     }
+
+
+def _no_fixed_dip(t, few) -> list:
+    """The α of ``few`` ((α, k_max, …)) where, at each of their k_max, ``phi_fixed`` lies
+    between (or at) the values of the neighbouring α: no dip in the fixed window."""
+    if "phi_fixed" not in t:
+        return []
+    out = []
+    for a in dict.fromkeys(x[0] for x in few):
+        flat = True
+        for k in {x[1] for x in few if x[0] == a}:
+            g = t[(t["kmax"] == k) & t["phi_fixed"].notna()].sort_values("alpha")
+            al, v = g["alpha"].to_numpy(float), g["phi_fixed"].to_numpy(float)
+            i = np.flatnonzero(al == a)
+            if not i.size or i[0] == 0 or i[0] == al.size - 1:
+                flat = False
+                break
+            j = i[0]
+            flat &= min(v[j - 1], v[j + 1]) <= v[j] <= max(v[j - 1], v[j + 1])
+        if flat:
+            out.append(float(a))
+    return out
+
+
+def _unresolved_between(alpha, simulated) -> list:
+    """The unresolved α (fewer seeds than run have a value) that :func:`phi_num_reference`'s
+    value at ``alpha`` is interpolated from (at that k_max): at or beside ``alpha``."""
+    t = _phi_table(simulated)
+    have = t[t["phi"].notna()]
+    if have.empty or not {"n_seeds", "n_runs"} <= set(have.columns):
+        return []
+    c = have[have["kmax"] == have["kmax"].max()].sort_values("alpha")
+    a = c["alpha"].to_numpy(float)
+    if not (a[0] <= alpha <= a[-1]):
+        return []
+    i = int(np.searchsorted(a, alpha))
+    near = c.iloc[[i]] if a[min(i, a.size - 1)] == alpha else c.iloc[[max(i - 1, 0), i]]
+    bad = near[(near["n_seeds"] > 0) & (near["n_seeds"] < near["n_runs"])]
+    return [float(x) for x in bad["alpha"]]
 
 
 def phi_num_reference(alpha, simulated=SHIPPED):
@@ -199,7 +245,7 @@ def phi_ratio(phi_exp, phi_num_estimate):
     ValueError
         When a value is not finite or Φ_num is not positive.
     """
-    from ..results import Estimate
+    from ..estimate import Estimate
 
     (pe, se), (pn, sn) = phi_exp, phi_num_estimate
     if not (math.isfinite(pe) and math.isfinite(pn) and pn > 0):
@@ -452,13 +498,41 @@ def _band(curves, n=200):
 
 _KMAX_STYLES = ("-", "--", ":", "-.")
 _PHI_LEGEND_PT = 8
-#: Φ_num's colours: its lines and its band (the samples have the colours)
-_SIM_LINE, _SIM_BAND = "0.2", "0.78"
+#: Φ_num's colours: its lines, its band and the lines to an unresolved point (the samples
+#: have the colours)
+_SIM_LINE, _SIM_BAND, _SIM_FAINT = "0.2", "0.78", "0.6"
+
+
+def _convention_lines(conv) -> str:
+    """The convention Φ_num is drawn in, in three short lines for the legend."""
+    gap = conv["gap"].split(":")[0].split(" per layer")[0]  # "thin-fiber gap"
+    deep = "deep " if conv["window"].startswith(("deep", "widest")) else ""
+    res = ("∞ beads (extrapolated)" if "infinite" in conv["resolution"]
+           else conv["resolution"])  # fmt: skip
+    return (f"drawn: {gap}, {deep}mean-field window,\n{res}. The paper gives no Φ_num\n"
+            "values; other conventions: docs/simulations.md")
+
+
+def _segments(c):
+    """[(first, last, resolved)]: the curve cut into runs of points joined by one kind of
+    segment, faint (not resolved) where a segment touches an unresolved point (fewer seeds
+    than run have a value)."""
+    bad = (c.n_seeds > 0) & (c.n_seeds < c.n_runs)
+    out = []
+    for i in range(c.alpha.size - 1):
+        resolved = not (bad[i] or bad[i + 1])
+        if out and out[-1][2] == resolved:
+            out[-1] = (out[-1][0], i + 1, resolved)
+        else:
+            out.append((i, i + 1, resolved))
+    return out
 
 
 def _draw_simulated(ax, simulated):
     """Φ_num's band, lines and markers on ``ax``; returns the legend entries [(handle,
-    label)], in order."""
+    label)], in order.  An unresolved point (fewer seeds than run have a mean-field
+    window) is ringed and the lines to it are faint: it is drawn, not joined as a
+    measured feature."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -469,7 +543,7 @@ def _draw_simulated(ax, simulated):
     blank = Patch(visible=False)
     entries = [
         (blank, "Simulated: Φ_num (fiberlab, 2D bead-spring)"),
-        (blank, "thin-fiber gap, mean-field window"),
+        (blank, _convention_lines(conv)),
     ]
     grid, lo, hi = _band(curves)
     ks = [c.kmax for c in curves]
@@ -478,7 +552,10 @@ def _draw_simulated(ax, simulated):
     entries.append((Patch(color=_SIM_BAND, alpha=0.7), f"range over {span} (mean ± s.e.)"))
     hollow = few = False
     for c, style in zip(curves, _KMAX_STYLES * len(curves), strict=False):
-        ax.plot(c.alpha, c.phi, style, color=_SIM_LINE, lw=1.3, zorder=2)
+        for i, j, resolved in _segments(c):
+            ax.plot(c.alpha[i : j + 1], c.phi[i : j + 1], style, zorder=2,
+                    **({"color": _SIM_LINE, "lw": 1.3} if resolved
+                       else {"color": _SIM_FAINT, "lw": 0.9}))  # fmt: skip
         ax.plot(c.alpha[c.ok], c.phi[c.ok], "s", color=_SIM_LINE, ms=4, zorder=3)
         if (~c.ok).any():
             hollow = True
@@ -497,10 +574,14 @@ def _draw_simulated(ax, simulated):
              "open: verdict not ok (see the table)")
         )  # fmt: skip
     if few:
+        flat = conv["no_fixed_dip"]
+        why = ("; with the fixed window D/D0 0.1–0.4\n(every seed) no dip at "
+               f"α {', '.join(f'{a:g}' for a in flat)}" if flat else "")  # fmt: skip
         entries.append(
-            (Line2D([], [], ls="none", marker="o", mfc="none", mec=_SIM_LINE, ms=9, mew=0.8),
-             "ringed: unresolved, fewer seeds than run\nhave a mean-field window\n"
-             f"({_few_seeds_text(conv['few_seeds'])})")
+            (Line2D([], [], ls="-", color=_SIM_FAINT, lw=0.9, marker="o", mfc="none",
+                    mec=_SIM_LINE, ms=9, mew=0.8),
+             "ringed, faint lines: unresolved; a mean-field\nwindow in only "
+             f"{_few_seeds_text(conv['few_seeds'])}\nseeds{why}")
         )  # fmt: skip
     if conv["withheld"]:
         gone = ", ".join(f"α {a:g} (k_max {k})" for a, k in conv["withheld"])
@@ -510,7 +591,8 @@ def _draw_simulated(ax, simulated):
 
 
 def _few_seeds_text(few):
-    """'α 3: 2 of 4 at k_max 40, 3 of 4 at 30' from (α, k_max, seeds, runs)."""
+    """'α 3: 2 of 4 at k_max 40, 3 of 4 at 30' from (α, k_max, seeds, runs): which seeds
+    of an unresolved point have a value."""
     by_alpha = {}
     for a, k, s, n in few:
         by_alpha.setdefault(a, []).append((k, s, n))
@@ -539,7 +621,9 @@ def _phi_legend(ax, entries):
 
 @_styled
 def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
-    """Φ_exp vs α across samples (cf. paper Fig. 15) beside the simulated Φ_num(α).
+    """Φ_exp vs α across samples beside fiberlab's simulated Φ_num(α): the axes of the
+    paper's Φ_num, Φ_exp vs α figure, whose source holds no values (its text says only that
+    Φ_num is of order unit near α = 2), so Φ_num here is fiberlab's own measurement.
 
     Drawn on ``ax`` when given (e.g. a notebook's subplot; the legend goes to its right),
     else on a new figure; the figure is returned.
@@ -555,8 +639,10 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
         n_beads, zeta_rms_design, verdict), by default the one fiberlab ships
         (:mod:`fiberlab.phi_num`).  Drawn as the band its k_max span (mean ± s.e.), one line
         per k_max (each in the legend with its line style), square markers at the simulated
-        α (open where the verdict is not "ok", ringed where fewer seeds than run have a
-        value).  None: no Φ_num.
+        α (open where the verdict is not "ok"; ringed, with faint lines to it, where fewer
+        seeds than run have a value: unresolved).  The legend says the convention drawn (gap,
+        window, resolution: the table's ``gap_convention``, ``criterion``, ``resolution``).
+        None: no Φ_num.
     """
     rows = _sample_rows(rows, simulated)
     fig, ax = _axes(_phi_size(len(rows)), ax)
@@ -581,6 +667,9 @@ def phi_alpha_figure(rows, *, simulated=SHIPPED, ax=None):
         )
         ratio = r["ratio"]
         times = f"  (× {format_pm(*ratio)})" if ratio is not None else ""
+        shaky = _unresolved_between(r["alpha"], simulated) if ratio is not None else []
+        if shaky:
+            times += f"\n  Φ_num uses the unresolved α {', '.join(f'{a:g}' for a in shaky)}"
         phi = format_pm(r["phi_exp"], r.get("phi_exp_stderr"))
         entries.append((bars, f"{plain(r['name'])}: {phi}{times}"))
     if simulated is not None and rows:
@@ -623,8 +712,8 @@ def phi_alpha_spec(rows, *, simulated=SHIPPED, caption=""):
 
 def _phi_size(n_samples):
     """(width, height) in inches of the Φ vs α figure: tall enough for its legend (about
-    12 lines for Φ_num, 1.2 per sample)."""
-    return (7.4, max(4.2, 0.75 + 0.135 * (12 + 1.2 * n_samples)))
+    17 lines for Φ_num, 1.2 per sample)."""
+    return (7.4, max(4.2, 0.75 + 0.135 * (17 + 1.2 * n_samples)))
 
 
 @dataclass(frozen=True)
@@ -661,7 +750,6 @@ def _on_axes(plot, size):
 
 def _sample_figure_makers(res):
     """The :class:`FigureSpec` of each of one sample's figures, in report order."""
-    from ..stretching import plot_reference_shape
 
     label = plain(res.name)
     out = []
@@ -773,3 +861,49 @@ def sample_figures(res, *, failures=None, render=None):
         (spec.caption, drawn)
         for spec, drawn in sample_figure_specs(res, failures=failures, render=render)
     ]
+
+
+def plot_reference_shape(shape, *, x_m=None, zeta_m=None, title=None, ax=None):
+    """Reference shape of a stretched fiber: measured centerline and its mode reconstruction.
+
+    Parameters
+    ----------
+    shape : ReferenceShape
+        Amplitudes used by the fit (drawn as Σ a_k Φ_k on the chord).
+    x_m, zeta_m : array_like, optional
+        The measured centerline in the chord frame (m), drawn as points.
+    title : str, optional
+    ax : matplotlib.axes.Axes, optional
+        Draw there (e.g. a notebook's subplot); default a new figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if ax is None:
+        ax = Figure(figsize=(6.4, 2.6), layout="constrained").add_subplot()
+    fig = ax.figure
+    if x_m is not None and zeta_m is not None:
+        ax.plot(
+            np.asarray(x_m) * 1e3,
+            np.asarray(zeta_m) * 1e3,
+            ".",
+            ms=2,
+            color="0.5",
+            label="centerline",
+        )
+    xx = np.linspace(0.0, shape.chord_m, 1000)
+    ax.plot(
+        xx * 1e3,
+        shape.profile(xx) * 1e3,
+        "-",
+        lw=1,
+        color="C3",
+        label=f"{shape.a_m.size} clamped modes",
+    )
+    ax.set_xlabel("x along the chord (mm)")
+    ax.set_ylabel("ζ0 (mm)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"L0 = {shape.contour_length_m * 1e3:.3g} mm", fontsize=9)
+    return fig

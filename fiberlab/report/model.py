@@ -222,7 +222,15 @@ def _shapes_facts(res):
         ("fibers measured", str(sh.n_fibers)),
         ("√⟨ζ0²⟩ (µm)", format_pm(sh.zeta_rms_m, scale=1e6)),
         ("largest |ζ0'|", format_value(sh.max_slope)),
+        ("α intrinsic (tangent angle over arc length)", sh.intrinsic_summary()),
+        ("small-slope model", sh.small_slope_flag or "within its range (bending energy "
+         f"{_energy_text(sh)} of the small-slope one)"),
     ]
+
+
+def _energy_text(sh) -> str:
+    chk = sh.slope_check
+    return "–" if chk is None else f"{format_value(chk.energy_ratio)}×"
 
 
 def _budget_facts(c):
@@ -236,6 +244,8 @@ def _budget_facts(c):
     else:
         how = "its error: the fit's alone"
     out = [("Φ_exp", f"{phi} ({how})")]
+    if c.model_flag:
+        out.append(("Φ_exp flagged", c.model_flag))
     if len(parts) > 1:
         each = ", ".join(
             f"{BUDGET_PART_NAMES.get(k, k)} ± {format_err(e)}" for k, e in parts.items()
@@ -435,8 +445,9 @@ def summary_text(rows, left_out=()) -> list:
             f"α {a:g} at k_max {k}: {s} of {n} seeds" for a, k, s, n in conv["few_seeds"]
         )
         paras.append(
-            f"Ringed Φ_num values ({where}) come from fewer seeds than were run (the others "
-            "have no mean-field window): the dip there is not resolved."
+            f"Ringed Φ_num values, joined by faint lines ({where}), come from fewer seeds "
+            "than were run (the others have no mean-field window): the dip there is not "
+            "resolved, and a sample's Φ_exp / Φ_num that uses one says so."
         )
     ratios = []
     for r in rows:
@@ -472,7 +483,8 @@ def _summary(results, notes):
     rows = _phi_rows(results)
     if not rows:
         return None, []
-    caption = "Φ_exp vs α across samples, beside fiberlab's simulated Φ_num (cf. paper Fig. 15)"
+    caption = ("Φ_exp vs α across samples, beside fiberlab's simulated Φ_num (the paper's "
+               "Φ vs α axes; the paper gives no Φ values to compare with)")
     try:
         spec = phi_alpha_spec(
             [{k: v for k, v in r.items() if k != "n_modes"} for r in rows], caption=caption

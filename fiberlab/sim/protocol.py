@@ -351,7 +351,7 @@ def _soft_prerelax(model: StackModel, pos, gap, fire: FireParams, path=None):
 
 
 def _atomic_write(path: Path, writer):
-    from ..outputs import atomic_write_file
+    from ..io.atomic import atomic_write_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_file(path, writer)

@@ -34,7 +34,7 @@ import pandas as pd
 
 from ..config import read_toml
 from ..errors import ConfigError, FiberlabError
-from ..outputs import atomic_write_file
+from ..io.atomic import atomic_write_file
 from ..text import one_line, show_value
 from .minimize import FireParams
 from .protocol import Protocol
@@ -740,7 +740,7 @@ def is_legacy_sweep_folder(out: Path) -> bool:
 
     Only a folder that holds nothing but ``summary.csv``, ``summary.png`` and ``tasks/<id>/``
     folders of run files (meta.json, run.csv, state.npz, final.npz, compare.csv) is one;
-    :func:`fiberlab.outputs.claim_folder` then marks it, so that it stays resumable.
+    :func:`fiberlab.io.atomic.claim_folder` then marks it, so that it stays resumable.
     """
     try:
         if out.is_symlink() or not out.is_dir():
@@ -797,7 +797,7 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
 
     Everything is checked before the first task runs and before anything is written: the
     sweep (:func:`load_sweep`), the scheduler (:func:`fiberlab.parallel.check_scheduler`)
-    and the output folder (:func:`fiberlab.outputs.claim_folder`: new, empty, or a sweep
+    and the output folder (:func:`fiberlab.io.atomic.claim_folder`: new, empty, or a sweep
     folder fiberlab made; it is added to, never replaced or cleaned).
 
     Parameters
@@ -833,7 +833,7 @@ def run_sweep(sweep_path, *, out_dir=None, jobs=None, scheduler=None, progress=T
     """
     from .. import __version__
     from ..errors import UsageError
-    from ..outputs import SWEEP_MARKER, claim_folder
+    from ..io.atomic import SWEEP_MARKER, claim_folder
     from ..parallel import check_scheduler, run_all
     from ..progress import ProgressBar
 

@@ -27,7 +27,7 @@ import numpy as np
 from .. import validate
 from ..errors import InputError
 from ..modes import clamped_modes, clamped_roots, project
-from ..spectra import pld_spectrum, random_pld_amplitudes
+from ..pld import pld_spectrum, random_pld_amplitudes
 
 __all__ = [
     "Stack",

@@ -127,6 +127,7 @@ def _photos(folder: Path, p: dict, seed: int, image_shape, length_px):
             length_px=(0.8 * length_px, length_px),
             width_px=p["width_px"],
             alpha=p["alpha"],
+            slope_rms=p.get("slope_rms", 0.05),
             max_tilt_rad=0.3,
             pixel_size_m=p["pixel_size_m"],
             seed=seed + i,
@@ -312,7 +313,9 @@ def _stretching(s: Path, p, cfg, truth, seed):
 
 
 def _oscillation(s: Path, p, cfg, truth, seed):
-    from ..theory import frequency_from_kappa
+    # the fiber sags under its own weight in the horizontal clamp: its f0 is the heavy
+    # cantilever's (γ = μgL³/κ is 0.2–0.36 here, which the analysis corrects for)
+    from ..heavy_cantilever import frequency_Hz
 
     folder = s / "oscillation"
     folder.mkdir(exist_ok=True)
@@ -324,11 +327,8 @@ def _oscillation(s: Path, p, cfg, truth, seed):
     }
     f0s = {}
     for name, L in lengths.items():
-        f0 = float(
-            frequency_from_kappa(
-                p["kappa_J_m"], linear_density=p["linear_density_kg_per_m"], length=L
-            )
-        )
+        f0 = frequency_Hz(p["kappa_J_m"], linear_density_kg_per_m=p["linear_density_kg_per_m"],
+                          length_m=L)
         f0s[name] = f0
         if name.endswith(".csv"):
             tr = oscillation_trace(

@@ -176,3 +176,122 @@ class DiscreteElastica:
             "iterations": np.array(iters),
             "states": states,
         }
+
+
+def elastica_stretching_log(a_m, chord_m, *, kappa_J_m, mu0_N, force_N, force_noise_N=0.0,
+                            length_noise_m=0.0, n_segments=None, seed=0):
+    """A stretching log whose truth is the exact elastica: clamp distance at each force.
+
+    The fiber's intrinsic shape is Σ a_k Φ_k on the chord ``chord_m``; at each true tension
+    of ``force_N`` (increasing, from 0 if the log starts unloaded) the clamp distance is
+    that of :class:`DiscreteElastica`, then the load cell reads it with additive Gaussian
+    noise of ``force_noise_N``, clipped at 0 N as instruments report a slack fiber, and the
+    stage with ``length_noise_m``.
+
+    Parameters
+    ----------
+    a_m : array_like
+        Orthonormal clamped amplitudes of the intrinsic shape (m).
+    chord_m, kappa_J_m, mu0_N : float
+    force_N : array_like
+        True tensions (N), non-negative and increasing.
+    force_noise_N, length_noise_m : float
+        Standard deviations of the readings' noise.
+    n_segments : int, optional
+        Default 30 per mode of ``a_m`` (at least 300), 60 per wavelength of the highest: the
+        chain's bending stiffness of a mode of wavenumber q is off by ~(q h)²/12, so 13
+        segments per wavelength (400 for 60 modes) made κ fitted to it 2 % low, 53 (1600)
+        0.13 %.
+    seed : int
+
+    Returns
+    -------
+    DataFrame with ``length_m``, ``force_N`` (the readings), ``length_true_m``,
+    ``force_true_N``, and ``attrs["contour_length_m"]`` (the elastica's rest length).
+    """
+    import pandas as pd
+
+    for nm, v in (("chord_m", chord_m), ("kappa_J_m", kappa_J_m), ("mu0_N", mu0_N)):
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"{nm} must be positive and finite, got {v!r}")
+    for nm, v in (("force_noise_N", force_noise_N), ("length_noise_m", length_noise_m)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{nm} must be finite and >= 0, got {v!r}")
+    a_m = np.asarray(a_m, float).ravel()
+    if n_segments is None:
+        n_segments = max(300, 30 * a_m.size)
+    el = DiscreteElastica(a_m, chord_m, kappa_J_m=kappa_J_m, mu0_N=mu0_N,
+                          n_segments=n_segments)  # fmt: skip
+    f = np.asarray(force_N, float)
+    L = el.solve(f)["length_m"]
+    rng = np.random.default_rng(seed)
+    F = np.maximum(f + rng.normal(0.0, force_noise_N, f.size), 0.0)
+    out = pd.DataFrame({"length_m": L + rng.normal(0.0, length_noise_m, f.size),
+                        "force_N": F, "length_true_m": L, "force_true_N": f})  # fmt: skip
+    out.attrs["contour_length_m"] = el.contour_length
+    return out
+
+
+#: The polypropylene-like stretching sample of issue 31: κ, μ0, chord, the reference photo's
+#: pixel, the true tensions of its log (a zero-load row, then 25 from 1e-6 to 0.05 N) and the
+#: load cell's noise.
+PP_LIKE = {
+    "kappa_J_m": 3.2e-12,
+    "mu0_N": 1.0,
+    "chord_m": 0.04,
+    "pixel_size_m": 20e-6,
+    "force_N": np.concatenate([[0.0], np.geomspace(1e-6, 0.05, 25)]),
+    "force_noise_N": 2e-7,
+    "length_noise_m": 1e-6,
+    "rms_slope": 0.1,
+    "alpha": 3.0,
+    "n_modes": 60,
+    "width_px": 5.0,
+}
+
+
+def polypropylene_like_fiber(seed=0, **overrides):
+    """One fiber of the polypropylene-like stretching sample (:data:`PP_LIKE`), exact truth.
+
+    Its intrinsic shape is a PLD shape (``alpha``, ``rms_slope``, ``n_modes`` clamped modes)
+    on the chord; the reference photo renders it at ``pixel_size_m`` with
+    :func:`fiberlab.synth.images.synth_image` (noise, blur), and the log is that of the
+    exact elastica (:func:`elastica_stretching_log`).
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the shape, the photo and the log's noise.
+    **overrides
+        Keys of :data:`PP_LIKE` to change.
+
+    Returns
+    -------
+    photo : fiberlab.synth.images.SynthImage
+    log : DataFrame
+        As :func:`elastica_stretching_log`.
+    truth : fiberlab.stretching.ReferenceShape
+        The intrinsic shape with the elastica's rest contour length.
+    """
+    from ..stretching import ReferenceShape
+    from .images import synth_image
+    from .recordings import random_reference_shape
+
+    unknown = set(overrides) - set(PP_LIKE)
+    if unknown:
+        raise ValueError(f"unknown PP_LIKE keys {sorted(unknown)}; known: {sorted(PP_LIKE)}")
+    p = {**PP_LIKE, **overrides}
+    shape = random_reference_shape(chord_m=p["chord_m"], n_modes=p["n_modes"],
+                                   rms_slope=p["rms_slope"], alpha=p["alpha"],
+                                   seed=seed)  # fmt: skip
+    chord_px = p["chord_m"] / p["pixel_size_m"]
+    photo = synth_image(shape=(500, int(chord_px + 150)), n_fibers=1, length_px=chord_px,
+                        width_px=p["width_px"], amplitudes_px=shape.a_m / p["pixel_size_m"],
+                        angle_rad=0.0, pixel_size_m=p["pixel_size_m"],
+                        seed=seed + 1000)  # fmt: skip
+    log = elastica_stretching_log(shape.a_m, p["chord_m"], kappa_J_m=p["kappa_J_m"],
+                                  mu0_N=p["mu0_N"], force_N=p["force_N"],
+                                  force_noise_N=p["force_noise_N"],
+                                  length_noise_m=p["length_noise_m"], seed=seed)  # fmt: skip
+    truth = ReferenceShape(log.attrs["contour_length_m"], shape.q_per_m, shape.a_m)
+    return photo, log, truth

@@ -25,8 +25,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.special import erf
 
-from ..modes import clamped_modes
-from ..spectra import pld_spectrum, random_pld_amplitudes
+from ..modes import clamped_modes, project
+from ..pld import pld_spectrum, random_pld_amplitudes
 
 __all__ = [
     "FiberTruth",
@@ -38,6 +38,7 @@ __all__ = [
     "cramer_rao_px",
     "make_fiber",
     "chord_shape_px",
+    "snippet_shape_px",
 ]
 
 _SQRT2 = np.sqrt(2.0)
@@ -430,6 +431,34 @@ def chord_shape_px(amplitudes_px, length_px, step_px=0.5):
     return x, amplitudes_px @ clamped_modes(x / length_px, amplitudes_px.size)
 
 
+def snippet_shape_px(parent_amplitudes_px, parent_length_px, step_px=0.5):
+    """The middle third of the clamped shape ζ = Σ a_k Φ_k(x/L_p) (amplitudes in px, chord
+    L_p px) in the snippet's own chord frame.
+
+    A piece cut out of a longer fiber: its ends are where the cut fell, so ζ(0) = ζ(L) = 0
+    (the chord) but its end slopes are of the size of its own slopes, as a fiber lying free
+    has them.
+
+    Returns
+    -------
+    x_px, zeta_px : ndarray
+        Uniform in x (spacing ``step_px`` or just below), from 0 to the snippet's chord
+        length, ζ to the left of the direction of travel.
+    """
+    xp, zp = chord_shape_px(parent_amplitudes_px, parent_length_px, step_px=step_px)
+    cut = (xp >= parent_length_px / 3.0) & (xp <= 2.0 * parent_length_px / 3.0)
+    pts = np.column_stack([xp[cut], zp[cut]])
+    d = pts[-1] - pts[0]
+    e = d / np.hypot(*d)
+    rel = pts - pts[0]
+    u, v = rel @ e, rel @ np.array([-e[1], e[0]])  # along the chord, and to its left (+ζ)
+    length = float(u[-1])
+    x = np.linspace(0.0, length, int(np.ceil(length / step_px)) + 1)
+    zeta = CubicSpline(u, v)(x)
+    zeta[0] = zeta[-1] = 0.0
+    return x, zeta
+
+
 def synth_image(
     *,
     shape=(800, 3000),
@@ -446,6 +475,7 @@ def synth_image(
     touch_border=False,
     pixel_size_m=5e-6,
     seed=0,
+    ends="clamped",
     **render,
 ) -> SynthImage:
     """One synthetic photo of ``n_fibers`` well-separated PLD fibers with exact truth.
@@ -478,6 +508,12 @@ def synth_image(
     pixel_size_m : float
     seed : int
         Seeds everything (shapes, placement, noise).
+    ends : {"clamped", "free"}
+        ``"clamped"``: each shape is Σ a_k Φ_k, whose ends are held (ζ = ζ' = 0).
+        ``"free"``: each shape is the middle third of a PLD fiber three times as long, in its
+        own chord frame — a snippet lying free, with end slopes of the size of its own slopes
+        (:func:`snippet_shape_px`); its ``amplitudes_m`` are its projection on the clamped
+        modes, and its spectrum follows the same α from the fourth free mode on.
     **render
         Passed to :func:`render_fiber_image` (blur_px, profile, contrast, noise, JPEG, dust …).
 
@@ -485,6 +521,10 @@ def synth_image(
     -------
     SynthImage
     """
+    if ends not in ("clamped", "free"):
+        raise ValueError(f"ends must be 'clamped' or 'free', got {ends!r}")
+    if ends == "free" and amplitudes_px is not None:
+        raise ValueError("amplitudes_px are clamped-mode amplitudes: they need ends='clamped'")
     rng = np.random.default_rng(seed)
     h, w = shape
     fibers = []
@@ -493,16 +533,25 @@ def synth_image(
     for i in range(int(n_fibers)):
         lo, hi = np.broadcast_to(np.asarray(length_px, float), (2,))
         L = rng.uniform(lo, hi) if hi > lo else lo
-        if amplitudes_px is None:
+        if ends == "free":
+            parent = 3.0 * L
+            zr = (_zeta_rms_for_slope(parent, alpha, slope_rms, 3 * n_modes)
+                  if zeta_rms_px is None else zeta_rms_px)  # fmt: skip
+            dense = snippet_shape_px(pld_amplitudes_px(parent, alpha, zr, 3 * n_modes, rng),
+                                     parent)
+            L = float(dense[0][-1])
+            amps = project(dense[0], dense[1], n_modes, spline_degree=3)
+        elif amplitudes_px is None:
             zr = (
                 _zeta_rms_for_slope(L, alpha, slope_rms, n_modes)
                 if zeta_rms_px is None
                 else zeta_rms_px
             )
             amps = pld_amplitudes_px(L, alpha, zr, n_modes, rng)
+            dense = chord_shape_px(amps, L)
         else:
             amps = np.asarray(amplitudes_px, float)
-        dense = chord_shape_px(amps, L)
+            dense = chord_shape_px(amps, L)
         wiggle = np.abs(dense[1]).max()
         pad = 0.5 * width_px + 8.0
         for _attempt in range(2000):

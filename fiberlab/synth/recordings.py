@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from ..modes import clamped_modes, clamped_roots
-from ..spectra import pld_spectrum
+from ..pld import pld_spectrum
 from ..stretching import ReferenceShape, stretching_curve
 from ..theory import CANTILEVER_BETA1
 
@@ -320,6 +320,7 @@ def stretching_log(
     force_noise_fraction=0.0,
     length_zero_m=0.0,
     method="matrix",
+    law="rod",
     seed=0,
 ):
     """Points (clamp distance, force) of a length-controlled stretching experiment.
@@ -342,6 +343,8 @@ def stretching_log(
     length_zero_m : float
         Added to every length (a misplaced zero that the fit's offset absorbs).
     method : {"matrix", "diagonal"}
+    law : {"rod", "paper"}
+        The law the pairs lie on (:func:`fiberlab.stretching.stretching_curve`).
     seed : int
 
     Returns
@@ -357,7 +360,8 @@ def stretching_log(
             np.geomspace(1e-6 * kappa_J_m * shape.q_per_m[0] ** 2, 2.0 * max_strain * mu0_N, 4000),
         ]
     )
-    rgrid = stretching_curve(fgrid, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method)
+    rgrid = stretching_curve(fgrid, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method,
+                             law=law)
     if np.any(np.diff(rgrid) <= 0):
         raise ValueError("the law is not monotonic for this shape (slope too large?)")
     targets = np.linspace(rgrid[0], 1.0 + max_strain, n_points + 1)[1:]
@@ -365,16 +369,19 @@ def stretching_log(
     lf = np.interp(targets, rgrid[1:], np.log(fgrid[1:]))
     for _ in range(30):
         f = np.exp(lf)
-        r0 = stretching_curve(f, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method)
+        r0 = stretching_curve(f, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method,
+                             law=law)
         r1 = stretching_curve(
-            f * 1.000001, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method
+            f * 1.000001, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method,
+            law=law,
         )
         step = (r0 - targets) / ((r1 - r0) / np.log(1.000001))
         lf -= step
         if np.max(np.abs(step)) < 1e-12:
             break
     f = np.exp(lf)
-    ratio = stretching_curve(f, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method)
+    ratio = stretching_curve(f, kappa_J_m=kappa_J_m, mu0_N=mu0_N, shape=shape, method=method,
+                             law=law)
     L_true = ratio * L0
     L = L_true + length_zero_m + rng.normal(0.0, length_noise_m, f.size)
     F = f * (1.0 + rng.normal(0.0, force_noise_fraction, f.size))
