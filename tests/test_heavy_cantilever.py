@@ -61,6 +61,7 @@ def test_small_gamma_coefficient_is_measured_not_assumed():
     shift_model = hc.frequency_factor(0.3).omega / BETA1**2 - 1.0
     om, err = hc.chain_frequency_factor(0.3)
     assert abs(om / BETA1**2 - 1.0 - shift_model) < 3.0 * err / BETA1**2
+    assert om / BETA1**2 - 1.0 == pytest.approx(shift_model, rel=5e-3)
     assert err / BETA1**2 < 0.01 * shift_model
 
 
